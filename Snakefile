@@ -1,0 +1,44 @@
+# dualstage: reproduce Kalabic, Goldsmith & Di Cairano (ACC 2017).
+#
+#   snakemake -j2                       everything into results/
+#   snakemake -j2 --config stroke.delta=0.02
+#   snakemake -j2 --configfile my.yaml
+#
+# Rules are thin: each calls the `dualstage` CLI of the environment Snakemake
+# runs in. See README.md and workflow/rules/.
+
+import sys
+
+from dualstage import workflow as dw
+from dualstage.errors import ConfigError
+
+
+configfile: "config/config.yaml"
+
+
+try:
+    CFG = dw.load(config)
+except ConfigError as err:
+    sys.exit(f"dualstage: error: {err}")
+
+DUALSTAGE = dw.console_script()
+CONFIG_FILE = dw.write_effective_config(CFG, "results/config.effective.yaml")
+PATTERNS = list(CFG.patterns)
+DEFAULT = CFG.default_pattern
+
+
+wildcard_constraints:
+    pattern="|".join(PATTERNS),
+
+
+include: "workflow/rules/patterns.smk"
+include: "workflow/rules/reference.smk"
+include: "workflow/rules/figures.smk"
+
+
+rule all:
+    input:
+        expand("results/patterns/{pattern}.csv", pattern=PATTERNS),
+        expand("results/references/{pattern}.csv", pattern=PATTERNS),
+        "results/tables/reference.csv",
+        rules.reference_figures.output,

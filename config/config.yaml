@@ -1,0 +1,86 @@
+# dualstage: the one configuration of the paper reproduction.
+#
+# Kalabic, Goldsmith & Di Cairano, "Extended Command Governors for Constraint
+# Enforcement in Dual-Stage Processing Machines", ACC 2017 (the paper).
+# SI units throughout (s, m, m/s, m/s^2). Validated against
+# workflow/schemas/config.schema.yaml when the workflow is parsed and when the
+# CLI loads it; the package turns it into frozen dataclasses (dualstage.config).
+# Override a single value with `snakemake --config stroke.delta=0.02` (dotted
+# keys reach nested values) or a whole file with `--configfile other.yaml`.
+
+timing:
+  Ts: 0.0356        # slow-stage controller sampling period T_s [s]; Sec. V
+  M: 500            # time-scale separation M = T_s/T_f (fast stage, machining); Sec. IV-A.2, V
+  N: 3              # prediction sub-steps per T_s, T_p = T_s/N; Sec. IV-A.1, V
+
+limits:             # slow-stage constraints (10) on y, dy/dt, d2y/dt2 of each axis; Sec. V
+  position: [0.0, 0.25]       # [p_min, p_max] [m]; eq. (10a)
+  velocity: [-0.1, 0.1]       # [v_min, v_max] [m/s]; eq. (10b)
+  acceleration: [-10.0, 10.0] # [a_min, a_max] [m/s^2]; eq. (10c)
+
+stroke:
+  delta: 0.025      # fast-stage stroke length delta [m], |y_f| <= delta; eq. (11), Sec. V
+  eps: 0.0005       # reference tube tightening eps [m], |c_hat_j - c_j| <= delta - eps; eq. (20)
+                    # (the paper gives no value; 2 % of delta, larger than stroke_box_margin)
+
+plant:
+  slow:             # closed-loop slow-stage servo per axis, eq. (8); the paper gives no matrices
+    natural_frequency_hz: 4.0   # omega_n / (2 pi) [Hz]; our choice, see README "Plant model"
+    damping: 0.8                # zeta [-]; our choice, see README "Plant model"
+  fast:             # fast stage per axis, eq. (9): overdamped, tracks r - y_s
+    time_constant_s: 5.0e-6     # first-order time constant [s]; "much faster than T_s", Sec. III
+
+governor:           # extended command governor, eqs. (13), (17)
+  nbar: 40          # horizon: free register blocks nbar (one per T_s); Sec. V
+  Q: 1.0            # Q-bar = Q * I_(nbar N), weight on x-bar - Delta r; eq. (17), Sec. V
+  R: 0.01           # R-bar, weight on r(t_k+nbar) - rho; eq. (17), Sec. V
+
+sets:               # constraint-admissible set P-tilde, eqs. (4), (5), (14)
+  steady_state_margin: 0.001    # V' = {rho : p_min + m <= rho <= p_max - m} in int V [m]; eq. (5)
+  intersample: tightened        # 'tightened': Y shrunk at the T_p instants by a model-derived bound
+                                # on the excursion between them (no excess on the T_f grid);
+                                # 'paper': Y at the T_p instants only, as in Sec. IV-A.1
+  max_steps: 2000               # give up the Gilbert-Tan recursion after this many T_p sub-steps
+
+tolerances:         # chosen together; see README "Tolerances" (solver << accept << box margin < eps)
+  solver: 1.0e-9              # QP primal feasibility tolerance (normalised rows)
+  verify: 1.0e-7              # a QP answer is applied only if it meets P-tilde and S_k to this [m]
+  accept: 1.0e-7              # index predictor: a point fits an interval if within delta - margin + accept [m]
+  stroke_box_margin: 1.0e-4   # S_k boxes are |y_s - c_j| <= delta - margin [m]; assumption (15)
+
+simulation:
+  time_limit_s: 120.0         # stop and report incomplete after this simulated time [s]
+  initial_state: rest_at_first_reference   # at rest at c_hat_1 = c_1; Sec. IV-B
+
+patterns:           # named patterns; each run is {pattern} x {controller}
+  paper_like:       # default: rapid variation within a few delta along a path spanning the range
+    family: paper_like
+    seed: 2017
+    n_points: 4000
+    band: 0.05                # points scatter uniformly in a band this wide around the path [m]
+    path_length: 1.6          # length of the smooth centre path [m]
+    margin: 0.03              # distance kept from the stage's range [m]
+  pcb:              # PCB-like: component footprints (pad rows) and scattered vias
+    family: pcb
+    seed: 7
+    n_components: 60
+    margin: 0.03
+  spiral:           # Archimedean spiral of holes with jitter
+    family: spiral
+    seed: 3
+    n_points: 3000
+    turns: 6
+    jitter: 0.004
+    margin: 0.03
+  raster:           # serpentine raster of a hole array
+    family: raster
+    seed: 11
+    rows: 24
+    columns: 120
+    jitter: 0.0
+    margin: 0.03
+
+default_pattern: paper_like   # the pattern the paper's figures are drawn for
+
+reference:
+  methods: [taut, lp]         # minimal-motion reference (20): taut string (exact, O(N)) and LP

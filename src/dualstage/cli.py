@@ -1,0 +1,190 @@
+"""The ``dualstage`` command line: one subcommand per workflow rule.
+
+Bad input (a file, a field, a configuration value) is reported on one line
+and the command exits with status 2 having written nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+import yaml
+
+from .config import Config, load_config
+from .errors import InputError
+from .io import atomic_file
+
+EXIT_BAD_INPUT = 2
+
+
+def _config(args: argparse.Namespace) -> Config:
+    return load_config(args.config, overrides=dict(args.set or []))
+
+
+def _key_value(text: str) -> tuple[str, object]:
+    if "=" not in text:
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE (got {text!r})")
+    key, value = text.split("=", 1)
+    return key.strip(), yaml.safe_load(value)
+
+
+def _read_pattern(path: str | Path, cfg: Config) -> np.ndarray:
+    from .patterns import check_reachable, read_csv
+
+    points = read_csv(path)
+    check_reachable(points, cfg.reference_range, path)
+    return points
+
+
+# -- subcommands ---------------------------------------------------------------------------
+
+
+def cmd_pattern(args: argparse.Namespace) -> None:
+    """Generate a pattern (a configured one by name, or a family with parameters)."""
+    from .patterns import make_pattern, validate_params, write_csv
+
+    cfg = _config(args)
+    if args.name:
+        if args.name not in cfg.patterns:
+            raise InputError(f"--name: unknown pattern {args.name!r} (configured: {', '.join(cfg.patterns)})")
+        spec = cfg.patterns[args.name]
+        name, family, params = spec.name, spec.family, dict(spec.params)
+    else:
+        name, family = args.family, args.family
+        given = {"family": family, **dict(args.param or [])}
+        if args.seed is not None:
+            given["seed"] = args.seed
+        params = validate_params(name, given)
+    points = make_pattern(name, family, params, cfg.reference_range)
+    write_csv(args.out, points)
+    print(f"{args.out}: {len(points)} points ({family})")
+
+
+def cmd_reference(args: argparse.Namespace) -> None:
+    """Minimal-motion reference (20) of a pattern, written as x,y per pattern point."""
+    from .patterns import write_csv
+    from .reference import minimal_motion_reference, total_variation
+
+    cfg = _config(args)
+    points = _read_pattern(args.pattern, cfg)
+    half_width = cfg.stroke.delta - cfg.stroke.eps
+    ref = minimal_motion_reference(points, half_width, args.method)
+    write_csv(args.out, ref)
+    tv = ", ".join(f"{total_variation(ref[:, i]):.6g}" for i in range(2))
+    print(f"{args.out}: reference by {args.method}, travel (x, y) = ({tv}) m")
+
+
+def cmd_reference_table(args: argparse.Namespace) -> None:
+    """Travel and time of the minimal-motion reference by every method, per pattern and axis."""
+    import pandas as pd
+
+    from .reference import minimal_motion_axis, total_variation
+
+    cfg = _config(args)
+    half_width = cfg.stroke.delta - cfg.stroke.eps
+    rows = []
+    for path in args.pattern:
+        points = _read_pattern(path, cfg)
+        for i, axis in enumerate("xy"):
+            row = {"pattern": Path(path).stem, "axis": axis, "n_points": len(points)}
+            for method in cfg.reference.methods:
+                minimal_motion_axis(points[:2, i], half_width, method)  # warm (JIT, imports)
+                t0 = time.perf_counter()
+                ref = minimal_motion_axis(points[:, i], half_width, method)
+                row[f"time_{method}_s"] = time.perf_counter() - t0
+                row[f"travel_{method}_m"] = total_variation(ref)
+            rows.append(row)
+    table = pd.DataFrame(rows)
+    if {"travel_taut_m", "travel_lp_m"} <= set(table):
+        # relative to the LP's travel, or to the tube's half width when the travel is ~0
+        scale = table.travel_lp_m.abs().clip(lower=half_width)
+        table["travel_rel_diff"] = (table.travel_taut_m - table.travel_lp_m).abs() / scale
+        table["speedup_lp_over_taut"] = table.time_lp_s / table.time_taut_s
+    with atomic_file(args.out) as tmp:
+        table.to_csv(tmp, index=False, float_format="%.9g")
+    print(table.to_string(index=False))
+
+
+def cmd_figures(args: argparse.Namespace) -> None:
+    """The paper's Figs. 1, 2, 4 and 5 for a pattern and its reference."""
+    from . import plots
+    from .patterns import read_csv
+
+    cfg = _config(args)
+    points = _read_pattern(args.pattern, cfg)
+    ref = read_csv(args.reference)
+    if ref.shape != points.shape:
+        raise InputError(f"{args.reference}: {len(ref)} rows, but the pattern {args.pattern} has {len(points)} points")
+    written = plots.reference_figures(points, ref, cfg, Path(args.out_dir))
+    for path in written:
+        print(path)
+
+
+# -- parser --------------------------------------------------------------------------------
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", metavar="FILE", help="configuration YAML, merged over the default config/config.yaml")
+    p.add_argument(
+        "--set", metavar="KEY=VALUE", action="append", type=_key_value, help="override one value, dotted key (repeatable)"
+    )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="dualstage",
+        description="Constraint-enforcing motion splitting for dual-stage machines (ECG, Kalabic et al., ACC 2017).",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("pattern", help="generate a pattern of target points as CSV (x,y)")
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--name", help="a pattern configured under 'patterns'")
+    src.add_argument("--family", help="a pattern family (paper_like, pcb, spiral, raster)")
+    p.add_argument("--seed", type=int, help="random seed (with --family)")
+    p.add_argument("--param", metavar="KEY=VALUE", action="append", type=_key_value, help="family parameter (repeatable)")
+    p.add_argument("--out", required=True, metavar="FILE.csv")
+    _common(p)
+    p.set_defaults(func=cmd_pattern)
+
+    p = sub.add_parser("reference", help="minimal-motion slow-stage reference (eq. 20) of a pattern")
+    p.add_argument("--pattern", required=True, metavar="FILE.csv")
+    p.add_argument("--out", required=True, metavar="REF.csv")
+    p.add_argument("--method", choices=["taut", "lp"], default="taut", help="taut string (exact, O(N); default) or LP")
+    _common(p)
+    p.set_defaults(func=cmd_reference)
+
+    p = sub.add_parser("reference-table", help="travel and time of the reference by every method")
+    p.add_argument("--pattern", required=True, action="append", metavar="FILE.csv", help="repeatable")
+    p.add_argument("--out", required=True, metavar="TABLE.csv")
+    _common(p)
+    p.set_defaults(func=cmd_reference_table)
+
+    p = sub.add_parser("figures", help="the paper's Figs. 1, 2, 4, 5 for a pattern and its reference")
+    p.add_argument("--pattern", required=True, metavar="FILE.csv")
+    p.add_argument("--reference", required=True, metavar="REF.csv")
+    p.add_argument("--out-dir", required=True, metavar="DIR")
+    _common(p)
+    p.set_defaults(func=cmd_figures)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    func: Callable[[argparse.Namespace], None] = args.func
+    try:
+        func(args)
+    except InputError as err:
+        print(f"dualstage {args.command}: error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,378 @@
+"""The one typed configuration: validated YAML turned into frozen dataclasses.
+
+Nothing else in the package reads the raw dictionary. :func:`load_config`
+validates against the JSON schema (``schema/config.schema.yaml``, also used by
+the Snakemake workflow), then checks what a schema cannot say (lower < upper,
+eps < delta, ...), and raises :class:`~dualstage.errors.ConfigError` with a
+one-line message naming the key.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+from dataclasses import dataclass, field
+from functools import cache
+from importlib import resources
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any, Mapping
+
+import jsonschema
+import numpy as np
+import yaml
+
+from .errors import ConfigError
+
+# config/config.yaml, shipped inside the package too (schema/default_config.yaml links to it)
+DEFAULT_CONFIG = Path(str(resources.files("dualstage").joinpath("schema/default_config.yaml")))
+
+
+@dataclass(frozen=True)
+class Timing:
+    """Sampling periods: T_s (slow stage), T_p = T_s/N (prediction), T_f = T_s/M."""
+
+    Ts: float
+    M: int
+    N: int
+
+    @property
+    def Tp(self) -> float:
+        return self.Ts / self.N
+
+    @property
+    def Tf(self) -> float:
+        return self.Ts / self.M
+
+
+@dataclass(frozen=True)
+class Limits:
+    """The slow-stage output constraint set Y of eq. (10), per axis."""
+
+    position: tuple[float, float]
+    velocity: tuple[float, float]
+    acceleration: tuple[float, float]
+
+    @property
+    def z_lo(self) -> np.ndarray:
+        """Lower bounds of z = (y, dy/dt, d2y/dt2)."""
+        return np.array([self.position[0], self.velocity[0], self.acceleration[0]])
+
+    @property
+    def z_hi(self) -> np.ndarray:
+        """Upper bounds of z = (y, dy/dt, d2y/dt2)."""
+        return np.array([self.position[1], self.velocity[1], self.acceleration[1]])
+
+    def as_dict(self) -> dict[str, list[float]]:
+        return {
+            "position": list(self.position),
+            "velocity": list(self.velocity),
+            "acceleration": list(self.acceleration),
+        }
+
+
+@dataclass(frozen=True)
+class Stroke:
+    """Fast-stage stroke delta (11) and the reference tightening eps (20)."""
+
+    delta: float
+    eps: float
+
+
+@dataclass(frozen=True)
+class SlowStage:
+    natural_frequency_hz: float
+    damping: float
+
+
+@dataclass(frozen=True)
+class FastStage:
+    time_constant_s: float
+
+
+@dataclass(frozen=True)
+class Plant:
+    slow: SlowStage
+    fast: FastStage
+
+
+@dataclass(frozen=True)
+class Governor:
+    """ECG horizon and weights of eq. (17): Q-bar = Q I_(nbar N), R-bar = R."""
+
+    nbar: int
+    Q: float
+    R: float
+
+
+@dataclass(frozen=True)
+class Sets:
+    steady_state_margin: float
+    intersample: str
+    max_steps: int
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    solver: float
+    verify: float
+    accept: float
+    stroke_box_margin: float
+
+
+@dataclass(frozen=True)
+class Simulation:
+    time_limit_s: float
+    initial_state: str
+
+
+@dataclass(frozen=True)
+class PatternSpec:
+    """A named pattern: its family and the family's (validated) parameters."""
+
+    name: str
+    family: str
+    params: Mapping[str, Any]
+
+
+@dataclass(frozen=True)
+class Reference:
+    methods: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Config:
+    """The whole configuration; build it with :func:`load_config`."""
+
+    timing: Timing
+    limits: Limits
+    stroke: Stroke
+    plant: Plant
+    governor: Governor
+    sets: Sets
+    tolerances: Tolerances
+    simulation: Simulation
+    patterns: Mapping[str, PatternSpec]
+    default_pattern: str
+    reference: Reference
+    raw: Mapping[str, Any] = field(repr=False, compare=False)
+
+    @property
+    def reference_range(self) -> tuple[float, float]:
+        """Positions the slow stage can hold at rest: V' of eq. (5)."""
+        m = self.sets.steady_state_margin
+        return (self.limits.position[0] + m, self.limits.position[1] - m)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The validated configuration as plain data (for artifacts and run.json)."""
+        return json.loads(json.dumps(_thaw(self.raw)))
+
+
+@cache
+def schema() -> dict[str, Any]:
+    """The JSON schema of the configuration (shared with the workflow)."""
+    text = resources.files("dualstage").joinpath("schema/config.schema.yaml").read_text()
+    return yaml.safe_load(text)
+
+
+def expand_dotted(overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """Turn ``{"stroke.delta": 0.02}`` into ``{"stroke": {"delta": 0.02}}``.
+
+    Lets ``snakemake --config stroke.delta=0.02`` reach a nested value.
+    """
+    nested: dict[str, Any] = {}
+    for key, value in overrides.items():
+        parts = key.split(".")
+        node = nested
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"config key '{key}': conflicts with another override")
+        node[parts[-1]] = value
+    return nested
+
+
+def merge(base: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """Recursive merge; dotted keys in ``overrides`` are expanded first."""
+    out = copy.deepcopy(dict(base))
+    for key, value in expand_dotted(overrides).items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def read_yaml(path: str | Path) -> dict[str, Any]:
+    """Read a YAML mapping, with a one-line error naming the file."""
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such configuration file") from None
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        where = f" line {mark.line + 1}" if mark else ""
+        raise ConfigError(f"{path}:{where} not valid YAML") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: must be a YAML mapping of configuration keys")
+    return data
+
+
+def load_config(
+    source: str | Path | Mapping[str, Any] | None = None,
+    overrides: Mapping[str, Any] | None = None,
+) -> Config:
+    """Validate a configuration and return it as frozen dataclasses.
+
+    Parameters
+    ----------
+    source
+        A YAML file, an already-loaded mapping, or None for the default
+        ``config/config.yaml``. A file that sets only some keys is merged over
+        the default one.
+    overrides
+        Extra values, dotted keys allowed (``{"governor.nbar": 20}``).
+
+    Raises
+    ------
+    ConfigError
+        With a one-line message naming the key and its allowed range.
+    """
+    base = read_yaml(DEFAULT_CONFIG) if DEFAULT_CONFIG.exists() else {}
+    if source is None:
+        data = base
+    elif isinstance(source, Mapping):
+        data = merge(base, source) if base else dict(source)
+    else:
+        data = merge(base, read_yaml(source))
+    data = merge(data, overrides or {})
+    _validate_schema(data)
+    return _build(data)
+
+
+def _validate_schema(data: Mapping[str, Any]) -> None:
+    validator = jsonschema.Draft202012Validator(schema())
+    errors = sorted(validator.iter_errors(data), key=lambda e: list(map(str, e.absolute_path)))
+    if not errors:
+        return
+    err = jsonschema.exceptions.best_match(errors)
+    key = ".".join(str(p) for p in err.absolute_path) or "<top level>"
+    raise ConfigError(f"config key '{key}': {_describe(err)}")
+
+
+def _describe(err: jsonschema.ValidationError) -> str:
+    """A short, one-line description of a schema violation with its allowed range."""
+    v, inst = err.validator, err.instance
+    if v == "exclusiveMinimum":
+        return f"must be > {err.validator_value} (got {inst!r})"
+    if v == "minimum":
+        return f"must be >= {err.validator_value} (got {inst!r})"
+    if v == "maximum":
+        return f"must be <= {err.validator_value} (got {inst!r})"
+    if v == "enum":
+        return f"must be one of {', '.join(map(str, err.validator_value))} (got {inst!r})"
+    if v == "type":
+        return f"must be of type {err.validator_value} (got {inst!r})"
+    if v == "required":
+        return err.message.replace("'", "").replace(" is a required property", " is required")
+    if v == "additionalProperties":
+        return f"unknown key ({err.message.split('(')[-1].rstrip(')')})"
+    if v in ("minItems", "maxItems"):
+        return f"must be a pair [lower, upper] (got {inst!r})"
+    return err.message.splitlines()[0]
+
+
+def _interval(data: Mapping[str, Any], key: str, *, straddle_zero: bool = False) -> tuple[float, float]:
+    lo, hi = (float(v) for v in data[key.split(".")[-1]])
+    if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+        raise ConfigError(f"config key '{key}': must be [lower, upper] with lower < upper (got [{lo}, {hi}])")
+    if straddle_zero and not (lo < 0.0 < hi):
+        raise ConfigError(f"config key '{key}': must satisfy lower < 0 < upper (got [{lo}, {hi}])")
+    return lo, hi
+
+
+def _build(data: Mapping[str, Any]) -> Config:
+    from .patterns import validate_params  # patterns know their own parameters
+
+    t = data["timing"]
+    timing = Timing(Ts=float(t["Ts"]), M=int(t["M"]), N=int(t["N"]))
+    lim = data["limits"]
+    limits = Limits(
+        position=_interval(lim, "limits.position"),
+        velocity=_interval(lim, "limits.velocity", straddle_zero=True),
+        acceleration=_interval(lim, "limits.acceleration", straddle_zero=True),
+    )
+    s = data["stroke"]
+    stroke = Stroke(delta=float(s["delta"]), eps=float(s["eps"]))
+    if stroke.eps >= stroke.delta:
+        raise ConfigError(f"config key 'stroke.eps': must be < stroke.delta = {stroke.delta} (got {stroke.eps})")
+    p = data["plant"]
+    plant = Plant(
+        slow=SlowStage(float(p["slow"]["natural_frequency_hz"]), float(p["slow"]["damping"])),
+        fast=FastStage(float(p["fast"]["time_constant_s"])),
+    )
+    g = data["governor"]
+    governor = Governor(nbar=int(g["nbar"]), Q=float(g["Q"]), R=float(g["R"]))
+    st = data["sets"]
+    sets = Sets(float(st["steady_state_margin"]), str(st["intersample"]), int(st["max_steps"]))
+    span = limits.position[1] - limits.position[0]
+    if not sets.steady_state_margin < span / 2:
+        raise ConfigError(
+            f"config key 'sets.steady_state_margin': must be < half the position range = {span / 2} "
+            f"(got {sets.steady_state_margin})"
+        )
+    tol = data["tolerances"]
+    tolerances = Tolerances(float(tol["solver"]), float(tol["verify"]), float(tol["accept"]), float(tol["stroke_box_margin"]))
+    if not tolerances.stroke_box_margin < stroke.eps:
+        raise ConfigError(
+            f"config key 'tolerances.stroke_box_margin': must be < stroke.eps = {stroke.eps} so the reference "
+            f"lies strictly inside the stroke boxes (got {tolerances.stroke_box_margin})"
+        )
+    if not tolerances.accept < tolerances.stroke_box_margin:
+        raise ConfigError(
+            f"config key 'tolerances.accept': must be < tolerances.stroke_box_margin = "
+            f"{tolerances.stroke_box_margin} (got {tolerances.accept})"
+        )
+    sim = data["simulation"]
+    simulation = Simulation(float(sim["time_limit_s"]), str(sim["initial_state"]))
+    patterns = {
+        name: PatternSpec(name, spec["family"], MappingProxyType(validate_params(name, spec)))
+        for name, spec in data["patterns"].items()
+    }
+    default_pattern = str(data["default_pattern"])
+    if default_pattern not in patterns:
+        raise ConfigError(
+            f"config key 'default_pattern': must be one of {', '.join(patterns)} (got {default_pattern!r})"
+        )
+    reference = Reference(tuple(data["reference"]["methods"]))
+    return Config(
+        timing=timing,
+        limits=limits,
+        stroke=stroke,
+        plant=plant,
+        governor=governor,
+        sets=sets,
+        tolerances=tolerances,
+        simulation=simulation,
+        patterns=MappingProxyType(patterns),
+        default_pattern=default_pattern,
+        reference=reference,
+        raw=_freeze(data),
+    )
+
+
+def _freeze(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return MappingProxyType({k: _freeze(v) for k, v in value.items()})
+    if isinstance(value, list):
+        return tuple(_freeze(v) for v in value)
+    return value
+
+
+def _thaw(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return {k: _thaw(v) for k, v in value.items()}
+    if isinstance(value, tuple):
+        return [_thaw(v) for v in value]
+    return value

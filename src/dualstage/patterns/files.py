@@ -1,0 +1,90 @@
+"""Patterns from a user's file: a CSV with a header naming columns ``x`` and ``y``.
+
+One row per target point, in machining order, metres, slow-stage coordinates;
+other columns are ignored. Everything is checked before any work starts and a
+problem is reported on one line naming the file, the line and the problem.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from ..io import atomic_file
+
+
+@dataclass(frozen=True)
+class Params:
+    """A pattern entry of family ``csv`` names its file."""
+
+    path: str
+
+    def __post_init__(self):
+        if not isinstance(self.path, str) or not self.path:
+            raise ValueError(f"path: must name a CSV file (got {self.path!r})")
+
+
+def generate(p: Params, box: tuple[float, float], rng: np.random.Generator) -> np.ndarray:
+    return read_csv(p.path)
+
+
+def read_csv(path: str | Path) -> np.ndarray:
+    """Read and validate a pattern CSV.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (J, 2), columns x and y [m].
+
+    Raises
+    ------
+    InputError
+        Missing file or column, a non-number, NaN or infinity, no data rows.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such pattern file") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise InputError(f"{path}: cannot be read as a text CSV ({type(err).__name__})") from None
+    reader = csv.reader(text.splitlines())
+    header = next(reader, None)
+    if header is None or not any(h.strip() for h in header):
+        raise InputError(f"{path}: empty file (expected a header with columns x,y and one row per point)")
+    names = [h.strip().lower() for h in header]
+    missing = [c for c in ("x", "y") if c not in names]
+    if missing:
+        raise InputError(f"{path}: line 1: missing column '{missing[0]}' (header must name columns x and y)")
+    ix, iy = names.index("x"), names.index("y")
+    rows = []
+    for line, row in enumerate(reader, start=2):
+        if not row or all(not cell.strip() for cell in row):
+            continue
+        point = []
+        for col, i in (("x", ix), ("y", iy)):
+            cell = row[i].strip() if i < len(row) else ""
+            try:
+                value = float(cell)
+            except ValueError:
+                raise InputError(f"{path}: line {line}: column {col} is not a number ({cell!r})") from None
+            if not math.isfinite(value):
+                raise InputError(f"{path}: line {line}: column {col} is {cell} (must be a finite number of metres)")
+            point.append(value)
+        rows.append(point)
+    if not rows:
+        raise InputError(f"{path}: no data rows (expected one row per point after the header x,y)")
+    return np.array(rows, dtype=float)
+
+
+def write_csv(path: str | Path, points: np.ndarray) -> None:
+    """Write a pattern (or a reference) as CSV with columns x,y, full precision."""
+    points = np.asarray(points, dtype=float)
+    lines = ["x,y"] + [f"{x!r},{y!r}" for x, y in points.tolist()]
+    with atomic_file(path) as tmp:
+        tmp.write_text("\n".join(lines) + "\n")

@@ -1,0 +1,114 @@
+$schema: "https://json-schema.org/draft/2020-12/schema"
+title: dualstage configuration
+description: >
+  Parameters of the dual-stage machine, the extended command governor and the
+  workflow, in SI units. Semantic checks that a schema cannot express
+  (eps < delta, lower < upper limits, ...) are made by dualstage.config.
+type: object
+additionalProperties: false
+required: [timing, limits, stroke, plant, governor, sets, tolerances, simulation, patterns, default_pattern, reference]
+$defs:
+  positive: {type: number, exclusiveMinimum: 0}
+  interval:
+    type: array
+    items: {type: number}
+    minItems: 2
+    maxItems: 2
+properties:
+  timing:
+    type: object
+    additionalProperties: false
+    required: [Ts, M, N]
+    properties:
+      Ts: {$ref: "#/$defs/positive", description: "slow-stage sampling period [s]"}
+      M: {type: integer, minimum: 1, description: "T_s / T_f"}
+      N: {type: integer, minimum: 1, description: "T_s / T_p"}
+  limits:
+    type: object
+    additionalProperties: false
+    required: [position, velocity, acceleration]
+    properties:
+      position: {$ref: "#/$defs/interval"}
+      velocity: {$ref: "#/$defs/interval"}
+      acceleration: {$ref: "#/$defs/interval"}
+  stroke:
+    type: object
+    additionalProperties: false
+    required: [delta, eps]
+    properties:
+      delta: {$ref: "#/$defs/positive"}
+      eps: {$ref: "#/$defs/positive"}
+  plant:
+    type: object
+    additionalProperties: false
+    required: [slow, fast]
+    properties:
+      slow:
+        type: object
+        additionalProperties: false
+        required: [natural_frequency_hz, damping]
+        properties:
+          natural_frequency_hz: {$ref: "#/$defs/positive"}
+          damping: {$ref: "#/$defs/positive"}
+      fast:
+        type: object
+        additionalProperties: false
+        required: [time_constant_s]
+        properties:
+          time_constant_s: {$ref: "#/$defs/positive"}
+  governor:
+    type: object
+    additionalProperties: false
+    required: [nbar, Q, R]
+    properties:
+      nbar: {type: integer, minimum: 1}
+      Q: {$ref: "#/$defs/positive"}
+      R: {$ref: "#/$defs/positive"}
+  sets:
+    type: object
+    additionalProperties: false
+    required: [steady_state_margin, intersample, max_steps]
+    properties:
+      steady_state_margin: {$ref: "#/$defs/positive"}
+      intersample: {enum: [tightened, paper]}
+      max_steps: {type: integer, minimum: 1}
+  tolerances:
+    type: object
+    additionalProperties: false
+    required: [solver, verify, accept, stroke_box_margin]
+    properties:
+      solver: {$ref: "#/$defs/positive"}
+      verify: {$ref: "#/$defs/positive"}
+      accept: {$ref: "#/$defs/positive"}
+      stroke_box_margin: {$ref: "#/$defs/positive"}
+  simulation:
+    type: object
+    additionalProperties: false
+    required: [time_limit_s, initial_state]
+    properties:
+      time_limit_s: {$ref: "#/$defs/positive"}
+      initial_state: {enum: [rest_at_first_reference]}
+  patterns:
+    type: object
+    minProperties: 1
+    propertyNames: {pattern: "^[A-Za-z0-9_-]+$"}
+    additionalProperties:
+      type: object
+      required: [family]
+      properties:
+        family: {enum: [paper_like, pcb, spiral, raster, csv]}
+        seed: {type: integer, minimum: 0}
+        n_points: {type: integer, minimum: 1}
+        margin: {type: number, minimum: 0}
+        path: {type: string}
+  default_pattern: {type: string}
+  reference:
+    type: object
+    additionalProperties: false
+    required: [methods]
+    properties:
+      methods:
+        type: array
+        minItems: 1
+        uniqueItems: true
+        items: {enum: [taut, lp]}

@@ -1,0 +1,75 @@
+"""Glue between the Snakemake workflow and the package.
+
+The Snakefile validates its ``config`` with :func:`load`, writes the effective
+configuration once to a file the ``dualstage`` CLI reads, and gives every rule
+a signature of just the configuration sections it depends on (as a Snakemake
+``params``), so that a rule reruns exactly when one of its inputs changes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+import sys
+from pathlib import Path
+from typing import Any, Mapping
+
+import yaml
+
+from .config import Config, load_config
+
+
+def load(snakemake_config: Mapping[str, Any]) -> Config:
+    """Validate Snakemake's ``config`` (after ``--config`` and ``--configfile``).
+
+    ``snakemake --config 'stroke={delta: 0.02}'`` reaches a nested value, but
+    Snakemake parses nested values as plain strings; they are read back as
+    YAML scalars here, so that ``'0.02'`` is the number it was meant to be.
+    """
+    return load_config(_scalars(snakemake_config))
+
+
+def _scalars(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return {k: _scalars(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_scalars(v) for v in value]
+    if isinstance(value, str):
+        try:
+            parsed = yaml.safe_load(value)
+        except yaml.YAMLError:
+            return value
+        return parsed if isinstance(parsed, (int, float, bool)) else value
+    return value
+
+
+def write_effective_config(cfg: Config, path: str | Path) -> str:
+    """Write the validated configuration to ``path`` if its content changed; return the path."""
+    path = Path(path)
+    text = yaml.safe_dump(cfg.to_dict(), sort_keys=False)
+    if not path.exists() or path.read_text() != text:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
+    return str(path)
+
+
+def signature(cfg: Config, *keys: str) -> str:
+    """A short hash of the configuration values under the dotted ``keys``."""
+    data = cfg.to_dict()
+    picked = {}
+    for key in keys:
+        node: Any = data
+        for part in key.split("."):
+            node = node[part]
+        picked[key] = node
+    return hashlib.sha256(json.dumps(picked, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def console_script() -> str:
+    """The ``dualstage`` command of the environment Snakemake runs in (not whatever is first on PATH)."""
+    beside = Path(sys.executable).with_name("dualstage")
+    if beside.exists():
+        return str(beside)
+    found = shutil.which("dualstage")
+    return found if found else f"{sys.executable} -m dualstage"

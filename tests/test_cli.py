@@ -1,0 +1,73 @@
+"""The CLI as a user runs it: exit status, what is written, and one-line errors."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from dualstage.cli import main
+from dualstage.patterns import read_csv, write_csv
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "dualstage", *args], capture_output=True, text=True)
+
+
+def test_help_for_every_subcommand():
+    for sub in ["pattern", "reference", "reference-table", "figures"]:
+        r = run(sub, "--help")
+        assert r.returncode == 0 and "usage: dualstage " + sub in r.stdout
+
+
+def test_pattern_and_reference(tmp_path, cfg):
+    pat, ref = tmp_path / "p.csv", tmp_path / "r.csv"
+    assert main(["pattern", "--family", "spiral", "--seed", "5", "--param", "n_points=300", "--out", str(pat)]) == 0
+    points = read_csv(pat)
+    assert points.shape == (300, 2)
+    for method in ["taut", "lp"]:
+        assert main(["reference", "--pattern", str(pat), "--out", str(ref), "--method", method]) == 0
+        c_hat = read_csv(ref)
+        assert c_hat.shape == points.shape
+        assert np.abs(c_hat - points).max() <= cfg.stroke.delta - cfg.stroke.eps + 1e-12
+
+
+def test_named_pattern_with_override(tmp_path):
+    out = tmp_path / "p.csv"
+    assert main(["pattern", "--name", "paper_like", "--set", "patterns.paper_like.n_points=100", "--out", str(out)]) == 0
+    assert len(read_csv(out)) == 100
+
+
+@pytest.mark.parametrize(
+    "content",
+    ["x,y\n0.1,0.1\n0.1,oops\n", "x,y\n0.1,0.1\n0.3,0.1\n", "", "q\n1\n"],
+    ids=["not-a-number", "out-of-range", "empty", "no-columns"],
+)
+def test_bad_pattern_exits_2_and_writes_nothing(tmp_path, content):
+    bad = tmp_path / "bad.csv"
+    bad.write_text(content)
+    out = tmp_path / "ref.csv"
+    r = run("reference", "--pattern", str(bad), "--out", str(out))
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and str(bad) in lines[0]
+    assert not out.exists() and list(tmp_path.iterdir()) == [bad]
+
+
+def test_bad_config_value_exits_2(tmp_path):
+    r = run("pattern", "--name", "pcb", "--set", "stroke.delta=-1", "--out", str(tmp_path / "p.csv"))
+    assert r.returncode == 2 and "'stroke.delta'" in r.stderr and not (tmp_path / "p.csv").exists()
+
+
+def test_reference_table(tmp_path):
+    pat = tmp_path / "p.csv"
+    write_csv(pat, np.column_stack([np.linspace(0.05, 0.2, 200), np.full(200, 0.1)]))
+    out = tmp_path / "t.csv"
+    assert main(["reference-table", "--pattern", str(pat), "--out", str(out)]) == 0
+    import pandas as pd
+
+    t = pd.read_csv(out)
+    assert list(t.axis) == ["x", "y"]
+    assert (t.travel_rel_diff < 1e-7).all()

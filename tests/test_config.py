@@ -1,0 +1,104 @@
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import pytest
+import yaml
+
+from dualstage.config import expand_dotted, load_config, schema
+from dualstage.errors import ConfigError
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_paper_parameters(cfg):
+    """Sec. V of the paper, in SI units."""
+    assert cfg.timing.Ts == pytest.approx(0.0356)
+    assert (cfg.timing.M, cfg.timing.N, cfg.governor.nbar) == (500, 3, 40)
+    assert cfg.timing.Tp == pytest.approx(0.0356 / 3)
+    assert cfg.timing.Tf == pytest.approx(0.0356 / 500)
+    assert (cfg.governor.Q, cfg.governor.R) == (1.0, 0.01)
+    assert cfg.limits.position == (0.0, 0.25)
+    assert cfg.limits.velocity == (-0.1, 0.1)
+    assert cfg.limits.acceleration == (-10.0, 10.0)
+    assert cfg.stroke.delta == 0.025
+    assert 0 < cfg.stroke.eps < cfg.stroke.delta
+
+
+def test_frozen(cfg):
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.stroke.delta = 1.0
+    with pytest.raises(TypeError):
+        cfg.patterns["new"] = None
+
+
+def test_every_parameter_has_a_comment():
+    """Each value of the model sections of config.yaml carries a comment citing its source."""
+    section = None
+    for line in (ROOT / "config" / "config.yaml").read_text().splitlines():
+        if not line.strip() or line.lstrip().startswith("#"):
+            continue
+        if not line.startswith(" "):
+            section = line.split(":")[0]
+        code = line.split("#")[0]
+        has_value = ":" in code and code.split(":", 1)[1].strip()
+        if section in {"timing", "limits", "stroke", "plant", "governor", "sets", "tolerances"} and has_value:
+            assert "#" in line, f"no comment on: {line!r}"
+
+
+def test_workflow_schema_is_the_package_schema():
+    wf = yaml.safe_load((ROOT / "workflow" / "schemas" / "config.schema.yaml").read_text())
+    assert wf == schema()
+
+
+def test_dotted_overrides():
+    assert expand_dotted({"a.b.c": 1, "a.d": 2}) == {"a": {"b": {"c": 1}, "d": 2}}
+    cfg = load_config(overrides={"stroke.delta": 0.02, "governor.nbar": 10})
+    assert cfg.stroke.delta == 0.02 and cfg.governor.nbar == 10
+    assert cfg.limits.position == (0.0, 0.25)  # the rest comes from the default
+
+
+def test_partial_file_merges_over_default(tmp_path):
+    f = tmp_path / "c.yaml"
+    f.write_text("timing: {M: 250}\n")
+    cfg = load_config(f)
+    assert cfg.timing.M == 250 and cfg.timing.N == 3
+
+
+@pytest.mark.parametrize(
+    "override, key",
+    [
+        ({"stroke.delta": 0}, "stroke.delta"),
+        ({"stroke.eps": 0.03}, "stroke.eps"),
+        ({"limits.velocity": [0.1, -0.1]}, "limits.velocity"),
+        ({"limits.velocity": [0.0, 0.1]}, "limits.velocity"),
+        ({"limits.position": [0.0]}, "limits.position"),
+        ({"timing.M": 0}, "timing.M"),
+        ({"timing.Ts": -1.0}, "timing.Ts"),
+        ({"governor.nbar": 0}, "governor.nbar"),
+        ({"governor.nbar": "forty"}, "governor.nbar"),
+        ({"sets.intersample": "sometimes"}, "sets.intersample"),
+        ({"plant.slow.damping": -0.1}, "plant.slow.damping"),
+        ({"tolerances.stroke_box_margin": 0.001}, "tolerances.stroke_box_margin"),
+        ({"typo": 1}, "<top level>"),
+        ({"default_pattern": "nope"}, "default_pattern"),
+        ({"patterns.paper_like.n_points": 1}, "patterns.paper_like.n_points"),
+        ({"patterns.paper_like.colour": "red"}, "patterns.paper_like.colour"),
+        ({"patterns.mine": {"family": "hexagon"}}, "patterns.mine.family"),
+    ],
+)
+def test_bad_values_name_the_key(override, key):
+    with pytest.raises(ConfigError) as err:
+        load_config(overrides=override)
+    msg = str(err.value)
+    assert f"'{key}'" in msg and "\n" not in msg
+
+
+def test_unreadable_config_file(tmp_path):
+    with pytest.raises(ConfigError, match="no such configuration file"):
+        load_config(tmp_path / "missing.yaml")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("timing: [unclosed\n")
+    with pytest.raises(ConfigError, match="not valid YAML"):
+        load_config(bad)

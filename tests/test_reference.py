@@ -1,0 +1,136 @@
+from __future__ import annotations
+
+import cvxpy as cp
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from dualstage.reference import (
+    least_travel,
+    minimal_motion_axis,
+    minimal_motion_lp,
+    minimal_motion_reference,
+    taut_string,
+    total_variation,
+)
+
+# random tubes: targets as a random walk with jumps, repeated points, and a half width that may be 0
+tubes = st.tuples(
+    st.integers(min_value=1, max_value=80),
+    st.floats(min_value=0.0, max_value=0.05),
+    st.integers(min_value=0, max_value=2**32 - 1),
+    st.sampled_from(["walk", "jumps", "repeats", "flat"]),
+)
+
+
+def make_targets(n, seed, kind):
+    rng = np.random.default_rng(seed)
+    if kind == "walk":
+        return 0.1 + np.cumsum(rng.normal(0, 0.01, n))
+    if kind == "jumps":
+        return rng.uniform(0.0, 0.25, n)
+    if kind == "repeats":
+        return np.repeat(rng.uniform(0.0, 0.25, (n + 2) // 3), 3)[:n]
+    return np.full(n, 0.125)
+
+
+def lp_objective(c, w):
+    return total_variation(minimal_motion_lp(c, w))
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(tubes)
+def test_taut_string_is_an_lp_optimum(tube):
+    n, w, seed, kind = tube
+    c = make_targets(n, seed, kind)
+    ref = minimal_motion_axis(c, w, "taut")
+    # feasible and pinned
+    assert np.all(np.abs(ref - c) <= w + 1e-12)
+    assert ref[0] == c[0] and ref[-1] == c[-1]
+    # same optimal objective as the LP (the LP optimum is the smallest travel of any feasible sequence)
+    tv, tv_lp = total_variation(ref), lp_objective(c, w)
+    assert abs(tv - tv_lp) <= 1e-7 * max(tv_lp, 1e-2)
+
+
+@settings(max_examples=40, deadline=None)
+@given(tubes)
+def test_taut_string_is_the_shortest_path(tube):
+    """The paper's particular optimum: straight where free, i.e. the least Euclidean length in (j, c-hat).
+
+    The shortest path through a tube does not depend on the spacing of j, so a
+    spacing of the order of the steps (0.01) keeps the SOCP well conditioned.
+    """
+    n, w, seed, kind = tube
+    c = make_targets(n, seed, kind)
+    ref = minimal_motion_axis(c, w, "taut")
+    if n < 3:
+        return
+    x = cp.Variable(n)
+    spacing = np.full(n - 1, 0.01)
+    length = cp.sum(cp.norm(cp.vstack([spacing, cp.diff(x)]), 2, axis=0))
+    problem = cp.Problem(cp.Minimize(length), [x - c <= w, c - x <= w, x[0] == c[0], x[-1] == c[-1]])
+    problem.solve(solver=cp.CLARABEL)
+    taut_length = np.hypot(spacing, np.diff(ref)).sum()
+    # the length is strictly convex: no shorter feasible path means this is the unique minimiser
+    assert taut_length <= problem.value * (1 + 1e-7)  # up to the solver's feasibility tolerance
+    np.testing.assert_allclose(ref, x.value, atol=1e-5)
+
+
+def test_taut_string_known_answer():
+    """A tube that steps up by 2 and back: the string bends only where a bound forces it.
+
+    Ceilings (upper bounds) push the string down into convex kinks, floors
+    push it up into concave ones; between kinks it runs straight.
+    """
+    lo = np.array([0.0, 0.0, 0.0, 2.0, 2.0, 2.0, 0.0, 0.5])
+    hi = np.array([0.0, 1.0, 1.0, 3.0, 3.0, 3.0, 1.0, 0.5])
+    ref = taut_string(lo, hi)
+    np.testing.assert_allclose(ref, [0.0, 0.5, 1.0, 2.0, 2.0, 2.0, 1.0, 0.5], atol=1e-15)
+    assert total_variation(ref) == pytest.approx(3.5)
+
+
+def test_degenerate_inputs():
+    one = minimal_motion_axis(np.array([0.1]), 0.02)
+    np.testing.assert_array_equal(one, [0.1])
+    same = minimal_motion_axis(np.full(10, 0.1), 0.02)
+    np.testing.assert_allclose(same, 0.1)
+    c = np.random.default_rng(1).uniform(0, 0.2, 30)
+    np.testing.assert_allclose(minimal_motion_axis(c, 0.0), c)  # a tube of zero width is the targets
+    two = minimal_motion_axis(np.array([0.0, 1.0]), 0.3)
+    np.testing.assert_allclose(two, [0.0, 1.0])
+
+
+def test_bad_inputs():
+    with pytest.raises(ValueError):
+        minimal_motion_axis(np.array([]), 0.1)
+    with pytest.raises(ValueError):
+        minimal_motion_axis(np.zeros(3), -1.0)
+    with pytest.raises(ValueError):
+        minimal_motion_axis(np.zeros(3), 0.1, "magic")
+    with pytest.raises(ValueError, match="pinned"):
+        taut_string(np.zeros(3), np.ones(3))
+
+
+def test_two_axes():
+    pts = np.column_stack([np.linspace(0, 0.2, 50), np.sin(np.linspace(0, 6, 50)) * 0.05 + 0.1])
+    ref = minimal_motion_reference(pts, 0.01)
+    assert ref.shape == pts.shape
+    for i in range(2):
+        np.testing.assert_array_equal(ref[:, i], minimal_motion_axis(pts[:, i], 0.01))
+
+
+@settings(max_examples=100, deadline=None)
+@given(tubes, st.floats(min_value=-0.1, max_value=0.3))
+def test_least_travel_matches_lp(tube, start):
+    """The machining-time lower bound's free-end problem, against an LP."""
+    n, w, seed, kind = tube
+    c = make_targets(n, seed, kind)
+    travel, seq = least_travel(c, start, w)
+    assert np.all(np.abs(seq - c) <= w + 1e-12)
+    assert travel == pytest.approx(total_variation(np.concatenate([[start], seq])), abs=1e-12)
+    y = cp.Variable(n + 1)
+    cons = [y[0] == start, y[1:] - c <= w, c - y[1:] <= w]
+    prob = cp.Problem(cp.Minimize(cp.sum(cp.abs(cp.diff(y)))), cons)
+    prob.solve(solver=cp.CLARABEL)
+    assert travel == pytest.approx(prob.value, rel=1e-7, abs=2e-8)  # the LP's own accuracy

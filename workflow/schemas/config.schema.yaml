@@ -1,0 +1,1 @@
+../../src/dualstage/schema/config.schema.yaml
