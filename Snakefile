@@ -34,6 +34,7 @@ wildcard_constraints:
 include: "workflow/rules/patterns.smk"
 include: "workflow/rules/reference.smk"
 include: "workflow/rules/figures.smk"
+include: "workflow/rules/sets.smk"
 
 
 rule all:
@@ -42,3 +43,5 @@ rule all:
         expand("results/references/{pattern}.csv", pattern=PATTERNS),
         "results/tables/reference.csv",
         rules.reference_figures.output,
+        "results/sets/ecg.npz",
+        "results/figures/set_slices.png",

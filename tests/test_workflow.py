@@ -44,7 +44,8 @@ def test_outputs(project):
         assert (project / "results" / "patterns" / f"{name}.csv").exists()
         assert (project / "results" / "references" / f"{name}.csv").exists()
         assert (project / "results" / "logs" / "pattern" / f"{name}.log").exists()
-    for fig in ["fig1_pattern", "fig2_targets", "fig4_reference_x", "fig5_reference_y"]:
+    assert (project / "results" / "sets" / "ecg.npz").exists()
+    for fig in ["fig1_pattern", "fig2_targets", "fig4_reference_x", "fig5_reference_y", "set_slices"]:
         png = project / "results" / "figures" / f"{fig}.png"
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     table = (project / "results" / "tables" / "reference.csv").read_text().splitlines()
@@ -60,7 +61,10 @@ def test_a_change_reruns_only_what_depends_on_it(project):
     r = snakemake(project, "-n", "--configfile", "tiny.yaml", "--config", "stroke={delta: 0.02}")
     out = r.stdout + r.stderr
     assert r.returncode == 0
-    assert "rule reference:" in out and "rule pattern:" not in out
+    assert "rule reference:" in out and "rule pattern:" not in out and "rule admissible_set:" not in out
+    r = snakemake(project, "-n", "--configfile", "tiny.yaml", "--config", "governor={nbar: 5}")
+    out = r.stdout + r.stderr
+    assert "rule admissible_set:" in out and "rule reference:" not in out
 
 
 def test_bad_value_fails_at_parse_time_naming_the_key(project):

@@ -125,6 +125,32 @@ def cmd_figures(args: argparse.Namespace) -> None:
         print(path)
 
 
+def cmd_sets(args: argparse.Namespace) -> None:
+    """Compute the constraint-admissible set P-tilde (5) and write it as .npz."""
+    from . import sets
+
+    cfg = _config(args)
+    nbar = cfg.governor.nbar if args.nbar is None else args.nbar
+    if nbar < 0:
+        raise InputError(f"--nbar: must be >= 0 (got {nbar})")
+    aset = sets.admissible_set(cfg, nbar)
+    sets.save(aset, args.out)
+    t = aset.timings
+    print(
+        f"{args.out}: nbar={aset.nbar} N={aset.N} kstar={aset.kstar} sub-steps, rows {aset.rows_before} -> "
+        f"{aset.rows_after} irredundant, {t['total_s']:.3f} s (redundancy removal {t['redundancy_s']:.3f} s)"
+    )
+
+
+def cmd_set_figure(args: argparse.Namespace) -> None:
+    """Slices of P-tilde, with the constraint boundaries marked."""
+    from . import plots, sets
+
+    cfg = _config(args)
+    aset = sets.load(args.set_file, expect=sets.set_params(cfg))
+    print(plots.set_slices(aset, cfg, Path(args.out)))
+
+
 # -- parser --------------------------------------------------------------------------------
 
 
@@ -171,6 +197,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out-dir", required=True, metavar="DIR")
     _common(p)
     p.set_defaults(func=cmd_figures)
+
+    p = sub.add_parser("sets", help="the constraint-admissible set P-tilde of the ECG (eqs. 4, 5, 14) as .npz")
+    p.add_argument("--out", required=True, metavar="FILE.npz")
+    p.add_argument("--nbar", type=int, help="horizon (default governor.nbar; 0 gives the reference-governor set)")
+    _common(p)
+    p.set_defaults(func=cmd_sets)
+
+    p = sub.add_parser("set-figure", help="slices of P-tilde with the constraint boundaries")
+    p.add_argument("--set-file", required=True, metavar="FILE.npz", help="a set artifact from `dualstage sets`")
+    p.add_argument("--out", required=True, metavar="FIG.png")
+    _common(p)
+    p.set_defaults(func=cmd_set_figure)
     return parser
 
 

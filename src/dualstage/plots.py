@@ -87,3 +87,48 @@ def reference_figures(points: np.ndarray, ref: np.ndarray, cfg: Config, out_dir:
         fig_reference_axis(points, ref, 0, cfg, 4, out_dir / "fig4_reference_x.png"),
         fig_reference_axis(points, ref, 1, cfg, 5, out_dir / "fig5_reference_y.png"),
     ]
+
+
+def set_slices(aset, cfg: Config, path: Path) -> Path:
+    """Two slices of P-tilde (eq. 5), at x-bar = 0, with the constraint boundaries at the first instant.
+
+    Left: at rest, initial position offset y - rho against rho. Right: at
+    rho = mid-range, offset against initial velocity. Y dashed, the bounds
+    imposed at the T_p instants (Y shrunk by the inter-sample margin) dotted.
+    """
+    from .sets import initial_output_map, slice_polygon
+
+    dim, n = aset.dim, aset.n
+    mid = float(np.mean(aset.rho_range))
+    e_pos, e_vel, e_rho = np.eye(dim)[0], np.eye(dim)[1], np.eye(dim)[-1]
+    panels = [
+        ("at rest: offset $y - \\rho$ [mm]", "$\\rho$ [m]", np.zeros(dim), np.column_stack([e_pos, e_pos + e_rho]), (1e3, 1.0)),
+        ("offset $y - \\rho$ [mm]", "initial velocity $\\dot y$ [m/s]", mid * (e_pos + e_rho), np.column_stack([e_pos, e_vel]), (1e3, 1.0)),
+    ]
+    G = initial_output_map(aset)
+    fig, axs = plt.subplots(1, 2, figsize=(11, 5.6))
+    for ax, (xlabel, ylabel, base, axes, scale) in zip(axs, panels):
+        poly = slice_polygon(aset, base, axes)
+        closed = np.vstack([poly, poly[:1]]) * scale
+        ax.fill(*closed.T, color="C0", alpha=0.35, lw=1.2, ec="C0", label=r"$\tilde P$ slice ($\bar x = 0$)")
+        span = np.ptp(poly, axis=0)
+        lo, hi = poly.min(axis=0) - 0.25 * span, poly.max(axis=0) + 0.25 * span
+        u, w = np.meshgrid(np.linspace(lo[0], hi[0], 300), np.linspace(lo[1], hi[1], 300))
+        pts = base[:, None, None] + axes[:, :1, None] * u[None] + axes[:, 1:, None] * w[None]
+        z0 = np.tensordot(G, pts, axes=(1, 0))  # (p, 300, 300)
+        for i, name in enumerate(("position", "velocity", "acceleration")):
+            colour = f"C{i + 1}"
+            for bounds, style in (((aset.z_lo, aset.z_hi), "--"), ((aset.z_lo_tight, aset.z_hi_tight), ":")):
+                ax.contour(u * scale[0], w * scale[1], z0[i], levels=sorted({bounds[0][i], bounds[1][i]}), colors=colour, linestyles=style, linewidths=1.0)
+            ax.plot([], [], "--", color=colour, label=f"{name} limit at $t_0$ (dotted: tightened)")
+        if "rho" in ylabel:
+            for r in aset.rho_range:
+                ax.axhline(r, color="k", lw=0.8, ls="-.")
+            ax.plot([], [], "-.", color="k", label="$V'$ bounds on $\\rho$")
+        ax.set_xlim(lo[0] * scale[0], hi[0] * scale[0])
+        ax.set_ylim(lo[1] * scale[1], hi[1] * scale[1])
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabel)
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2)
+    fig.suptitle(f"Constraint-admissible set $\\tilde P$: nbar = {aset.nbar}, N = {aset.N}, kstar = {aset.kstar}, {aset.rows_after} rows")
+    return _save(fig, path)

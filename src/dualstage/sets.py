@@ -1,0 +1,563 @@
+"""The ECG's constraint-admissible set P-tilde, eqs. (2)-(5) and (12)-(14).
+
+Variables, in this order: the plant state x (n), the free register blocks
+x-bar_1..x-bar_nbar (one per T_s, each held for N sub-steps of T_p) and the
+constant rho. The command at sub-step k is v(k) = x-bar_(floor(k/N)+1) + rho
+while the register lasts (k < nbar N) and rho afterwards. The constrained
+output z = (y, dy/dt, d2y/dt2) must lie in Y at every sub-step:
+
+    P-tilde = {theta : z(k; theta) in Y for all k >= 0, rho in V'}.
+
+How the set is made finite (Gilbert-Tan, with a sound stopping test)
+---------------------------------------------------------------------
+The usual test -- stop at the first k where the rows of step k+1 are implied
+by those of steps 0..k -- is a proof only for a time-invariant system: it
+rests on the successor of a point of O_k being in O_k again. In the reduced
+variables (x, x-bar_1..x-bar_nbar, rho) the system is *not* shift invariant:
+a one-sub-step shift breaks the grouping of the register into blocks of N,
+so redundancy at one sub-step says nothing about the next. After
+n0 = nbar N sub-steps, however, the register is empty and what is left is
+the time-invariant autonomous system xi = (x, rho), xi+ = [[A, B], [0, 1]] xi,
+z = [C, D] xi. So the rows of sub-steps 0..n0-1 are all kept (they are the
+exact block-structured constraints), and the tail is the reference-governor
+set O_inf of xi with rho in V', built by the Gilbert-Tan recursion in the
+three variables of xi. There the stopping test *is* a proof: if O_(k+1) = O_k
+(every row of step k+1 is implied, checked by LP over all of xi, not only
+reachable xi), then for xi in O_k its successor satisfies the rows 0..k of
+O_(k+1) = O_k, hence xi is in O_(k+2), and by induction in O_inf. It
+terminates because A is Schur, (C, A) observable and V' lies in int V.
+Then P-tilde = {theta : rows of 0..n0-1, xi(n0; theta) in O_inf^xi}, with
+``kstar = n0 + k_xi`` the last sub-step whose rows are needed.
+
+Rows are scaled to unit norm (raw acceleration rows carry w_n^2, several
+hundred) and redundant ones are removed (:func:`remove_redundant`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import highspy
+import numpy as np
+import scipy.optimize
+
+from .config import Config
+from .errors import InputError
+from .io import atomic_file
+from .plant import DiscreteModel, discretize, slow_stage
+
+REDUNDANCY_TOL = 1e-9  # a row is redundant if no point of the rest exceeds it by more (unit rows)
+
+
+@dataclass(frozen=True)
+class AdmissibleSet:
+    """P-tilde = {theta = (x, x-bar_1..x-bar_nbar, rho) : H theta <= h} and where it came from."""
+
+    H: np.ndarray
+    h: np.ndarray
+    model: DiscreteModel  # the T_p prediction model (12); rows of C/D: position, velocity, acceleration
+    z_lo: np.ndarray  # bounds of Y
+    z_hi: np.ndarray
+    z_lo_tight: np.ndarray  # bounds imposed at the T_p instants (Y shrunk by the inter-sample margin)
+    z_hi_tight: np.ndarray
+    rho_range: tuple[float, float]  # V'
+    N: int
+    nbar: int
+    kstar: int
+    rows_before: int
+    rows_after: int
+    timings: dict[str, float]
+    params: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def n(self) -> int:
+        return self.model.n
+
+    @property
+    def dim(self) -> int:
+        return self.n + self.nbar + 1
+
+    def contains(self, theta: np.ndarray, tol: float = 0.0) -> np.ndarray:
+        """Whether the point(s) theta (..., dim) lie in the set, up to ``tol`` (unit rows)."""
+        return np.all(np.asarray(theta) @ self.H.T <= self.h + tol, axis=-1)
+
+    @property
+    def signature(self) -> str:
+        return params_signature(self.params)
+
+
+# -- the prediction model and its outputs -----------------------------------------------------
+
+
+def prediction_model(cfg: Config) -> DiscreteModel:
+    """The slow stage of one axis sampled with a zero-order hold at T_p = T_s / N, eq. (12)."""
+    return discretize(slow_stage(cfg.plant.slow), cfg.timing.Tp)
+
+
+def register_outputs(model: DiscreteModel, N: int, nbar: int, steps: int) -> np.ndarray:
+    """Output maps Phi_k with z(k) = Phi_k theta for k = 0..steps-1.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (steps, p, n + nbar + 1).
+    """
+    A, B, C, D = model.A, model.B, model.C, model.D
+    n, dim = model.n, model.n + nbar + 1
+    X = np.hstack([np.eye(n), np.zeros((n, nbar + 1))])  # x(k) = X theta
+    out = np.empty((steps, C.shape[0], dim))
+    for k in range(steps):
+        E = np.zeros((1, dim))  # v(k) = E theta
+        E[0, -1] = 1.0
+        if k < nbar * N:
+            E[0, n + k // N] = 1.0
+        out[k] = C @ X + D @ E
+        X = A @ X + B @ E
+    return out
+
+
+def tail_map(model: DiscreteModel, N: int, nbar: int) -> np.ndarray:
+    """The map theta -> xi = (x(nbar N), rho) at the moment the register runs out."""
+    A, B = model.A, model.B
+    n, dim = model.n, model.n + nbar + 1
+    X = np.hstack([np.eye(n), np.zeros((n, nbar + 1))])
+    for k in range(nbar * N):
+        E = np.zeros((1, dim))
+        E[0, -1] = 1.0
+        E[0, n + k // N] = 1.0
+        X = A @ X + B @ E
+    rho = np.zeros((1, dim))
+    rho[0, -1] = 1.0
+    return np.vstack([X, rho])
+
+
+# -- inter-sample excursion -------------------------------------------------------------------
+
+
+def intersample_margins(cfg: Config, samples: int = 400) -> tuple[np.ndarray, np.ndarray]:
+    """How far each output can stray beyond the chord of its T_p-instant values between them.
+
+    With the command constant over [t, t + T_p], z(t + s T_p) is linear in
+    (x(t), v). Over every state with z(t) and z(t + T_p) in Y (a bounded
+    polytope in the three variables (x, v), a superset of what the governor
+    admits), the largest excess of z_i(t + s T_p) over the chord
+    (1 - s) z_i(t) + s z_i(t + T_p) is a linear program; its optimum is at a
+    vertex, so all vertices are enumerated once and every s of a fine grid is
+    evaluated on them. Shrinking Y by these margins at the T_p instants then
+    keeps the true trajectory inside Y between them.
+
+    Returns
+    -------
+    (numpy.ndarray, numpy.ndarray)
+        Margins for the lower and upper bounds of (y, dy/dt, d2y/dt2), >= 0.
+    """
+    sys = slow_stage(cfg.plant.slow)
+    Tp = cfg.timing.Tp
+    z_lo, z_hi = cfg.limits.z_lo, cfg.limits.z_hi
+    n = sys.nstates
+
+    def output_map(tau: float) -> np.ndarray:  # z(t + tau) = G(tau) [x; v]
+        d = discretize(sys, tau) if tau > 0 else None
+        Ad = d.A if d else np.eye(n)
+        Bd = d.B if d else np.zeros((n, 1))
+        return np.asarray(sys.C) @ np.hstack([Ad, Bd]) + np.hstack([np.zeros_like(sys.C), sys.D])
+
+    G0, G1 = output_map(0.0), output_map(Tp)
+    # polytope {w = (x, v) : z_lo <= G0 w <= z_hi, z_lo <= G1 w <= z_hi}
+    A_poly = np.vstack([G0, -G0, G1, -G1])
+    b_poly = np.concatenate([z_hi, -z_lo, z_hi, -z_lo])
+    vertices = _vertices(A_poly, b_poly)
+    taus = np.linspace(0.0, Tp, samples + 1)[1:-1]
+    lo_margin = np.zeros(len(z_lo))
+    hi_margin = np.zeros(len(z_hi))
+    for tau in taus:
+        s = tau / Tp
+        excess = (output_map(tau) - (1 - s) * G0 - s * G1) @ vertices.T  # (p, n_vertices)
+        hi_margin = np.maximum(hi_margin, excess.max(axis=1))
+        lo_margin = np.maximum(lo_margin, (-excess).max(axis=1))
+    return lo_margin, hi_margin
+
+
+def _vertices(A: np.ndarray, b: np.ndarray, tol: float = 1e-9) -> np.ndarray:
+    """All vertices of the bounded polytope {w : A w <= b} (small dimension, few rows)."""
+    dim = A.shape[1]
+    found = []
+    for rows in itertools.combinations(range(A.shape[0]), dim):
+        sub = A[list(rows)]
+        if abs(np.linalg.det(sub)) < 1e-12:
+            continue
+        w = np.linalg.solve(sub, b[list(rows)])
+        if np.all(A @ w <= b + tol * (1 + np.abs(b))):
+            found.append(w)
+    if not found:
+        raise RuntimeError("inter-sample polytope has no vertex: Y is empty or unbounded")
+    return np.array(found)
+
+
+# -- the set -----------------------------------------------------------------------------------
+
+
+def bounds_at_instants(cfg: Config) -> tuple[np.ndarray, np.ndarray]:
+    """The bounds imposed at the T_p instants: Y itself ('paper') or Y shrunk by the inter-sample margins."""
+    z_lo, z_hi = cfg.limits.z_lo, cfg.limits.z_hi
+    if cfg.sets.intersample == "paper":
+        return z_lo, z_hi
+    lo_m, hi_m = intersample_margins(cfg)
+    lo, hi = z_lo + lo_m, z_hi - hi_m
+    if cfg.sets.steady_state_margin <= max(lo_m[0], hi_m[0]):
+        raise InputError(
+            f"config key 'sets.steady_state_margin': must exceed the inter-sample position margin "
+            f"{max(lo_m[0], hi_m[0]):.3g} m so that V' lies inside the tightened Y (got {cfg.sets.steady_state_margin})"
+        )
+    if np.any(hi <= lo):
+        raise InputError("config key 'sets.intersample': the inter-sample margins leave Y empty; use a smaller T_p (larger N)")
+    return lo, hi
+
+
+def set_params(cfg: Config, nbar: int | None = None) -> dict[str, Any]:
+    """The configuration values the set depends on (stored in the artifact, checked when it is read)."""
+    d = cfg.to_dict()
+    return {
+        "timing": {"Ts": d["timing"]["Ts"], "N": d["timing"]["N"]},
+        "limits": d["limits"],
+        "plant.slow": d["plant"]["slow"],
+        "governor.nbar": cfg.governor.nbar if nbar is None else nbar,
+        "sets": d["sets"],
+    }
+
+
+def params_signature(params: dict[str, Any]) -> str:
+    return hashlib.sha256(json.dumps(params, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def admissible_set(cfg: Config, nbar: int | None = None) -> AdmissibleSet:
+    """Compute P-tilde (5) for the configuration (``nbar`` overrides ``governor.nbar``; 0 gives the RG set).
+
+    Returns
+    -------
+    AdmissibleSet
+        Irredundant, unit-norm rows H theta <= h.
+    """
+    t0 = time.perf_counter()
+    nbar = cfg.governor.nbar if nbar is None else int(nbar)
+    if nbar < 0:
+        raise ValueError(f"nbar must be >= 0 (got {nbar})")
+    N = cfg.timing.N
+    model = prediction_model(cfg)
+    z_lo, z_hi = cfg.limits.z_lo, cfg.limits.z_hi
+    lo, hi = bounds_at_instants(cfg)
+    rho_lo, rho_hi = cfg.reference_range
+    t_margins = time.perf_counter() - t0
+
+    n0 = nbar * N
+    dim = model.n + nbar + 1
+    # rows of the register's sub-steps 0..n0-1, in theta
+    Phi = register_outputs(model, N, nbar, n0).reshape(-1, dim) if n0 else np.zeros((0, dim))
+    zlo_rep, zhi_rep = np.tile(lo, n0), np.tile(hi, n0)
+    H_reg = np.vstack([Phi, -Phi])
+    h_reg = np.concatenate([zhi_rep, -zlo_rep])
+    # the tail in xi = (x, rho): O_inf of the reference governor
+    H_xi, h_xi, k_xi = _tail_set(model, lo, hi, (rho_lo, rho_hi), cfg.sets.max_steps)
+    T = tail_map(model, N, nbar)
+    H_all = np.vstack([H_reg, H_xi @ T])
+    h_all = np.concatenate([h_reg, h_xi])
+    t_recursion = time.perf_counter() - t0 - t_margins
+
+    H_all, h_all = normalise(H_all, h_all)
+    rows_before = len(h_all)
+    H, h = remove_redundant(H_all, h_all)
+    t_total = time.perf_counter() - t0
+    return AdmissibleSet(
+        H=H,
+        h=h,
+        model=model,
+        z_lo=z_lo,
+        z_hi=z_hi,
+        z_lo_tight=lo,
+        z_hi_tight=hi,
+        rho_range=(rho_lo, rho_hi),
+        N=N,
+        nbar=nbar,
+        kstar=n0 + k_xi,
+        rows_before=rows_before,
+        rows_after=len(h),
+        timings={
+            "margins_s": t_margins,
+            "recursion_s": t_recursion,
+            "redundancy_s": t_total - t_margins - t_recursion,
+            "total_s": t_total,
+        },
+        params=set_params(cfg, nbar),
+    )
+
+
+def _tail_set(model: DiscreteModel, lo: np.ndarray, hi: np.ndarray, rho_range: tuple[float, float], max_steps: int):
+    """Gilbert-Tan recursion for xi = (x, rho), xi+ = [[A, B], [0, 1]] xi, z = [C, D] xi in [lo, hi], rho in V'."""
+    n = model.n
+    A_xi = np.block([[model.A, model.B], [np.zeros((1, n)), np.ones((1, 1))]])
+    C_xi = np.hstack([model.C, model.D])
+    e_rho = np.zeros(n + 1)
+    e_rho[-1] = 1.0
+    H = [e_rho, -e_rho]
+    h = [rho_range[1], -rho_range[0]]
+    M = C_xi.copy()  # z(k) = M xi
+    for k in range(max_steps + 1):
+        new_H = np.vstack([M, -M])
+        new_h = np.concatenate([hi, -lo])
+        if k > 0 and _all_implied(np.array(H), np.array(h), new_H, new_h):
+            Hn, hn = normalise(np.array(H), np.array(h))
+            return Hn, hn, k - 1
+        H.extend(new_H)
+        h.extend(new_h)
+        M = M @ A_xi
+    raise RuntimeError(
+        f"O_inf not finitely determined within sets.max_steps = {max_steps} sub-steps; "
+        "raise it, or widen sets.steady_state_margin"
+    )
+
+
+def _all_implied(H: np.ndarray, h: np.ndarray, new_H: np.ndarray, new_h: np.ndarray) -> bool:
+    """Whether every new row is implied by H xi <= h (an LP per row, stopping at the first that is not)."""
+    for a, b in zip(new_H, new_h):
+        best = _maximise(a, H, h)
+        if best is None or best > b + REDUNDANCY_TOL * max(1.0, abs(b)):
+            return False
+    return True
+
+
+def _maximise(c: np.ndarray, H: np.ndarray, h: np.ndarray) -> float | None:
+    """max c.x subject to H x <= h, by HiGHS' dual simplex, retried with its interior point method."""
+    for method in ("highs-ds", "highs-ipm"):
+        res = scipy.optimize.linprog(-c, A_ub=H, b_ub=h, bounds=(None, None), method=method)
+        if res.status == 0:
+            return -res.fun
+        if res.status == 3:  # unbounded: the row is not implied
+            return np.inf
+    return None
+
+
+# -- rows --------------------------------------------------------------------------------------
+
+
+def normalise(H: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Scale rows to unit norm and drop rows that repeat another exactly (keeping the tighter bound)."""
+    norms = np.linalg.norm(H, axis=1)
+    keep = norms > 0
+    if not np.all(h[~keep] >= 0):
+        raise RuntimeError("a zero row with a negative bound: the constraint set is empty")
+    H, h = H[keep] / norms[keep, None], h[keep] / norms[keep]
+    key = np.round(H, 12)
+    order = np.lexsort(np.column_stack([h, key]).T[::-1])  # group equal rows, tightest bound first
+    key, H, h = key[order], H[order], h[order]
+    first = np.ones(len(h), dtype=bool)
+    first[1:] = np.any(key[1:] != key[:-1], axis=1)
+    return H[first], h[first]
+
+
+def remove_redundant(H: np.ndarray, h: np.ndarray, rays: int = 4000, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Drop the rows of H x <= h (unit rows) that are implied by the others.
+
+    1. An interior point (Chebyshev centre, one LP).
+    2. Ray shooting: the first row a ray from an interior point crosses is
+       irredundant. Rays go along every row's normal and along random
+       directions shaped like the set (whitened by the spread of the first
+       hits, since the set is long and thin); one matrix product each.
+    3. Every other row i is decided by LPs (Clarkson's method): maximise
+       a_i x with the known irredundant rows at their bounds and the
+       undecided ones relaxed by 1. If the maximum does not exceed h_i, row i
+       is implied (the relaxed set contains the true one, and by convexity no
+       point of the true set without row i can exceed h_i either). If it
+       does, the ray from the centre to the maximiser crosses an irredundant
+       row first: that row is tightened and row i tested again.
+
+    The LPs are solved in dual form, min h.y s.t. H^T y = a_i, y >= 0, in
+    one HiGHS model: it has as many rows as x has dimensions, a new a_i only
+    changes the right-hand side (the last basis stays dual feasible, so the
+    dual simplex starts warm), and the maximiser x is the LP's row dual.
+    An LP that fails is retried with a fresh solver; a row that still cannot
+    be decided is kept (keeping a row never makes the set wrong), never dropped.
+    """
+    m, dim = H.shape
+    centre, radius = _chebyshev_centre(H, h)
+    if radius <= 0:
+        raise RuntimeError("the constraint set has an empty interior")
+    irredundant = np.zeros(m, dtype=bool)
+
+    def first_hit(origin: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        rate = H @ directions.T  # (m, k)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.where(rate > 1e-12, (h - H @ origin)[:, None] / rate, np.inf)
+        row, dist = np.argmin(t, axis=0), t.min(axis=0)
+        ok = np.isfinite(dist)
+        return row[ok], origin + dist[ok, None] * directions[ok]
+
+    rng = np.random.default_rng(seed)
+    rows, hits = first_hit(centre, np.vstack([H, rng.normal(size=(rays, dim))]))
+    irredundant[rows] = True
+    shape = np.linalg.cholesky(np.cov((hits - centre).T) + 1e-12 * np.eye(dim))
+    origins = [centre] + [centre + 0.7 * (hits[k] - centre) for k in rng.integers(0, len(hits), 8)]
+    for origin in origins:
+        rows, _ = first_hit(origin, rng.normal(size=(rays // 4, dim)) @ shape.T)
+        irredundant[rows] = True
+
+    highs = highspy.Highs()
+    highs.setOptionValue("output_flag", False)
+    cost = np.where(irredundant, h, h + 1.0)
+    highs.addVars(m, np.zeros(m), np.full(m, highspy.kHighsInf))
+    cols = np.arange(m, dtype=np.int32)
+    highs.changeColsCost(m, cols, cost)
+    dims = np.arange(dim, dtype=np.int32)
+    highs.addRows(dim, H[0], H[0], dim * m, dims * m, np.tile(cols, dim), np.ascontiguousarray(H.T).ravel())
+
+    redundant = np.zeros(m, dtype=bool)
+    for i in np.flatnonzero(~irredundant):
+        while not irredundant[i] and not redundant[i]:
+            highs.changeRowsBounds(dim, dims, H[i], H[i])
+            highs.run()
+            if highs.getModelStatus() == highspy.HighsModelStatus.kOptimal:
+                x = np.array(highs.getSolution().row_dual)
+            else:
+                x = _retry_maximise(H[i], H, cost)
+                if x is None:
+                    irredundant[i] = True  # undecided: keep it
+                    break
+            if H[i] @ x <= h[i] + REDUNDANCY_TOL:
+                redundant[i] = True
+                break
+            j, _ = first_hit(centre, (x - centre)[None, :])
+            j = int(j[0]) if j.size else i
+            irredundant[j] = True
+            cost[j] = h[j]
+            highs.changeColCost(j, h[j])
+    keep = ~redundant
+    return H[keep], h[keep]
+
+
+def _retry_maximise(c: np.ndarray, H: np.ndarray, h: np.ndarray) -> np.ndarray | None:
+    for method in ("highs-ipm", "highs-ds"):
+        res = scipy.optimize.linprog(-c, A_ub=H, b_ub=h, bounds=(None, None), method=method)
+        if res.status == 0:
+            return res.x
+    return None
+
+
+def _chebyshev_centre(H: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, float]:
+    """The centre and radius of the largest ball in {x : H x <= h} (unit rows)."""
+    m, dim = H.shape
+    c = np.zeros(dim + 1)
+    c[-1] = -1.0
+    A = np.hstack([H, np.ones((m, 1))])
+    res = scipy.optimize.linprog(c, A_ub=A, b_ub=h, bounds=[(None, None)] * dim + [(0, None)], method="highs")
+    if res.status != 0:
+        raise RuntimeError(f"Chebyshev centre LP failed: {res.message}")
+    return res.x[:dim], float(res.x[-1])
+
+
+# -- geometry ---------------------------------------------------------------------------------
+
+
+def initial_output_map(aset: AdmissibleSet) -> np.ndarray:
+    """z(0) = G theta: the outputs at the first instant, command x-bar_1 + rho (rho alone if nbar = 0)."""
+    n, dim = aset.n, aset.dim
+    E = np.zeros((1, dim))
+    E[0, -1] = 1.0
+    if aset.nbar:
+        E[0, n] = 1.0
+    return np.hstack([aset.model.C, np.zeros((aset.model.C.shape[0], dim - n))]) + aset.model.D @ E
+
+
+def slice_polygon(aset: AdmissibleSet, base: np.ndarray, axes: np.ndarray) -> np.ndarray:
+    """The 2-D slice {p : base + axes p in P-tilde} as polygon vertices in counter-clockwise order.
+
+    Parameters
+    ----------
+    base
+        A point of theta-space, shape (dim,).
+    axes
+        Two directions in theta-space, shape (dim, 2).
+    """
+    from scipy.spatial import HalfspaceIntersection
+
+    A = aset.H @ axes
+    b = aset.H @ base - aset.h  # A p + b <= 0
+    centre, radius = _chebyshev_centre(*normalise(A, -b))
+    if radius <= 0:
+        raise ValueError("the slice is empty")
+    pts = HalfspaceIntersection(np.column_stack([A, b]), centre).intersections
+    angle = np.arctan2(*(pts - pts.mean(axis=0)).T[::-1])
+    return pts[np.argsort(angle)]
+
+
+# -- artifact ---------------------------------------------------------------------------------
+
+
+def save(aset: AdmissibleSet, path: str | Path) -> None:
+    """Write the set as an .npz (atomically)."""
+    with atomic_file(path) as tmp:
+        with open(tmp, "wb") as f:
+            np.savez(
+                f,
+                H=aset.H,
+                h=aset.h,
+                Ap=aset.model.A,
+                Bp=aset.model.B,
+                Cp=aset.model.C,
+                Dp=aset.model.D,
+                Tp=aset.model.dt,
+                z_lo=aset.z_lo,
+                z_hi=aset.z_hi,
+                z_lo_tight=aset.z_lo_tight,
+                z_hi_tight=aset.z_hi_tight,
+                rho_range=np.array(aset.rho_range),
+                N=aset.N,
+                nbar=aset.nbar,
+                kstar=aset.kstar,
+                rows_before=aset.rows_before,
+                rows_after=aset.rows_after,
+                timings=json.dumps(aset.timings),
+                params=json.dumps(aset.params, sort_keys=True),
+                signature=aset.signature,
+            )
+
+
+def load(path: str | Path, expect: dict[str, Any] | None = None) -> AdmissibleSet:
+    """Read a set artifact; with ``expect`` (see :func:`set_params`), refuse one built from other parameters."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            d = {k: z[k] for k in z.files}
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such set artifact (build it with `dualstage sets --out {path}`)") from None
+    except (OSError, ValueError) as err:
+        raise InputError(f"{path}: not a set artifact ({err})") from None
+    needed = {"H", "h", "Ap", "Bp", "Cp", "Dp", "Tp", "params", "N", "nbar", "kstar"}
+    if not needed <= set(d):
+        raise InputError(f"{path}: not a set artifact (missing {', '.join(sorted(needed - set(d)))})")
+    params = json.loads(str(d["params"]))
+    if expect is not None and params_signature(params) != params_signature(expect):
+        differ = sorted(k for k in set(params) | set(expect) if params.get(k) != expect.get(k))
+        raise InputError(f"{path}: built from other parameters ({', '.join(differ)} differ); rebuild it")
+    model = DiscreteModel(d["Ap"], d["Bp"], d["Cp"], d["Dp"], float(d["Tp"]))
+    return AdmissibleSet(
+        H=d["H"],
+        h=d["h"],
+        model=model,
+        z_lo=d["z_lo"],
+        z_hi=d["z_hi"],
+        z_lo_tight=d["z_lo_tight"],
+        z_hi_tight=d["z_hi_tight"],
+        rho_range=tuple(d["rho_range"].tolist()),
+        N=int(d["N"]),
+        nbar=int(d["nbar"]),
+        kstar=int(d["kstar"]),
+        rows_before=int(d["rows_before"]),
+        rows_after=int(d["rows_after"]),
+        timings=json.loads(str(d["timings"])),
+        params=params,
+    )

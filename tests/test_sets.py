@@ -1,0 +1,230 @@
+"""The constraint-admissible set, checked by simulation from points in it and just outside it.
+
+The simulator here is independent of the set's construction: it integrates
+the continuous-time servo exactly (matrix exponential of the augmented
+system) at a finer step than T_p, applying the register's commands block by
+block and rho once it runs out.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import scipy.linalg
+import scipy.optimize
+
+from dualstage import sets
+from dualstage.config import load_config
+from dualstage.plant import slow_stage
+
+FINE = 8  # evaluation points per T_p for the inter-sample check
+
+
+@pytest.fixture(scope="module", params=[8, 40], ids=["nbar8", "nbar40"])
+def small_cfg(request):
+    """A short horizon, and the paper's nbar = 40; N = 3 as in the paper."""
+    return load_config(overrides={"governor.nbar": request.param})
+
+
+@pytest.fixture(scope="module")
+def aset(small_cfg):
+    return sets.admissible_set(small_cfg)
+
+
+class Simulator:
+    """Outputs z(t) of the slow stage under the register's commands, on a grid of T_p / FINE."""
+
+    def __init__(self, cfg, fine=FINE):
+        sys = slow_stage(cfg.plant.slow)
+        self.C, self.D = np.asarray(sys.C), np.asarray(sys.D)
+        n = sys.nstates
+        big = np.zeros((n + 1, n + 1))
+        big[:n, :n], big[:n, n:] = sys.A, sys.B
+        E = scipy.linalg.expm(big * cfg.timing.Tp / fine)
+        self.Ad, self.Bd = E[:n, :n], E[:n, n:]
+        self.n, self.N, self.fine = n, cfg.timing.N, fine
+
+    def outputs(self, theta, nbar, steps):
+        """z at every fine point of sub-steps 0..steps-1; shape (points, steps * fine, 3)."""
+        theta = np.atleast_2d(theta)
+        x = theta[:, : self.n].copy()
+        rho = theta[:, -1]
+        out = np.empty((len(theta), steps * self.fine, 3))
+        for k in range(steps):
+            v = theta[:, self.n + k // self.N] + rho if k < nbar * self.N else rho
+            for f in range(self.fine):
+                out[:, k * self.fine + f] = x @ self.C.T + v[:, None] * self.D[:, 0]
+                x = x @ self.Ad.T + v[:, None] * self.Bd[:, 0]
+        return out
+
+    def at_instants(self, theta, nbar, steps):
+        return self.outputs(theta, nbar, steps)[:, :: self.fine]
+
+
+def violation(z, lo, hi):
+    """Largest excess of z over [lo, hi], per point (<= 0 when inside)."""
+    return np.maximum(z - hi, lo - z).max(axis=(1, 2))
+
+
+def sample_inside(aset, count, seed=0):
+    """Hit-and-run from the Chebyshev centre, plus points pushed almost onto the boundary."""
+    rng = np.random.default_rng(seed)
+    centre, _ = sets._chebyshev_centre(aset.H, aset.h)
+    x, points = centre.copy(), []
+    for _ in range(count):
+        d = rng.normal(size=aset.dim)
+        rate, slack = aset.H @ d, aset.h - aset.H @ x
+        t_hi = np.min(slack[rate > 0] / rate[rate > 0])
+        t_lo = np.max(slack[rate < 0] / rate[rate < 0])
+        points.append(x + (1 - 1e-9) * t_hi * d)  # on the boundary, just inside
+        x = x + rng.uniform(t_lo, t_hi) * d
+        points.append(x)
+    return np.array(points)
+
+
+def test_artifact_shape(aset, small_cfg):
+    assert aset.H.shape == (aset.rows_after, aset.n + aset.nbar + 1)
+    np.testing.assert_allclose(np.linalg.norm(aset.H, axis=1), 1.0)
+    assert aset.rows_after < aset.rows_before
+    assert aset.kstar >= aset.nbar * aset.N
+    assert aset.contains(np.r_[0.12, 0.0, np.zeros(aset.nbar), 0.12])  # at rest at the command
+
+
+def test_points_inside_satisfy_every_constraint(aset, small_cfg):
+    """At the T_p instants they meet the imposed bounds; between them, on a fine grid, Y itself."""
+    sim = Simulator(small_cfg)
+    pts = sample_inside(aset, 150)
+    assert aset.contains(pts, tol=1e-12).all()
+    steps = aset.kstar + 300
+    z = sim.outputs(pts, aset.nbar, steps)
+    assert violation(z[:, :: FINE], aset.z_lo_tight, aset.z_hi_tight).max() <= 1e-9
+    assert violation(z, aset.z_lo, aset.z_hi).max() <= 1e-9  # inter-sample: tightening works
+    rho = pts[:, -1]
+    assert np.all((rho >= aset.rho_range[0] - 1e-12) & (rho <= aset.rho_range[1] + 1e-12))
+
+
+def test_points_just_outside_a_facet_violate(aset, small_cfg):
+    """For sampled rows, a point just past that facet (inside the others) violates Y or V'."""
+    sim = Simulator(small_cfg)
+    centre, _ = sets._chebyshev_centre(aset.H, aset.h)
+    rng = np.random.default_rng(1)
+    rows = rng.choice(aset.rows_after, size=min(80, aset.rows_after), replace=False)
+    checked = 0
+    for r in rows:
+        # a point of facet r that is strictly inside every other row: walk from the centre along its normal
+        d = aset.H[r]
+        rate, slack = aset.H @ d, aset.h - aset.H @ centre
+        t = slack / np.where(rate > 1e-12, rate, np.nan)
+        if np.nanargmin(t) != r:  # the normal from the centre exits through another facet first
+            d = _facet_point(aset, r) - centre
+            rate = aset.H @ d
+            t = slack / np.where(rate > 1e-12, rate, np.nan)
+        t_exit = t[r]
+        outside = centre + t_exit * d * (1 + 1e-6)
+        others = np.delete(np.arange(aset.rows_after), r)
+        assert np.all(aset.H[others] @ outside <= aset.h[others] + 1e-12), "not inside the other rows"
+        assert aset.H[r] @ outside > aset.h[r]
+        z = sim.at_instants(outside, aset.nbar, aset.kstar + 1)
+        rho_out = outside[-1] < aset.rho_range[0] or outside[-1] > aset.rho_range[1]
+        assert rho_out or violation(z, aset.z_lo_tight, aset.z_hi_tight)[0] > 0, f"row {r} is needlessly tight"
+        checked += 1
+    assert checked == len(rows)
+
+
+def _facet_point(aset, r):
+    """A point in the relative interior of facet r (LP: maximise the margin to the other rows on it)."""
+    others = np.delete(np.arange(aset.rows_after), r)
+    dim = aset.dim
+    c = np.r_[np.zeros(dim), -1.0]
+    A_ub = np.hstack([aset.H[others], np.ones((len(others), 1))])
+    res = scipy.optimize.linprog(
+        c, A_ub=A_ub, b_ub=aset.h[others], A_eq=np.r_[aset.H[r], 0.0][None], b_eq=[aset.h[r]],
+        bounds=[(None, None)] * dim + [(0, 1)], method="highs",
+    )
+    assert res.status == 0 and res.x[-1] > 0
+    return res.x[:dim]
+
+
+def test_recursive_feasibility(aset, small_cfg):
+    """N sub-steps later, with the register shifted by one block and a zero block entering, still in P-tilde."""
+    sim = Simulator(small_cfg, fine=1)
+    pts = sample_inside(aset, 150, seed=2)
+    n, nbar, N = aset.n, aset.nbar, aset.N
+    x = pts[:, :n].copy()
+    v = pts[:, n] + pts[:, -1]
+    for _ in range(N):
+        x = x @ sim.Ad.T + v[:, None] * sim.Bd[:, 0]
+    shifted = np.hstack([x, pts[:, n + 1 : n + nbar], np.zeros((len(pts), 1)), pts[:, -1:]])
+    assert aset.contains(shifted, tol=1e-9).all()
+
+
+def test_nbar_zero_is_the_reference_governor_set(small_cfg):
+    rg = sets.admissible_set(small_cfg, nbar=0)
+    assert rg.dim == rg.n + 1 and rg.kstar >= 1
+    sim = Simulator(small_cfg)
+    pts = sample_inside(rg, 100, seed=3)
+    z = sim.outputs(pts, 0, rg.kstar + 300)
+    assert violation(z, rg.z_lo, rg.z_hi).max() <= 1e-9
+    # at rest at any rho of V' is admissible, and so is a small step from rest
+    for rho in np.linspace(*rg.rho_range, 7):
+        assert rg.contains(np.array([rho, 0.0, rho]))
+        assert rg.contains(np.array([rho, 0.0, min(rho + 0.001, rg.rho_range[1])]))
+
+
+def test_a_perturbed_set_fails_the_inside_check(aset, small_cfg):
+    """The inside check can fail: loosen one row by 1e-4 and a point of the loosened facet violates Y or V'."""
+    sim = Simulator(small_cfg)
+    rng = np.random.default_rng(6)
+    for r in rng.choice(aset.rows_after, size=12, replace=False):
+        loose = dataclasses.replace(aset, h=aset.h + 1e-4 * (np.arange(aset.rows_after) == r))
+        best = scipy.optimize.linprog(-loose.H[r], A_ub=loose.H, b_ub=loose.h, bounds=(None, None), method="highs")
+        p = best.x
+        assert aset.H[r] @ p > aset.h[r] + 1e-9  # the row was irredundant: loosening it grew the set
+        z = sim.at_instants(p, loose.nbar, loose.kstar + 1)
+        rho_bad = not (aset.rho_range[0] <= p[-1] <= aset.rho_range[1])
+        assert rho_bad or violation(z, aset.z_lo_tight, aset.z_hi_tight)[0] > 1e-9
+
+
+def test_intersample_margins_are_needed_and_enough(small_cfg):
+    """With the paper's sampling only, some admissible point overshoots between the T_p instants."""
+    paper = dataclasses.replace(small_cfg, sets=dataclasses.replace(small_cfg.sets, intersample="paper"))
+    pset = sets.admissible_set(paper)
+    sim = Simulator(paper, fine=16)
+    pts = sample_inside(pset, 300, seed=4)
+    z = sim.outputs(pts, pset.nbar, pset.kstar + 10)
+    assert violation(z[:, ::16], pset.z_lo, pset.z_hi).max() <= 1e-9
+    assert violation(z, pset.z_lo, pset.z_hi).max() > 1e-6
+    lo_m, hi_m = sets.intersample_margins(small_cfg)
+    assert np.all(lo_m >= 0) and np.all(hi_m >= 0) and hi_m[1] < 0.1 * small_cfg.limits.velocity[1]
+
+
+def test_save_load_round_trip_and_staleness(aset, small_cfg, tmp_path):
+    f = tmp_path / "set.npz"
+    sets.save(aset, f)
+    back = sets.load(f, expect=sets.set_params(small_cfg))
+    np.testing.assert_array_equal(back.H, aset.H)
+    np.testing.assert_array_equal(back.h, aset.h)
+    assert (back.kstar, back.nbar, back.N) == (aset.kstar, aset.nbar, aset.N)
+    other = load_config(overrides={"governor.nbar": aset.nbar, "limits.velocity": [-0.2, 0.2]})
+    with pytest.raises(sets.InputError, match="built from other parameters .*limits"):
+        sets.load(f, expect=sets.set_params(other))
+    with pytest.raises(sets.InputError, match="no such set artifact"):
+        sets.load(tmp_path / "missing.npz")
+
+
+def test_redundancy_removal_keeps_the_set(aset, small_cfg):
+    """Every removed row is implied: re-adding all rows changes no LP maximum in random directions."""
+    rng = np.random.default_rng(5)
+    model = sets.prediction_model(small_cfg)
+    lo, hi = sets.bounds_at_instants(small_cfg)
+    n0, dim = aset.nbar * aset.N, aset.dim
+    Phi = sets.register_outputs(model, aset.N, aset.nbar, n0).reshape(-1, dim)
+    H_full = np.vstack([Phi, -Phi, aset.H])
+    h_full = np.concatenate([np.tile(hi, n0), -np.tile(lo, n0), aset.h])
+    for _ in range(20):
+        c = rng.normal(size=dim)
+        a = scipy.optimize.linprog(-c, A_ub=aset.H, b_ub=aset.h, bounds=(None, None), method="highs")
+        b = scipy.optimize.linprog(-c, A_ub=H_full, b_ub=h_full, bounds=(None, None), method="highs")
+        assert a.fun == pytest.approx(b.fun, rel=1e-7, abs=1e-9)
