@@ -80,6 +80,11 @@ patterns:           # named patterns; each run is {pattern} x {controller}
     jitter: 0.0
     margin: 0.03
 
+controllers:        # name -> kind (a registered controller) and its parameters; runs are {pattern} x {controller}
+  ecg:
+    kind: ecg       # extended command governor, eqs. (15)-(18), (21)
+    qp: fast        # 'fast': DAQP, set up once, warm-started; 'reference': cvxpy + Clarabel (slow)
+
 default_pattern: paper_like   # the pattern the paper's figures are drawn for
 
 reference:

@@ -151,6 +151,40 @@ def cmd_set_figure(args: argparse.Namespace) -> None:
     print(plots.set_slices(aset, cfg, Path(args.out)))
 
 
+def cmd_run(args: argparse.Namespace) -> None:
+    """Machine a pattern with a controller; write the run directory."""
+    from . import rundir
+    from .controllers import Resources, make
+    from .reference import minimal_motion_reference
+    from .simulate import initial_state, simulate
+
+    cfg = _config(args)
+    if args.controller not in cfg.controllers:
+        raise InputError(f"--controller: unknown controller {args.controller!r} (configured: {', '.join(cfg.controllers)})")
+    points = _read_pattern(args.pattern, cfg)
+    from .io import writable_parent
+
+    writable_parent(Path(args.out))  # fail before the work, not after it
+    spec = cfg.controllers[args.controller]
+    controller = make(spec.name, spec.kind, spec.params, cfg, Resources(cfg, args.set_file or []))
+    reference = minimal_motion_reference(points, cfg.stroke.delta - cfg.stroke.eps)
+    progress = sys.stderr.isatty() if args.progress is None else args.progress
+    t0 = time.perf_counter()
+    result = simulate(controller, points, reference, cfg, progress=progress)
+    wall = time.perf_counter() - t0
+    x0 = initial_state(points, reference)
+    run = rundir.assemble(result, points, reference, x0, cfg, spec.name, args.pattern, Path(args.pattern).stem)
+    run.info["metrics"]["wall_time_s"] = wall
+    rundir.write(run, args.out, recording=not args.no_recording)
+    m = run.metrics
+    print(
+        f"{args.out}: {spec.name} machined {m['n_machined']}/{run.info['n_points']} points in {m['machining_time_s']:.3f} s "
+        f"(lower bound {m['lower_bound_s']:.3f} s, ratio {m['time_over_bound']:.3f}); max |v| {m['max_velocity_tf']:.4g} m/s, "
+        f"max |a| {m['max_acceleration_tf']:.4g} m/s^2 on the T_f grid; fallbacks {m['fallbacks']}; "
+        f"controller median {m['controller_time_median_s'] * 1e3:.3f} ms; wall {wall:.2f} s"
+    )
+
+
 # -- parser --------------------------------------------------------------------------------
 
 
@@ -197,6 +231,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out-dir", required=True, metavar="DIR")
     _common(p)
     p.set_defaults(func=cmd_figures)
+
+    p = sub.add_parser("run", help="machine a pattern with a controller (two-time-scale simulation) into a run directory")
+    p.add_argument("--pattern", required=True, metavar="FILE.csv")
+    p.add_argument("--controller", required=True, help="a controller configured under 'controllers' (ecg, ...)")
+    p.add_argument("--out", required=True, metavar="DIR", help="the run directory (written atomically)")
+    p.add_argument("--set-file", action="append", metavar="FILE.npz", help="admissible set artifact(s) to use (else computed)")
+    p.add_argument("--no-recording", action="store_true", help="skip the rerun recording")
+    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None, help="progress bar (default: on a terminal)")
+    _common(p)
+    p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("sets", help="the constraint-admissible set P-tilde of the ECG (eqs. 4, 5, 14) as .npz")
     p.add_argument("--out", required=True, metavar="FILE.npz")

@@ -136,6 +136,15 @@ class PatternSpec:
 
 
 @dataclass(frozen=True)
+class ControllerSpec:
+    """A named controller: its registered kind and the kind's (validated) parameters."""
+
+    name: str
+    kind: str
+    params: Any
+
+
+@dataclass(frozen=True)
 class Reference:
     methods: tuple[str, ...]
 
@@ -153,6 +162,7 @@ class Config:
     tolerances: Tolerances
     simulation: Simulation
     patterns: Mapping[str, PatternSpec]
+    controllers: Mapping[str, ControllerSpec]
     default_pattern: str
     reference: Reference
     raw: Mapping[str, Any] = field(repr=False, compare=False)
@@ -334,12 +344,18 @@ def _build(data: Mapping[str, Any]) -> Config:
             f"config key 'tolerances.accept': must be < tolerances.stroke_box_margin = "
             f"{tolerances.stroke_box_margin} (got {tolerances.accept})"
         )
+    if not tolerances.accept <= tolerances.verify:
+        raise ConfigError(
+            f"config key 'tolerances.accept': must be <= tolerances.verify = {tolerances.verify}, so that a plan "
+            f"the predictor accepted verifies (got {tolerances.accept})"
+        )
     sim = data["simulation"]
     simulation = Simulation(float(sim["time_limit_s"]), str(sim["initial_state"]))
     patterns = {
         name: PatternSpec(name, spec["family"], MappingProxyType(validate_params(name, spec)))
         for name, spec in data["patterns"].items()
     }
+    controllers = {name: _controller(name, spec) for name, spec in data["controllers"].items()}
     default_pattern = str(data["default_pattern"])
     if default_pattern not in patterns:
         raise ConfigError(
@@ -356,10 +372,22 @@ def _build(data: Mapping[str, Any]) -> Config:
         tolerances=tolerances,
         simulation=simulation,
         patterns=MappingProxyType(patterns),
+        controllers=MappingProxyType(controllers),
         default_pattern=default_pattern,
         reference=reference,
         raw=_freeze(data),
     )
+
+
+def _controller(name: str, spec: Mapping[str, Any]) -> ControllerSpec:
+    from .controllers import params_from  # controllers know their own parameters
+
+    def error(key: str, problem: str) -> ConfigError:
+        where = f"controllers.{name}" + (f".{key}" if key else "")
+        return ConfigError(f"config key '{where}': {problem}")
+
+    given = {k: v for k, v in spec.items() if k != "kind"}
+    return ControllerSpec(name, str(spec["kind"]), params_from(str(spec["kind"]), given, error))
 
 
 def _freeze(value: Any) -> Any:

@@ -132,3 +132,117 @@ def set_slices(aset, cfg: Config, path: Path) -> Path:
         ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2)
     fig.suptitle(f"Constraint-admissible set $\\tilde P$: nbar = {aset.nbar}, N = {aset.N}, kstar = {aset.kstar}, {aset.rows_after} rows")
     return _save(fig, path)
+
+
+# -- the closed loop, from a run directory (Figs. 6-10) -------------------------------------
+
+
+def stroke_envelope(run) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per T_s step with machining: the bounds max c - delta <= y_s <= min c + delta of its points.
+
+    Returns (t_k, lower (steps, 2), upper (steps, 2)), NaN where nothing was machined.
+    """
+    steps, machined, delta = run.steps, run.machined, run.info["delta"]
+    Ts = run.info["Ts"]
+    k = np.floor(machined["t"].to_numpy() / Ts - 1e-9).astype(int)  # the step a machining tick belongs to
+    lower = np.full((len(steps), 2), np.nan)
+    upper = np.full((len(steps), 2), np.nan)
+    c = run.pattern[machined["j"].to_numpy()]
+    for a in range(2):
+        hi = np.full(len(steps), -np.inf)
+        lo = np.full(len(steps), np.inf)
+        np.maximum.at(hi, k, c[:, a])
+        np.minimum.at(lo, k, c[:, a])
+        has = np.isfinite(hi)
+        lower[has, a] = hi[has] - delta
+        upper[has, a] = lo[has] + delta
+    return steps["t"].to_numpy(), lower, upper
+
+
+def fig6_response_2d(run, path: Path) -> Path:
+    """Fig. 6: the slow stage's path (y_s^x, y_s^y) against the pattern (7)."""
+    fig, ax = plt.subplots(figsize=(6, 6))
+    ax.plot(run.pattern[:, 0], run.pattern[:, 1], ".", ms=1.0, color="0.6", label="pattern $c_j$ (7)")
+    ax.plot(run.samples["yx"], run.samples["yy"], "-", lw=1.2, color="C0", label="slow stage $(y_s^x, y_s^y)$")
+    ax.set_aspect("equal")
+    ax.set_xlabel("$x$ [m]")
+    ax.set_ylabel("$y$ [m]")
+    m = run.metrics
+    ax.set_title(f"Fig. 6: {run.info['controller']}: {m['n_machined']} points in {m['machining_time_s']:.2f} s")
+    ax.legend(loc="upper right", fontsize=8)
+    return _save(fig, path)
+
+
+def fig_stroke_axis(run, axis: int, figure: int, path: Path, zoom_s: float = 2.0) -> Path:
+    """Figs. 7-8: y_s^i(t) against the stroke envelope of the points machined in each step.
+
+    In every T_s step with machining, each point c_j machined in it needs
+    c_j - delta <= y_s <= c_j + delta, i.e. c_max - delta <= y_s <= c_min + delta.
+    Top: the whole run; bottom: the first ``zoom_s`` seconds after the middle.
+    """
+    t, lower, upper = stroke_envelope(run)
+    Ts = run.info["Ts"]
+    name = AXES[axis]
+    fig, axs = plt.subplots(2, 1, figsize=(9, 6))
+    mid = t[len(t) // 2]
+    for ax, window in ((axs[0], (t[0], t[-1] + Ts)), (axs[1], (mid, mid + zoom_s))):
+        ax.hlines(upper[:, axis], t, t + Ts, color="C3", lw=1.0, label=rf"$c^{name}_{{\min}}(t) + \delta$")
+        ax.hlines(lower[:, axis], t, t + Ts, color="C2", lw=1.0, label=rf"$c^{name}_{{\max}}(t) - \delta$")
+        ax.plot(run.samples["t"], run.samples[f"y{name}"], "-", lw=1.0, color="C0", label=rf"$y^{name}_s(t)$")
+        ax.set_xlim(*window)
+        inside = (run.samples["t"] >= window[0]) & (run.samples["t"] <= window[1])
+        y = run.samples[f"y{name}"][inside]
+        ax.set_ylim(y.min() - 0.03, y.max() + 0.03)
+        ax.set_ylabel(f"{name} [m]")
+    axs[1].set_xlabel("time [s]")
+    axs[0].legend(loc="upper right", fontsize=8, ncol=3)
+    axs[0].set_title(f"Fig. {figure}: slow-stage {name} position within the stroke of the points machined in each $T_s$")
+    axs[1].set_title(f"zoom: {zoom_s:g} s", fontsize=9)
+    return _save(fig, path)
+
+
+def fig9_velocity_acceleration(run, path: Path) -> Path:
+    """Fig. 9: velocities (top) and accelerations (bottom) of both axes against the limits (dashed)."""
+    s, limits, m = run.samples, run.info["limits"], run.metrics
+    fig, axs = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
+    for ax, col, name, unit, key in ((axs[0], "yd", "velocity", "m/s", "velocity"), (axs[1], "ydd", "acceleration", "m/s$^2$", "acceleration")):
+        ax.plot(s["t"], s[f"{col}x"], "-", lw=0.8, color="C0", label="$x$")
+        ax.plot(s["t"], s[f"{col}y"], ":", lw=1.0, color="C1", label="$y$")
+        for bound in limits[key]:
+            ax.axhline(bound, ls="--", color="k", lw=0.8)
+        ax.set_ylabel(f"{name} [{unit}]")
+        ax.legend(loc="upper right", fontsize=8)
+    axs[1].set_xlabel("time [s]")
+    axs[0].set_title(
+        f"Fig. 9: at the $T_p$ instants; largest on the $T_f$ grid |v| = {m['max_velocity_tf']:.4g} m/s, "
+        f"|a| = {m['max_acceleration_tf']:.4g} m/s$^2$"
+    )
+    return _save(fig, path)
+
+
+def fig10_machined(run, path: Path) -> Path:
+    """Fig. 10: j(t), and the points machined in each sampling period (never more than M)."""
+    t, Ts, M = run.machined["t"].to_numpy(), run.info["Ts"], run.info["M"]
+    fig, axs = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
+    axs[0].step(np.r_[0.0, t], np.arange(len(t) + 1), where="post", color="C0")
+    axs[0].set_ylabel("points machined $j(t)$")
+    per_step = np.bincount(np.floor(t / Ts - 1e-9).astype(int), minlength=len(run.steps))
+    axs[1].bar(run.steps["t"], per_step, width=Ts, align="edge", color="C0")
+    axs[1].axhline(M, ls="--", color="k", lw=0.8, label=f"M = {M}")
+    axs[1].set_ylabel("points per $T_s$")
+    axs[1].set_xlabel("time [s]")
+    axs[1].legend(fontsize=8)
+    axs[0].set_title(f"Fig. 10: {len(t)} of {run.info['n_points']} points machined")
+    return _save(fig, path)
+
+
+def run_figures(run, out_dir: Path) -> list[Path]:
+    """Figs. 6-10 of a run directory."""
+    out_dir = Path(out_dir)
+    return [
+        fig6_response_2d(run, out_dir / "fig6_response.png"),
+        fig_stroke_axis(run, 0, 7, out_dir / "fig7_stroke_x.png"),
+        fig_stroke_axis(run, 1, 8, out_dir / "fig8_stroke_y.png"),
+        fig9_velocity_acceleration(run, out_dir / "fig9_velocity_acceleration.png"),
+        fig10_machined(run, out_dir / "fig10_machined.png"),
+    ]

@@ -6,7 +6,7 @@ description: >
   (eps < delta, lower < upper limits, ...) are made by dualstage.config.
 type: object
 additionalProperties: false
-required: [timing, limits, stroke, plant, governor, sets, tolerances, simulation, patterns, default_pattern, reference]
+required: [timing, limits, stroke, plant, governor, sets, tolerances, simulation, patterns, controllers, default_pattern, reference]
 $defs:
   positive: {type: number, exclusiveMinimum: 0}
   interval:
@@ -101,6 +101,15 @@ properties:
         n_points: {type: integer, minimum: 1}
         margin: {type: number, minimum: 0}
         path: {type: string}
+  controllers:
+    type: object
+    minProperties: 1
+    propertyNames: {pattern: "^[A-Za-z0-9_-]+$"}
+    additionalProperties:
+      type: object
+      required: [kind]
+      properties:
+        kind: {type: string}
   default_pattern: {type: string}
   reference:
     type: object

@@ -1,0 +1,135 @@
+"""The one small interface every controller implements, and the registry of controller kinds.
+
+A controller sees what a real slow-stage controller sees at t_k -- the state
+estimate of both axes and the number of points machined so far, plus the
+pattern and its minimal-motion reference given once at :meth:`Controller.reset`
+-- and returns the command to hold on [t_k, t_k+1). It never simulates the
+plant or machines points: :mod:`dualstage.simulate` does both, the same way for
+every controller.
+
+A new controller is one module in this package that defines a subclass with
+a ``kind`` and a frozen ``Params`` dataclass, plus one entry under
+``controllers`` in the configuration (``kind`` and parameters). Modules here
+are discovered automatically. Keep heavy imports (solvers) inside methods:
+the configuration is validated by importing these modules.
+"""
+
+from __future__ import annotations
+
+import abc
+import dataclasses
+from dataclasses import dataclass
+from typing import Any, Callable, ClassVar, Iterable, Mapping
+
+import numpy as np
+
+STATUS_OPTIMAL = "optimal"
+STATUS_FALLBACK = "fallback"  # the previous plan shifted by one block was applied
+STATUS_UNVERIFIED = "fallback_unverified"  # ... and it could not be verified either (model mismatch)
+STATUS_OPEN_LOOP = "open_loop"  # a controller without an admissibility check (e.g. frequency split)
+
+
+@dataclass(frozen=True)
+class Problem:
+    """What a controller is given once, before the run."""
+
+    points: np.ndarray  # targets c_j, shape (J, 2), machining order
+    reference: np.ndarray  # minimal-motion reference c-hat_j, shape (J, 2)
+    x0: np.ndarray  # initial slow-stage state, shape (2, n): one row per axis
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What a controller sees at t_k."""
+
+    k: int
+    t: float
+    x: np.ndarray  # slow-stage state estimate, shape (2, n)
+    j: int  # points machined before t_k
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What a controller returns at t_k."""
+
+    command: np.ndarray  # slow-stage position command of both axes, held on [t_k, t_k+1)
+    status: str
+    predicted: np.ndarray | None = None  # predicted positions at t_k, t_k+1, ... shape (2, L)
+
+
+class Controller(abc.ABC):
+    """A slow-stage controller. Subclasses set ``kind`` and ``Params`` and implement two methods."""
+
+    kind: ClassVar[str]
+    Params: ClassVar[type]
+
+    def __init__(self, name: str, params: Any, cfg, resources: "Resources"):
+        self.name = name
+        self.params = params
+        self.cfg = cfg
+        self.resources = resources
+
+    @abc.abstractmethod
+    def reset(self, problem: Problem) -> None:
+        """Prepare for a run of ``problem``."""
+
+    @abc.abstractmethod
+    def step(self, obs: Observation) -> Decision:
+        """The command for [t_k, t_k+1)."""
+
+
+class Resources:
+    """Shared, cached inputs a controller may ask for: the admissible set of a horizon nbar.
+
+    ``set_files`` are artifacts written by ``dualstage sets``; each is checked
+    against the configuration (a stale or foreign artifact is refused) and
+    serves its own nbar. A horizon without a file is computed in process.
+    """
+
+    def __init__(self, cfg, set_files: Iterable[str] = ()):
+        from .. import sets
+
+        self.cfg = cfg
+        self._sets: dict[int, Any] = {}
+        for path in set_files:
+            aset = sets.load(path)
+            sets.load(path, expect=sets.set_params(cfg, aset.nbar))  # refuse one built from other parameters
+            self._sets[aset.nbar] = aset
+
+    def admissible_set(self, nbar: int):
+        from .. import sets
+
+        if nbar not in self._sets:
+            self._sets[nbar] = sets.admissible_set(self.cfg, nbar)
+        return self._sets[nbar]
+
+
+REGISTRY: dict[str, type[Controller]] = {}
+
+
+def register(cls: type[Controller]) -> type[Controller]:
+    """Class decorator: make a controller kind available by name."""
+    if not dataclasses.is_dataclass(getattr(cls, "Params", None)):
+        raise TypeError(f"{cls.__name__} needs a dataclass Params")
+    if cls.kind in REGISTRY and REGISTRY[cls.kind] is not cls:
+        raise ValueError(f"controller kind {cls.kind!r} registered twice")
+    REGISTRY[cls.kind] = cls
+    return cls
+
+
+def params_from(kind: str, given: Mapping[str, Any], error: Callable[[str, str], Exception]):
+    """Build the Params of ``kind`` from a mapping; ``error(key, problem)`` makes the exception to raise."""
+    cls = REGISTRY.get(kind)
+    if cls is None:
+        raise error("kind", f"unknown controller kind {kind!r} (registered: {', '.join(sorted(REGISTRY))})")
+    allowed = {f.name for f in dataclasses.fields(cls.Params)}
+    unknown = sorted(set(given) - allowed)
+    if unknown:
+        raise error(unknown[0], f"unknown parameter for kind {kind} (allowed: {', '.join(sorted(allowed)) or 'none'})")
+    try:
+        return cls.Params(**given)
+    except TypeError as err:
+        raise error("", str(err)) from None
+    except ValueError as err:  # "<key>: <problem>"
+        key, _, problem = str(err).partition(": ")
+        raise error(key, problem) from None

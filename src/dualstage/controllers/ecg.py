@@ -1,0 +1,80 @@
+"""The extended command governor of the paper (Sec. IV), one QP per axis per step.
+
+Each step: predict the machined indexes from the previous plan shifted by one
+block (maximal, at most M per interval, eq. 15); build the desired sequence
+(21) and the stroke boxes S_k; solve (17) per axis; verify the answer
+against P-tilde and S_k; apply v = x-bar_1 + rho (18). If a solve fails or
+its answer does not verify, apply the previous plan shifted by one block,
+which recursive feasibility makes admissible, and say so in the status.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .base import STATUS_FALLBACK, STATUS_OPTIMAL, STATUS_UNVERIFIED, Controller, Decision, Observation, Problem, register
+
+
+@dataclass(frozen=True)
+class Params:
+    qp: str = "fast"  # 'fast' (DAQP, the default) or 'reference' (cvxpy + Clarabel)
+    fail_fraction: float = 0.0  # fault injection: this fraction of solves is treated as failed
+    seed: int = 0  # of the fault injection
+
+    def __post_init__(self):
+        if self.qp not in ("fast", "reference"):
+            raise ValueError(f"qp: must be fast or reference (got {self.qp!r})")
+        if not 0.0 <= self.fail_fraction <= 1.0:
+            raise ValueError(f"fail_fraction: must be in [0, 1] (got {self.fail_fraction})")
+
+
+@register
+class ExtendedCommandGovernor(Controller):
+    kind = "ecg"
+    Params = Params
+
+    def __init__(self, name, params, cfg, resources):
+        from .. import governor  # solvers are loaded only when a controller is built
+
+        super().__init__(name, params, cfg, resources)
+        self.g = governor
+        self.aset = resources.admissible_set(cfg.governor.nbar)
+        self.model = governor.governor_model(self.aset, cfg)
+        tol = cfg.tolerances
+        self.qps = [governor.QP_PATHS[params.qp](self.model, tol.solver) for _ in range(2)]
+        self.verify_tol = tol.verify
+        self.reach = cfg.stroke.delta - tol.stroke_box_margin + tol.accept  # predictor's acceptance
+        self.half_box = cfg.stroke.delta - tol.stroke_box_margin  # S_k
+        self.M = cfg.timing.M
+
+    def reset(self, problem: Problem) -> None:
+        self.points = np.ascontiguousarray(problem.points)
+        self.c_hat = problem.reference
+        nbar = self.model.nbar
+        self.plan = np.array([self.g.hold(problem.x0[a, 0], nbar) for a in range(2)])
+        self.faults = np.random.default_rng(self.params.seed)
+
+    def step(self, obs: Observation) -> Decision:
+        g, model = self.g, self.model
+        shifted = self.plan if obs.k == 0 else np.array([g.shift(w) for w in self.plan])
+        Y = np.array([g.predicted_positions(model, obs.x[a], shifted[a]) for a in range(2)])
+        J = g.predict_indexes(self.points, obs.j, Y, self.M, self.reach)
+        r = g.desired_reference(self.c_hat, J)
+        box_lo, box_hi = g.stroke_boxes(self.points, J, self.half_box, g.UNBOUNDED)
+        plan = np.empty_like(shifted)
+        status = STATUS_OPTIMAL
+        for a in range(2):
+            w = self.qps[a].solve(obs.x[a], r[a], box_lo[a], box_hi[a])
+            if self.params.fail_fraction and self.faults.random() < self.params.fail_fraction:
+                w = None  # injected solver fault
+            if w is None or g.violation(model, obs.x[a], w, box_lo[a], box_hi[a]) > self.verify_tol:
+                w = shifted[a]
+                ok = g.violation(model, obs.x[a], w, box_lo[a], box_hi[a]) <= self.verify_tol
+                status = STATUS_FALLBACK if ok and status != STATUS_UNVERIFIED else STATUS_UNVERIFIED
+            plan[a] = w
+        self.plan = plan
+        command = plan[:, 0] + plan[:, -1]
+        predicted = np.array([g.predicted_positions(model, obs.x[a], plan[a]) for a in range(2)])
+        return Decision(command=command, status=status, predicted=predicted)

@@ -1,0 +1,259 @@
+"""The extended command governor's QP (eqs. 17-18), its index prediction and stroke boxes (Sec. IV-A.2).
+
+Per axis, at t_k, with state x and free variables w = (x-bar_1..x-bar_nbar, rho):
+
+    minimise    N Q ||x-bar - Delta r||^2 + R (r(t_k+nbar) - rho)^2         (17)
+    subject to  (x, w) in P-tilde
+                lo_l <= y(t_k+l) <= hi_l,  l = 1..nbar+1     (stroke boxes S_k)
+
+(Q-bar = Q I_(nbar N) weighs each block offset N times, once per sub-step of
+the register.) The command held on [t_k, t_k+1) is v = x-bar_1 + rho (18).
+
+The stroke boxes come from the predicted indexes j(k+l|k) (both axes share
+them): the points machined in interval [t_k+l, t_k+l+1) must all lie within
+the stroke of the slow stage at both ends of the interval, which under
+assumption (15) keeps them within the stroke throughout.
+
+Two QP paths solve the same formulation: :class:`FastQP` (DAQP, set up once;
+per step only the linear term and the bounds change, warm-started from the
+last active set) and :class:`ReferenceQP` (cvxpy with Parameters, DPP, solved
+by Clarabel), the slow, independent check.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cvxpy as cp
+import daqp
+import numba
+import numpy as np
+
+from .config import Config
+from .sets import AdmissibleSet
+
+UNBOUNDED = 1e3  # [m]: stands for "no stroke box" (positions are O(0.1 m))
+DAQP_OPTIMAL = (1, 2)  # exit flags of an optimal (2: soft constraints met) solution
+
+
+@dataclass(frozen=True)
+class GovernorModel:
+    """The parts of the QP that do not change between steps (the same for both axes)."""
+
+    Hx: np.ndarray  # P-tilde rows, state part (m, n)
+    Hw: np.ndarray  # P-tilde rows, free part (m, nbar + 1)
+    h: np.ndarray
+    pos_x: np.ndarray  # y(t_k+l) = pos_x[l-1] x + pos_w[l-1] w, l = 1..nbar+1
+    pos_w: np.ndarray
+    hessian: np.ndarray  # of 0.5 w' H w
+    block_weight: float  # N Q
+    end_weight: float  # R
+    nbar: int
+
+    @property
+    def n(self) -> int:
+        return self.Hx.shape[1]
+
+
+def governor_model(aset: AdmissibleSet, cfg: Config) -> GovernorModel:
+    """Build the constant QP data from the admissible set and the weights Q, R of eq. (17)."""
+    n, nbar, N = aset.n, aset.nbar, aset.N
+    A, B = aset.model.A, aset.model.B
+    # positions at the T_s instants: N sub-steps per block, command x-bar_(l) + rho, then rho
+    X = np.hstack([np.eye(n), np.zeros((n, nbar + 1))])
+    pos = []
+    for ell in range(nbar + 1):
+        E = np.zeros((1, n + nbar + 1))
+        E[0, -1] = 1.0
+        if ell < nbar:
+            E[0, n + ell] = 1.0
+        for _ in range(N):
+            X = A @ X + B @ E
+        pos.append(X[0])
+    pos = np.array(pos)
+    block_weight = N * cfg.governor.Q
+    end_weight = cfg.governor.R
+    hessian = 2.0 * np.diag(np.r_[np.full(nbar, block_weight), end_weight])
+    return GovernorModel(
+        Hx=aset.H[:, :n],
+        Hw=aset.H[:, n:],
+        h=aset.h,
+        pos_x=pos[:, :n],
+        pos_w=pos[:, n:],
+        hessian=hessian,
+        block_weight=block_weight,
+        end_weight=end_weight,
+        nbar=nbar,
+    )
+
+
+def shift(w: np.ndarray) -> np.ndarray:
+    """The previous plan one block later: x-bar_2..x-bar_nbar, a zero block, the same rho."""
+    out = np.empty_like(w)
+    out[:-2] = w[1:-1]
+    out[-2] = 0.0
+    out[-1] = w[-1]
+    return out
+
+
+def hold(position: float, nbar: int) -> np.ndarray:
+    """The plan that holds ``position`` (admissible at rest there when it is in V')."""
+    w = np.zeros(nbar + 1)
+    w[-1] = position
+    return w
+
+
+def predicted_positions(model: GovernorModel, x: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """y(t_k), y(t_k+1), ..., y(t_k+nbar+1) of one axis under plan w from state x."""
+    return np.r_[x[0], model.pos_x @ x + model.pos_w @ w]
+
+
+def linear_term(model: GovernorModel, r: np.ndarray) -> np.ndarray:
+    """f of 0.5 w'Hw + f'w for the desired sequence r(t_k..t_k+nbar) of eq. (16)."""
+    delta_r = r[:-1] - r[-1]
+    return -2.0 * np.r_[model.block_weight * delta_r, model.end_weight * r[-1]]
+
+
+def cost(model: GovernorModel, w: np.ndarray, r: np.ndarray) -> float:
+    """The objective of eq. (17), up to the constant."""
+    return float(0.5 * w @ model.hessian @ w + linear_term(model, r) @ w)
+
+
+def desired_reference(c_hat: np.ndarray, J: np.ndarray) -> np.ndarray:
+    """Eq. (21): r(t_k+l) = c-hat at the first point not machined by t_k+l; shape (2, nbar + 1)."""
+    idx = np.minimum(J[:-1], len(c_hat) - 1)
+    return c_hat[idx].T
+
+
+@numba.njit(cache=True)
+def predict_indexes(points, j0, Y, M, reach):  # pragma: no cover - compiled
+    """Predicted machined counts J_0 = j0, J_1, ..., J_L at t_k..t_k+L (both axes).
+
+    Greedy and maximal: interval l takes the following points, at most M,
+    while each is within ``reach`` of the slow stage at both ends of the
+    interval on both axes (Y: predicted positions, shape (2, L + 1)).
+    """
+    L = Y.shape[1] - 1
+    J = np.empty(L + 1, dtype=np.int64)
+    J[0] = j0
+    total = points.shape[0]
+    for ell in range(L):
+        lo0 = max(Y[0, ell], Y[0, ell + 1]) - reach
+        hi0 = min(Y[0, ell], Y[0, ell + 1]) + reach
+        lo1 = max(Y[1, ell], Y[1, ell + 1]) - reach
+        hi1 = min(Y[1, ell], Y[1, ell + 1]) + reach
+        j = J[ell]
+        stop = min(total, J[ell] + M)
+        while j < stop:
+            px, py = points[j, 0], points[j, 1]
+            if px < lo0 or px > hi0 or py < lo1 or py > hi1:
+                break
+            j += 1
+        J[ell + 1] = j
+    return J
+
+
+@numba.njit(cache=True)
+def stroke_boxes(points, J, half, unbounded):  # pragma: no cover - compiled
+    """Bounds on y(t_k+l), l = 1..L, from the points of each interval; shape (2, L) each.
+
+    Interval l's points (J_l, J_l+1] require both ends within ``half`` of every
+    one of them: max c - half <= y <= min c + half at t_k+l and t_k+l+1.
+    """
+    L = J.shape[0] - 1
+    lo = np.full((2, L), -unbounded)
+    hi = np.full((2, L), unbounded)
+    for ell in range(L):
+        if J[ell + 1] == J[ell]:
+            continue
+        for a in range(2):
+            cmin = points[J[ell], a]
+            cmax = cmin
+            for j in range(J[ell] + 1, J[ell + 1]):
+                c = points[j, a]
+                cmin = min(cmin, c)
+                cmax = max(cmax, c)
+            box_lo, box_hi = cmax - half, cmin + half
+            if ell > 0:  # the interval's start, t_k+l (t_k itself is the measured position)
+                lo[a, ell - 1] = max(lo[a, ell - 1], box_lo)
+                hi[a, ell - 1] = min(hi[a, ell - 1], box_hi)
+            lo[a, ell] = max(lo[a, ell], box_lo)  # its end, t_k+l+1
+            hi[a, ell] = min(hi[a, ell], box_hi)
+    return lo, hi
+
+
+def constraint_bounds(model: GovernorModel, x: np.ndarray, box_lo: np.ndarray, box_hi: np.ndarray):
+    """Bounds of the stacked constraints [Hw; pos_w] w for state x: (lower, upper)."""
+    offset = model.pos_x @ x
+    upper = np.r_[model.h - model.Hx @ x, box_hi - offset]
+    lower = np.r_[np.full(len(model.h), -np.inf), box_lo - offset]
+    return lower, upper
+
+
+def violation(model: GovernorModel, x: np.ndarray, w: np.ndarray, box_lo: np.ndarray, box_hi: np.ndarray) -> float:
+    """Largest violation of P-tilde (unit rows) and of the stroke boxes [m] by plan w (<= 0: admissible)."""
+    pset = model.Hx @ x + model.Hw @ w - model.h
+    y = model.pos_x @ x + model.pos_w @ w
+    return float(max(pset.max(), (y - box_hi).max(), (box_lo - y).max()))
+
+
+class FastQP:
+    """The QP of eq. (17) in DAQP: set up once, then only f and the bounds change, warm-started."""
+
+    def __init__(self, model: GovernorModel, tol: float):
+        self.model = model
+        self.A = np.ascontiguousarray(np.vstack([model.Hw, model.pos_w]))
+        self.qp = daqp.Model()
+        m = self.A.shape[0]
+        flag, _ = self.qp.setup(
+            model.hessian, np.zeros(model.nbar + 1), self.A, np.full(m, 1e30), np.full(m, -1e30), np.zeros(m, dtype=np.int32)
+        )
+        if flag < 0:
+            raise RuntimeError(f"DAQP setup failed (exit flag {flag})")
+        self.qp.settings = {"primal_tol": tol}
+
+    def solve(self, x: np.ndarray, r: np.ndarray, box_lo: np.ndarray, box_hi: np.ndarray) -> np.ndarray | None:
+        """The optimal plan w, or None if the solver did not find one."""
+        lower, upper = constraint_bounds(self.model, x, box_lo, box_hi)
+        self.qp.update(f=linear_term(self.model, r), bupper=upper, blower=np.maximum(lower, -1e30))
+        w, _, flag, _ = self.qp.solve()
+        return np.array(w) if flag in DAQP_OPTIMAL else None
+
+
+class ReferenceQP:
+    """The same QP in cvxpy (Parameters, DPP), solved by Clarabel: the independent reference path."""
+
+    def __init__(self, model: GovernorModel, tol: float):
+        self.model = model
+        nbar = model.nbar
+        self.w = cp.Variable(nbar + 1)
+        self.rhs = cp.Parameter(len(model.h))  # h - Hx x
+        self.lo = cp.Parameter(nbar + 1)  # box bounds minus the state's part
+        self.hi = cp.Parameter(nbar + 1)
+        self.delta_r = cp.Parameter(nbar)
+        self.r_end = cp.Parameter()
+        objective = model.block_weight * cp.sum_squares(self.w[:-1] - self.delta_r) + model.end_weight * cp.square(
+            self.r_end - self.w[-1]
+        )
+        constraints = [model.Hw @ self.w <= self.rhs, model.pos_w @ self.w >= self.lo, model.pos_w @ self.w <= self.hi]
+        self.problem = cp.Problem(cp.Minimize(objective), constraints)
+        assert self.problem.is_dpp()
+        self.options = {"tol_feas": tol, "tol_gap_abs": tol, "tol_gap_rel": tol}
+
+    def solve(self, x: np.ndarray, r: np.ndarray, box_lo: np.ndarray, box_hi: np.ndarray) -> np.ndarray | None:
+        offset = self.model.pos_x @ x
+        self.rhs.value = self.model.h - self.model.Hx @ x
+        self.lo.value = box_lo - offset
+        self.hi.value = box_hi - offset
+        self.delta_r.value = r[:-1] - r[-1]
+        self.r_end.value = float(r[-1])
+        try:
+            self.problem.solve(solver=cp.CLARABEL, **self.options)
+        except cp.SolverError:
+            return None
+        if self.problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or self.w.value is None:
+            return None
+        return np.array(self.w.value)
+
+
+QP_PATHS = {"fast": FastQP, "reference": ReferenceQP}

@@ -1,0 +1,221 @@
+"""The two-time-scale simulation, shared by every controller (Sec. IV-A.2, V).
+
+The controller runs at T_s. Between its updates the slow stage is simulated
+exactly (zero-order hold, matrix exponential of the continuous-time model) on
+the machining grid T_f = T_s/M; its outputs are also evaluated exactly at the
+T_p = T_s/N instants, which need not lie on the T_f grid. At each T_f tick
+the next point is machined if and only if it lies within delta of the true
+slow-stage position on both axes; at most one point per tick. The fast stage
+(first-order lag) is commanded towards the next point, its command limited to
+the stroke, and its position |y_f| <= delta is checked. The run ends when
+every point is machined, or at ``simulation.time_limit_s`` (incomplete).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from .config import Config
+from .controllers.base import Controller, Observation, Problem
+from .plant import discretize, fast_stage, rest_state, slow_stage
+
+
+@dataclass
+class RunResult:
+    """The tables of a run (the run directory is written from these)."""
+
+    steps: dict[str, np.ndarray]  # one row per T_s step
+    machined: dict[str, np.ndarray]  # one row per machined point: j, t
+    samples: dict[str, np.ndarray]  # slow-stage outputs at the T_p instants
+
+
+OUTPUTS = ("pos", "vel", "acc")
+EXTRA_COLUMNS = (
+    "vel_max_tf", "acc_max_tf", "vel_max_tp", "acc_max_tp",
+    *(f"excess_{q}_{grid}" for grid in ("tf", "tp") for q in OUTPUTS),
+    "fast_max", "tool_error", "stroke_max", "path_x", "path_y",
+)  # fmt: skip
+
+
+def excess(z: np.ndarray, lo: np.ndarray, hi: np.ndarray, grid: str):
+    """(column, largest excess over the limits) per output, physical units; <= 0 means within."""
+    worst = np.maximum(z - hi, lo - z).reshape(-1, 3).max(axis=0)
+    return [(f"excess_{q}_{grid}", float(worst[i])) for i, q in enumerate(OUTPUTS)]
+
+
+def initial_state(problem_points: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """At rest at the first reference point (c-hat_1 = c_1), both axes; shape (2, n)."""
+    return np.array([rest_state(reference[0, a]) for a in range(2)])
+
+
+class TickModel:
+    """Exact response of one axis over a T_s step, at every T_f tick and at every T_p instant."""
+
+    def __init__(self, cfg: Config, plant=None):
+        sys = plant if plant is not None else slow_stage(cfg.plant.slow)
+        M, N = cfg.timing.M, cfg.timing.N
+        f = discretize(sys, cfg.timing.Tf)
+        n = f.n
+        # x(m) = Phi[m] x0 + Gam[m] v for m = 0..M
+        self.Phi = np.empty((M + 1, n, n))
+        self.Gam = np.empty((M + 1, n))
+        self.Phi[0], self.Gam[0] = np.eye(n), 0.0
+        for m in range(M):
+            self.Phi[m + 1] = f.A @ self.Phi[m]
+            self.Gam[m + 1] = f.A @ self.Gam[m] + f.B[:, 0]
+        p = discretize(sys, cfg.timing.Tp)
+        self.Phi_p = np.empty((N + 1, n, n))
+        self.Gam_p = np.empty((N + 1, n))
+        self.Phi_p[0], self.Gam_p[0] = np.eye(n), 0.0
+        for i in range(N):
+            self.Phi_p[i + 1] = p.A @ self.Phi_p[i]
+            self.Gam_p[i + 1] = p.A @ self.Gam_p[i] + p.B[:, 0]
+        self.C, self.D = f.C, f.D[:, 0]
+
+    def ticks(self, X: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """States at ticks 0..M of both axes: shape (M + 1, 2, n)."""
+        return np.einsum("mij,aj->mai", self.Phi, X) + self.Gam[:, None, :] * v[None, :, None]
+
+    def instants(self, X: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """States at the T_p instants 0..N of the step: shape (N + 1, 2, n)."""
+        return np.einsum("mij,aj->mai", self.Phi_p, X) + self.Gam_p[:, None, :] * v[None, :, None]
+
+    def outputs(self, states: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """z = (y, dy/dt, d2y/dt2) with command v: shape (..., 2, 3)."""
+        return states @ self.C.T + v[:, None] * self.D
+
+
+@numba.njit(cache=True)
+def machine(pos, points, j, delta, yf, lag):  # pragma: no cover - compiled
+    """Machine points over one step's ticks 1..M; update the fast stage; return what happened.
+
+    pos: slow-stage positions at ticks 0..M, shape (M + 1, 2). yf: fast-stage
+    positions (2,), updated in place. lag = exp(-T_f / tau).
+    Returns (j, ticks of the machined points, their |c_j - y_s| per axis (count, 2),
+    max |y_f|, max tool error |y_s + y_f - c_j|).
+    """
+    M = pos.shape[0] - 1
+    total = points.shape[0]
+    ticks = np.empty(M, dtype=np.int64)
+    strokes = np.empty((M, 2))
+    count = 0
+    max_fast = 0.0
+    max_error = 0.0
+    for m in range(1, M + 1):
+        target = points[min(j, total - 1)]
+        for a in range(2):  # command held over the tick, towards the next point, within the stroke
+            u = min(max(target[a] - pos[m - 1, a], -delta), delta)
+            yf[a] = lag * yf[a] + (1.0 - lag) * u
+            max_fast = max(max_fast, abs(yf[a]))
+        if j < total:
+            ex = abs(points[j, 0] - pos[m, 0])
+            ey = abs(points[j, 1] - pos[m, 1])
+            if ex <= delta and ey <= delta:
+                err = max(abs(pos[m, 0] + yf[0] - points[j, 0]), abs(pos[m, 1] + yf[1] - points[j, 1]))
+                max_error = max(max_error, err)
+                strokes[count, 0], strokes[count, 1] = ex, ey
+                ticks[count] = m
+                count += 1
+                j += 1
+    return j, ticks[:count], strokes[:count], max_fast, max_error
+
+
+def simulate(controller: Controller, points: np.ndarray, reference: np.ndarray, cfg: Config, progress: bool = False) -> RunResult:
+    """Run ``controller`` on a pattern until every point is machined or the time limit.
+
+    Parameters
+    ----------
+    controller
+        Any registered controller, not yet reset.
+    points, reference
+        The pattern c_j and its minimal-motion reference c-hat_j, shape (J, 2).
+    progress
+        Show a progress bar (points machined).
+    """
+    Ts, Tf, M, N = cfg.timing.Ts, cfg.timing.Tf, cfg.timing.M, cfg.timing.N
+    delta = cfg.stroke.delta
+    total = len(points)
+    tick = TickModel(cfg)
+    lag = float(np.exp(-Tf / cfg.plant.fast.time_constant_s))
+    assert fast_stage(cfg.plant.fast).nstates == 1  # the lag above is this model's exact discretisation
+    points = np.ascontiguousarray(points, dtype=float)
+    X = initial_state(points, reference)
+    problem = Problem(points=points, reference=reference, x0=X.copy())
+    controller.reset(problem)
+    max_steps = int(np.floor(cfg.simulation.time_limit_s / Ts)) + 1
+
+    cols = {name: [] for name in ("k", "t", "vx", "vy", "yx", "yy", "j", "solve_s", "status")}
+    extra = {name: [] for name in EXTRA_COLUMNS}
+    machined_j, machined_t, machined_e = [], [], []
+    samples = []
+    yf = np.zeros(2)
+    j = 0
+    z_lo, z_hi = cfg.limits.z_lo, cfg.limits.z_hi
+    bar = _progress(total, progress)
+    for k in range(max_steps):
+        t = k * Ts
+        obs = Observation(k=k, t=t, x=X.copy(), j=j)
+        t0 = time.perf_counter()
+        decision = controller.step(obs)
+        solve_s = time.perf_counter() - t0
+        v = np.asarray(decision.command, dtype=float)
+        states = tick.ticks(X, v)
+        z = tick.outputs(states, v)  # (M + 1, 2, 3): tick M is the left limit at t_k+1
+        zp = tick.outputs(tick.instants(X, v), v)  # (N + 1, 2, 3)
+        pos = np.ascontiguousarray(states[:, :, 0])
+        j_before = j
+        j, ticks, strokes, fast_max, tool_error = machine(pos, points, j, delta, yf, lag)
+        machined_j.extend(range(j_before, j))
+        machined_t.extend((k * M + ticks) * Tf)
+        machined_e.append(strokes)
+        for name, value in (("k", k), ("t", t), ("vx", v[0]), ("vy", v[1]), ("yx", X[0, 0]), ("yy", X[1, 0]), ("j", j_before), ("solve_s", solve_s), ("status", decision.status)):
+            cols[name].append(value)
+        for name, value in (
+            ("vel_max_tf", np.abs(z[..., 1]).max()),
+            ("acc_max_tf", np.abs(z[..., 2]).max()),
+            ("vel_max_tp", np.abs(zp[..., 1]).max()),
+            ("acc_max_tp", np.abs(zp[..., 2]).max()),
+            *excess(z, z_lo, z_hi, "tf"),
+            *excess(zp, z_lo, z_hi, "tp"),
+            ("fast_max", fast_max),
+            ("tool_error", tool_error),
+            ("stroke_max", strokes.max() if len(strokes) else 0.0),
+            ("path_x", np.abs(np.diff(pos[:, 0])).sum()),
+            ("path_y", np.abs(np.diff(pos[:, 1])).sum()),
+        ):
+            extra[name].append(value)
+        samples.append(np.concatenate([(t + np.arange(N) * cfg.timing.Tp)[:, None], zp[:N].reshape(N, 6)], axis=1))
+        X = states[M]
+        if bar is not None:
+            bar.update(j - j_before)
+        if j == total:
+            break
+    if bar is not None:
+        bar.close()
+    steps = {name: np.asarray(values) for name, values in {**cols, **extra}.items()}
+    steps["status"] = np.asarray(cols["status"], dtype=object)
+    sample_arr = np.vstack(samples)
+    strokes_all = np.vstack(machined_e) if machined_e else np.zeros((0, 2))
+    sample_cols = ["t"] + [f"{q}{a}" for a in "xy" for q in ("y", "yd", "ydd")]
+    return RunResult(
+        steps=steps,
+        machined={
+            "j": np.asarray(machined_j, dtype=np.int64),
+            "t": np.asarray(machined_t, dtype=float),
+            "ex": strokes_all[:, 0],
+            "ey": strokes_all[:, 1],
+        },
+        samples={name: sample_arr[:, i] for i, name in enumerate(sample_cols)},
+    )
+
+
+def _progress(total: int, enabled: bool):
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="pt", desc="machining", leave=False)
