@@ -24,17 +24,20 @@ except ConfigError as err:
 DUALSTAGE = dw.console_script()
 CONFIG_FILE = dw.write_effective_config(CFG, "results/config.effective.yaml")
 PATTERNS = list(CFG.patterns)
+CONTROLLERS = list(CFG.controllers)
 DEFAULT = CFG.default_pattern
 
 
 wildcard_constraints:
     pattern="|".join(PATTERNS),
+    controller="|".join(CONTROLLERS),
 
 
 include: "workflow/rules/patterns.smk"
 include: "workflow/rules/reference.smk"
 include: "workflow/rules/figures.smk"
 include: "workflow/rules/sets.smk"
+include: "workflow/rules/runs.smk"
 
 
 rule all:
@@ -43,5 +46,6 @@ rule all:
         expand("results/references/{pattern}.csv", pattern=PATTERNS),
         "results/tables/reference.csv",
         rules.reference_figures.output,
-        "results/sets/ecg.npz",
         "results/figures/set_slices.png",
+        rules.run_figures.output,
+        rules.compare.output,

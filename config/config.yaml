@@ -86,6 +86,7 @@ controllers:        # name -> kind (a registered controller) and its parameters;
     qp: fast        # 'fast': DAQP, set up once, warm-started; 'reference': cvxpy + Clarabel (slow)
 
 default_pattern: paper_like   # the pattern the paper's figures are drawn for
+default_controller: ecg       # and the controller
 
 reference:
   methods: [taut, lp]         # minimal-motion reference (20): taut string (exact, O(N)) and LP

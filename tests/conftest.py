@@ -15,3 +15,37 @@ ROOT = Path(__file__).resolve().parents[1]
 def cfg():
     """The paper's configuration (config/config.yaml)."""
     return load_config()
+
+
+@pytest.fixture(scope="session")
+def small_pattern(cfg):
+    """A short paper-like pattern (300 points along 0.15 m): a run of a few seconds."""
+    from dualstage.patterns import make_pattern
+
+    params = {**cfg.patterns["paper_like"].params, "n_points": 300, "path_length": 0.15}
+    return make_pattern("small", "paper_like", params, cfg.reference_range)
+
+
+@pytest.fixture(scope="session")
+def small_reference(cfg, small_pattern):
+    from dualstage.reference import minimal_motion_reference
+
+    return minimal_motion_reference(small_pattern, cfg.stroke.delta - cfg.stroke.eps)
+
+
+@pytest.fixture(scope="session")
+def resources(cfg):
+    """Admissible sets computed once for the whole session."""
+    from dualstage.controllers import Resources
+
+    return Resources(cfg)
+
+
+@pytest.fixture(scope="session")
+def ecg_run(cfg, small_pattern, small_reference, resources):
+    """One ECG run on the small pattern (fast QP path)."""
+    from dualstage.controllers import make
+    from dualstage.simulate import simulate
+
+    spec = cfg.controllers["ecg"]
+    return simulate(make("ecg", spec.kind, spec.params, cfg, resources), small_pattern, small_reference, cfg)

@@ -17,7 +17,7 @@ def run(*args):
 
 
 def test_help_for_every_subcommand():
-    for sub in ["pattern", "reference", "reference-table", "figures"]:
+    for sub in ["pattern", "reference", "reference-table", "figures", "sets", "set-figure", "run", "run-figures", "compare"]:
         r = run(sub, "--help")
         assert r.returncode == 0 and "usage: dualstage " + sub in r.stdout
 
@@ -71,3 +71,40 @@ def test_reference_table(tmp_path):
     t = pd.read_csv(out)
     assert list(t.axis) == ["x", "y"]
     assert (t.travel_rel_diff < 1e-7).all()
+
+
+def test_run_writes_a_run_directory(tmp_path, small_pattern):
+    pat = tmp_path / "p.csv"
+    write_csv(pat, small_pattern[:120])
+    out = tmp_path / "runs" / "p" / "ecg"
+    r = run("run", "--pattern", str(pat), "--controller", "ecg", "--out", str(out), "--no-recording")
+    assert r.returncode == 0, r.stderr
+    assert {"run.json", "steps.parquet", "machined.parquet", "pattern.csv"} <= {p.name for p in out.iterdir()}
+    assert "machined 120/120 points" in r.stdout
+
+
+@pytest.mark.parametrize(
+    "args, match",
+    [
+        (["--controller", "nope"], "--controller: unknown controller 'nope'"),
+        (["--controller", "ecg", "--set", "governor.nbar=0"], "'governor.nbar'"),
+    ],
+)
+def test_run_bad_input(tmp_path, small_pattern, args, match):
+    pat = tmp_path / "p.csv"
+    write_csv(pat, small_pattern[:50])
+    out = tmp_path / "out"
+    r = run("run", "--pattern", str(pat), "--out", str(out), *args)
+    assert r.returncode == 2 and match in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+def test_run_unwritable_output(tmp_path, small_pattern):
+    """An output folder that cannot be created (its parent is a file) fails before any work."""
+    pat = tmp_path / "p.csv"
+    write_csv(pat, small_pattern[:50])
+    blocker = tmp_path / "blocker"
+    blocker.write_text("a file, not a folder")
+    r = run("run", "--pattern", str(pat), "--controller", "ecg", "--out", str(blocker / "sub" / "out"))
+    assert r.returncode == 2 and "cannot create output folder" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1

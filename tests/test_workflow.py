@@ -44,12 +44,18 @@ def test_outputs(project):
         assert (project / "results" / "patterns" / f"{name}.csv").exists()
         assert (project / "results" / "references" / f"{name}.csv").exists()
         assert (project / "results" / "logs" / "pattern" / f"{name}.log").exists()
-    assert (project / "results" / "sets" / "ecg.npz").exists()
-    for fig in ["fig1_pattern", "fig2_targets", "fig4_reference_x", "fig5_reference_y", "set_slices"]:
+    assert (project / "results" / "sets" / "nbar40.npz").exists()
+    for name in TINY["patterns"]:
+        assert (project / "results" / "runs" / name / "ecg" / "run.json").exists()
+    figures = ["fig1_pattern", "fig2_targets", "fig4_reference_x", "fig5_reference_y", "set_slices"]
+    figures += ["fig6_response", "fig7_stroke_x", "fig8_stroke_y", "fig9_velocity_acceleration", "fig10_machined"]
+    for fig in figures:
         png = project / "results" / "figures" / f"{fig}.png"
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     table = (project / "results" / "tables" / "reference.csv").read_text().splitlines()
     assert len(table) == 1 + 2 * len(TINY["patterns"])
+    comparison = (project / "results" / "tables" / "comparison.csv").read_text().splitlines()
+    assert len(comparison) == 1 + len(TINY["patterns"])
 
 
 def test_nothing_to_redo(project):

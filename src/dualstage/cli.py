@@ -125,6 +125,26 @@ def cmd_figures(args: argparse.Namespace) -> None:
         print(path)
 
 
+def cmd_run_figures(args: argparse.Namespace) -> None:
+    """The paper's Figs. 6-10 from a run directory."""
+    from . import plots, rundir
+
+    for path in plots.run_figures(rundir.read(args.run), Path(args.out_dir)):
+        print(path)
+
+
+def cmd_compare(args: argparse.Namespace) -> None:
+    """One table row per run directory: comparison.csv and comparison.md."""
+    from . import compare, rundir
+
+    runs = [rundir.read(path) for path in args.run]
+    table = compare.table(runs)
+    written = compare.write_table(table, Path(args.out_dir))
+    print(compare.markdown(table))
+    for path in written:
+        print(path)
+
+
 def cmd_sets(args: argparse.Namespace) -> None:
     """Compute the constraint-admissible set P-tilde (5) and write it as .npz."""
     from . import sets
@@ -241,6 +261,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None, help="progress bar (default: on a terminal)")
     _common(p)
     p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("run-figures", help="the paper's Figs. 6-10 from a run directory")
+    p.add_argument("--run", required=True, metavar="DIR")
+    p.add_argument("--out-dir", required=True, metavar="DIR")
+    p.set_defaults(func=cmd_run_figures)
+
+    p = sub.add_parser("compare", help="the comparison table of run directories (CSV and Markdown)")
+    p.add_argument("--run", required=True, action="append", metavar="DIR", help="repeatable")
+    p.add_argument("--out-dir", required=True, metavar="DIR")
+    p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("sets", help="the constraint-admissible set P-tilde of the ECG (eqs. 4, 5, 14) as .npz")
     p.add_argument("--out", required=True, metavar="FILE.npz")

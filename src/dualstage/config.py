@@ -164,6 +164,7 @@ class Config:
     patterns: Mapping[str, PatternSpec]
     controllers: Mapping[str, ControllerSpec]
     default_pattern: str
+    default_controller: str
     reference: Reference
     raw: Mapping[str, Any] = field(repr=False, compare=False)
 
@@ -361,6 +362,11 @@ def _build(data: Mapping[str, Any]) -> Config:
         raise ConfigError(
             f"config key 'default_pattern': must be one of {', '.join(patterns)} (got {default_pattern!r})"
         )
+    default_controller = str(data["default_controller"])
+    if default_controller not in controllers:
+        raise ConfigError(
+            f"config key 'default_controller': must be one of {', '.join(controllers)} (got {default_controller!r})"
+        )
     reference = Reference(tuple(data["reference"]["methods"]))
     return Config(
         timing=timing,
@@ -374,6 +380,7 @@ def _build(data: Mapping[str, Any]) -> Config:
         patterns=MappingProxyType(patterns),
         controllers=MappingProxyType(controllers),
         default_pattern=default_pattern,
+        default_controller=default_controller,
         reference=reference,
         raw=_freeze(data),
     )

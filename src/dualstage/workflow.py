@@ -73,3 +73,11 @@ def console_script() -> str:
         return str(beside)
     found = shutil.which("dualstage")
     return found if found else f"{sys.executable} -m dualstage"
+
+
+def horizons(cfg: Config, controller: str) -> tuple[int, ...]:
+    """The horizons nbar whose admissible sets a configured controller needs."""
+    from .controllers import REGISTRY
+
+    spec = cfg.controllers[controller]
+    return tuple(REGISTRY[spec.kind].horizons(cfg, spec.params))

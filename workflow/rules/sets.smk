@@ -1,27 +1,30 @@
-# The ECG's constraint-admissible set P-tilde (eqs. 4, 5, 14): computed once, shared by both axes.
+# The constraint-admissible sets P-tilde (eqs. 4, 5, 14), one per horizon a controller needs.
+# Each is computed once and shared by both axes; it is rebuilt only when its inputs change.
 
 
-SET_KEYS = ("timing.Ts", "timing.N", "limits", "plant.slow", "governor.nbar", "sets")
+SET_KEYS = ("timing.Ts", "timing.N", "limits", "plant.slow", "sets")
 
 
 rule admissible_set:
     output:
-        "results/sets/ecg.npz",
+        "results/sets/nbar{nbar}.npz",
+    wildcard_constraints:
+        nbar=r"\d+",
     params:
         sig=lambda w: dw.signature(CFG, *SET_KEYS),
     log:
-        "results/logs/sets/ecg.log",
+        "results/logs/sets/nbar{nbar}.log",
     shell:
-        "{DUALSTAGE} sets --config {CONFIG_FILE} --out {output} > {log} 2>&1"
+        "{DUALSTAGE} sets --nbar {wildcards.nbar} --config {CONFIG_FILE} --out {output} > {log} 2>&1"
 
 
 rule set_figure:
     input:
-        "results/sets/ecg.npz",
+        f"results/sets/nbar{CFG.governor.nbar}.npz",
     output:
         "results/figures/set_slices.png",
     params:
-        sig=lambda w: dw.signature(CFG, *SET_KEYS),
+        sig=lambda w: dw.signature(CFG, *SET_KEYS, "governor.nbar"),
     log:
         "results/logs/sets/figure.log",
     shell:

@@ -69,6 +69,11 @@ class Controller(abc.ABC):
         self.cfg = cfg
         self.resources = resources
 
+    @classmethod
+    def horizons(cls, cfg, params) -> tuple[int, ...]:
+        """The horizons nbar whose admissible sets this controller uses (the workflow builds them)."""
+        return ()
+
     @abc.abstractmethod
     def reset(self, problem: Problem) -> None:
         """Prepare for a run of ``problem``."""

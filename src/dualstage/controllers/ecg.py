@@ -35,6 +35,10 @@ class ExtendedCommandGovernor(Controller):
     kind = "ecg"
     Params = Params
 
+    @classmethod
+    def horizons(cls, cfg, params):
+        return (cfg.governor.nbar,)
+
     def __init__(self, name, params, cfg, resources):
         from .. import governor  # solvers are loaded only when a controller is built
 

@@ -6,7 +6,7 @@ description: >
   (eps < delta, lower < upper limits, ...) are made by dualstage.config.
 type: object
 additionalProperties: false
-required: [timing, limits, stroke, plant, governor, sets, tolerances, simulation, patterns, controllers, default_pattern, reference]
+required: [timing, limits, stroke, plant, governor, sets, tolerances, simulation, patterns, controllers, default_pattern, default_controller, reference]
 $defs:
   positive: {type: number, exclusiveMinimum: 0}
   interval:
@@ -111,6 +111,7 @@ properties:
       properties:
         kind: {type: string}
   default_pattern: {type: string}
+  default_controller: {type: string}
   reference:
     type: object
     additionalProperties: false

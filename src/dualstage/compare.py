@@ -1,0 +1,74 @@
+"""The comparison of runs: one row per pattern x controller, from the run directories alone."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+
+from .io import atomic_file
+
+COLUMNS = {
+    "pattern": "pattern",
+    "controller": "controller",
+    "machining_time_s": "machining time [s]",
+    "lower_bound_s": "lower bound [s]",
+    "time_over_bound": "time / bound",
+    "complete": "complete",
+    "n_machined": "machined",
+    "velocity_excess_tf": "max velocity excess on T_f [m/s]",
+    "acceleration_excess_tf": "max acceleration excess on T_f [m/s^2]",
+    "max_stroke_m": "max stroke use [m]",
+    "path_x_m": "path x [m]",
+    "path_y_m": "path y [m]",
+    "controller_median_ms": "controller median [ms]",
+    "controller_p99_ms": "controller p99 [ms]",
+    "fallbacks": "fallbacks",
+}
+
+
+def row(run) -> dict:
+    """The comparison row of one run (a :class:`dualstage.rundir.Run`)."""
+    m, info = run.metrics, run.info
+    return {
+        "pattern": info["pattern_name"],
+        "controller": info["controller"],
+        "machining_time_s": m["machining_time_s"],
+        "lower_bound_s": m["lower_bound_s"],
+        "time_over_bound": m["time_over_bound"],
+        "complete": m["complete"],
+        "n_machined": f"{m['n_machined']}/{info['n_points']}",
+        "velocity_excess_tf": max(m["max_excess_tf"]["vel"], 0.0),
+        "acceleration_excess_tf": max(m["max_excess_tf"]["acc"], 0.0),
+        "max_stroke_m": m["max_stroke_m"],
+        "path_x_m": m["path_length_m"]["x"],
+        "path_y_m": m["path_length_m"]["y"],
+        "controller_median_ms": m["controller_time_median_s"] * 1e3,
+        "controller_p99_ms": m["controller_time_p99_s"] * 1e3,
+        "fallbacks": m["fallbacks"],
+    }
+
+
+def table(runs) -> pd.DataFrame:
+    """All rows, sorted by pattern then controller."""
+    return pd.DataFrame([row(r) for r in runs], columns=list(COLUMNS)).sort_values(["pattern", "controller"], ignore_index=True)
+
+
+def markdown(df: pd.DataFrame) -> str:
+    """The table as GitHub Markdown, with readable headers and rounded numbers."""
+    shown = df.rename(columns=COLUMNS)
+    lines = ["| " + " | ".join(shown.columns) + " |", "|" + "---|" * len(shown.columns)]
+    for _, r in shown.iterrows():
+        cells = [f"{v:.4g}" if isinstance(v, float) else str(v) for v in r]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def write_table(df: pd.DataFrame, out_dir: Path) -> list[Path]:
+    out_dir = Path(out_dir)
+    csv, md = out_dir / "comparison.csv", out_dir / "comparison.md"
+    with atomic_file(csv) as tmp:
+        df.to_csv(tmp, index=False, float_format="%.9g")
+    with atomic_file(md) as tmp:
+        tmp.write_text(markdown(df) + "\n")
+    return [csv, md]

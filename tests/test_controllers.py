@@ -1,0 +1,70 @@
+"""Contract tests: the same checks over every registered controller."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from dualstage.config import load_config
+from dualstage.controllers import REGISTRY, Decision, Observation, Problem, make, params_from
+from dualstage.errors import ConfigError
+from dualstage.simulate import initial_state, simulate
+
+
+def configured(cfg, kind):
+    """The configured controller of this kind, or the kind with default parameters."""
+    for spec in cfg.controllers.values():
+        if spec.kind == kind:
+            return spec.name, spec.params
+    return kind, REGISTRY[kind].Params()
+
+
+@pytest.mark.parametrize("kind", sorted(REGISTRY))
+def test_step_contract(kind, cfg, resources, small_pattern, small_reference):
+    name, params = configured(cfg, kind)
+    ctrl = make(name, kind, params, cfg, resources)
+    x0 = initial_state(small_pattern, small_reference)
+    ctrl.reset(Problem(points=small_pattern, reference=small_reference, x0=x0))
+    d = ctrl.step(Observation(k=0, t=0.0, x=x0.copy(), j=0))
+    assert isinstance(d, Decision) and isinstance(d.status, str)
+    assert np.asarray(d.command).shape == (2,) and np.all(np.isfinite(d.command))
+
+
+@pytest.mark.parametrize("kind", sorted(REGISTRY))
+def test_machines_the_small_pattern(kind, cfg, resources, small_pattern, small_reference):
+    name, params = configured(cfg, kind)
+    run = simulate(make(name, kind, params, cfg, resources), small_pattern, small_reference, cfg)
+    assert len(run.machined["j"]) == len(small_pattern)
+    assert set(run.steps) >= {"k", "t", "vx", "vy", "yx", "yy", "j", "solve_s", "status"}
+
+
+def test_unknown_kind_and_parameter():
+    def error(key, problem):
+        return ConfigError(f"{key}: {problem}")
+
+    with pytest.raises(ConfigError, match="unknown controller kind 'nope'"):
+        params_from("nope", {}, error)
+    with pytest.raises(ConfigError, match="colour: unknown parameter"):
+        params_from("ecg", {"colour": 1}, error)
+
+
+def test_params_are_frozen(cfg):
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.controllers["ecg"].params.qp = "reference"
+
+
+def test_horizons(cfg):
+    assert REGISTRY["ecg"].horizons(cfg, cfg.controllers["ecg"].params) == (cfg.governor.nbar,)
+
+
+def test_stale_set_file_is_refused(tmp_path, cfg):
+    from dualstage import sets
+    from dualstage.controllers import Resources
+    from dualstage.errors import InputError
+
+    other = load_config(overrides={"governor.nbar": 3, "limits.acceleration": [-5.0, 5.0]})
+    sets.save(sets.admissible_set(other), tmp_path / "s.npz")
+    with pytest.raises(InputError, match="built from other parameters"):
+        Resources(load_config(overrides={"governor.nbar": 3}), [str(tmp_path / "s.npz")])

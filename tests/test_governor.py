@@ -1,0 +1,154 @@
+"""The ECG's QP, its two solver paths, the index predictor and the stroke boxes."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from dualstage import governor as g
+from dualstage.controllers import make
+from dualstage.controllers.ecg import Params
+from dualstage.simulate import simulate
+
+
+@pytest.fixture(scope="module")
+def model(cfg, resources):
+    return g.governor_model(resources.admissible_set(cfg.governor.nbar), cfg)
+
+
+def brute_force_indexes(points, j0, Y, M, reach):
+    J = [j0]
+    for ell in range(Y.shape[1] - 1):
+        j = J[-1]
+        while j < len(points) and j - J[-1] < M and all(
+            abs(points[j, a] - Y[a, ell]) <= reach and abs(points[j, a] - Y[a, ell + 1]) <= reach for a in range(2)
+        ):
+            j += 1
+        J.append(j)
+    return np.array(J)
+
+
+def test_predict_indexes_matches_brute_force():
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        pts = np.cumsum(rng.normal(0, 0.005, (400, 2)), axis=0) + 0.12
+        Y = 0.12 + np.cumsum(rng.normal(0, 0.01, (2, 12)), axis=1)
+        j0 = int(rng.integers(0, 50))
+        for M in (1, 7, 500):
+            J = g.predict_indexes(pts, j0, Y, M, 0.02)
+            np.testing.assert_array_equal(J, brute_force_indexes(pts, j0, Y, M, 0.02))
+            assert np.all(np.diff(J) >= 0) and np.all(np.diff(J) <= M)
+
+
+def test_stroke_boxes_contain_exactly_the_admissible_positions():
+    rng = np.random.default_rng(1)
+    pts = rng.uniform(0.1, 0.14, (60, 2))
+    J = np.array([0, 5, 5, 12, 30])
+    lo, hi = g.stroke_boxes(pts, J, 0.025, g.UNBOUNDED)
+    for ell in range(len(J) - 1):
+        group = pts[J[ell] : J[ell + 1]]
+        for a in range(2):
+            if len(group) == 0:
+                continue
+            want_lo, want_hi = group[:, a].max() - 0.025, group[:, a].min() + 0.025
+            # the interval's end instant (index ell) and its start (index ell - 1) are inside the box
+            assert lo[a, ell] >= want_lo - 1e-15 and hi[a, ell] <= want_hi + 1e-15
+            if ell > 0:
+                assert lo[a, ell - 1] >= want_lo - 1e-15 and hi[a, ell - 1] <= want_hi + 1e-15
+    # instant 1 (end of interval 0, start of the empty interval 1) carries interval 0's box exactly
+    np.testing.assert_allclose([lo[0, 0], hi[0, 0]], [pts[0:5, 0].max() - 0.025, pts[0:5, 0].min() + 0.025])
+    assert lo[0, 1] == pts[5:12, 0].max() - 0.025  # instant 2 only bounds interval 2's points
+
+
+class Shadow:
+    """Solves each QP with both paths; records the largest difference of the commands; returns the fast answer."""
+
+    def __init__(self, model, tol):
+        self.model = model
+        self.fast, self.reference = g.FastQP(model, tol), g.ReferenceQP(model, 1e-10)
+        self.diffs, self.worse, self.gaps = [], [], []
+
+    def solve(self, x, r, box_lo, box_hi):
+        w, w_ref = self.fast.solve(x, r, box_lo, box_hi), self.reference.solve(x, r, box_lo, box_hi)
+        self.diffs.append(abs((w[0] + w[-1]) - (w_ref[0] + w_ref[-1])))
+        # how much worse the fast answer's objective is, where the reference answer is admissible
+        if g.violation(self.model, x, w_ref, box_lo, box_hi) <= 1e-9:
+            self.worse.append(g.cost(self.model, w, r) - g.cost(self.model, w_ref, r))
+        return w
+
+
+def test_fast_and_reference_paths_agree(cfg, resources, small_pattern, small_reference):
+    """On every QP of a run (72 steps), both paths reach the same optimum.
+
+    The objective is very flat along some directions (R = 0.01 against
+    N Q = 3, and many rows nearly active), so an interior-point answer
+    (Clarabel) may sit up to ~3e-5 m away in command for a cost 1e-11 higher.
+    DAQP's active-set answer is exact to its primal tolerance: its cost is
+    never worse than Clarabel's, the costs agree to 1e-9, and the commands to
+    1e-4 m (median 1e-6 m). On the worst step seen, OSQP at 1e-12 accuracy
+    gives DAQP's command exactly.
+    """
+    short = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, time_limit_s=100 * cfg.timing.Ts))
+    ctrl = make("ecg", "ecg", Params(), short, resources)
+    ctrl.qps = [Shadow(ctrl.model, cfg.tolerances.solver) for _ in range(2)]
+    simulate(ctrl, small_pattern, small_reference, short)
+    diffs = np.concatenate([q.diffs for q in ctrl.qps])
+    assert len(diffs) > 100 and np.median(diffs) < 1e-6 and diffs.max() < 1e-4
+    worse = np.concatenate([q.worse for q in ctrl.qps])
+    assert len(worse) > 0.9 * len(diffs) and worse.max() <= 1e-12 and np.abs(worse).max() <= 1e-9
+
+
+def test_qp_answer_is_optimal_and_admissible(cfg, model):
+    """Against the reference path on one step from rest, and its constraints hold."""
+    x = np.array([0.1, 0.0])
+    r = np.linspace(0.1, 0.16, model.nbar + 1)  # a reference running away
+    box_lo = np.full(model.nbar + 1, -g.UNBOUNDED)
+    box_hi = np.full(model.nbar + 1, g.UNBOUNDED)
+    box_hi[:3] = 0.105  # the next three instants must stay near the start
+    fast = g.FastQP(model, cfg.tolerances.solver).solve(x, r, box_lo, box_hi)
+    ref = g.ReferenceQP(model, 1e-10).solve(x, r, box_lo, box_hi)
+    assert g.violation(model, x, fast, box_lo, box_hi) <= 1e-9
+    assert g.cost(model, fast, r) <= g.cost(model, ref, r) + 1e-9
+    np.testing.assert_allclose(fast, ref, atol=1e-5)
+    y = g.predicted_positions(model, x, fast)
+    assert y[1:4].max() <= 0.105 + 1e-9 and y[-1] > 0.13  # it moves on once the boxes allow
+
+
+def test_shifted_plan_stays_admissible(cfg, model, resources):
+    """Recursive feasibility as the controller uses it: the shifted plan from the next state verifies."""
+    aset = resources.admissible_set(cfg.governor.nbar)
+    x = np.array([0.1, 0.0])
+    r = np.full(model.nbar + 1, 0.2)
+    no_box = np.full(model.nbar + 1, g.UNBOUNDED)
+    w = g.FastQP(model, cfg.tolerances.solver).solve(x, r, -no_box, no_box)
+    A, B = aset.model.A, aset.model.B
+    for _ in range(aset.N):
+        x = A @ x + B[:, 0] * (w[0] + w[-1])
+    assert g.violation(model, x, g.shift(w), -no_box, no_box) <= 1e-9
+
+
+def test_injected_failures_fall_back_to_the_shifted_plan(cfg, resources, small_pattern, small_reference):
+    """With 20 % of solves failing, the loop still completes, counts each fallback and stays admissible."""
+    ctrl = make("ecg", "ecg", Params(fail_fraction=0.2, seed=3), cfg, resources)
+    run = simulate(ctrl, small_pattern, small_reference, cfg)
+    status = run.steps["status"]
+    assert (status == "fallback").sum() >= 0.2 * len(status)  # an axis fails with p = 0.2 on each of 2 axes
+    assert not (status == "fallback_unverified").any()
+    assert len(run.machined["j"]) == len(small_pattern)
+    assert run.steps["excess_vel_tf"].max() <= 0 and run.steps["excess_acc_tf"].max() <= 0
+
+
+def test_steady_progress(ecg_run, cfg):
+    """No standing still: the known trap (boxes met to solver precision, tested exactly) freezes the machine.
+
+    Every second of the run machines points, and no stretch of 10 steps machines none.
+    """
+    j = ecg_run.steps["j"]
+    gaps = np.diff(j)
+    assert np.all(gaps >= 0)
+    window = 10
+    stalled = np.convolve(gaps > 0, np.ones(window), "valid") == 0
+    assert not stalled.any()
+    assert (ecg_run.steps["status"] == "optimal").all()
