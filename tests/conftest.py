@@ -5,8 +5,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
 
 from dualstage.config import load_config
+
+# property tests are deterministic: the same examples on every run (and in CI)
+settings.register_profile("dualstage", derandomize=True, print_blob=True)
+settings.load_profile("dualstage")
 
 ROOT = Path(__file__).resolve().parents[1]
 

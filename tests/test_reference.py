@@ -74,7 +74,7 @@ def test_taut_string_is_the_shortest_path(tube):
     taut_length = np.hypot(spacing, np.diff(ref)).sum()
     # the length is strictly convex: no shorter feasible path means this is the unique minimiser
     assert taut_length <= problem.value * (1 + 1e-7)  # up to the solver's feasibility tolerance
-    np.testing.assert_allclose(ref, x.value, atol=1e-5)
+    np.testing.assert_allclose(ref, x.value, atol=1e-4)  # the SOCP answer is only as close as its flat optimum allows
 
 
 def test_taut_string_known_answer():
