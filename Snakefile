@@ -25,6 +25,7 @@ DUALSTAGE = dw.console_script()
 CONFIG_FILE = dw.write_effective_config(CFG, "results/config.effective.yaml")
 PATTERNS = list(CFG.patterns)
 CONTROLLERS = list(CFG.controllers)
+EXTRA_RUNS = list(CFG.extensions.runs)  # written by a user's own rules (extensions.rules)
 DEFAULT = CFG.default_pattern
 
 
@@ -38,6 +39,12 @@ include: "workflow/rules/reference.smk"
 include: "workflow/rules/figures.smk"
 include: "workflow/rules/sets.smk"
 include: "workflow/rules/runs.smk"
+
+
+for extra_rules in CFG.extensions.rules:
+
+    include: extra_rules
+
 
 
 rule all:

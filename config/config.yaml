@@ -84,6 +84,27 @@ controllers:        # name -> kind (a registered controller) and its parameters;
   ecg:
     kind: ecg       # extended command governor, eqs. (15)-(18), (21)
     qp: fast        # 'fast': DAQP, set up once, warm-started; 'reference': cvxpy + Clarabel (slow)
+  mpc:
+    kind: mpc       # bounded tracking-error MPC, after the paper's ref. [12]; see README "Baselines"
+    horizon: 0      # T_s steps optimised; 0 = governor.nbar, the ECG's horizon
+    tracking_weight: 1.0    # q on (y - r)^2 at the T_s instants [1/m^2]; our tuning
+    rate_weight: 0.01       # q_du on (u_i - u_(i-1))^2 [1/m^2]; our tuning
+  freqsplit:
+    kind: freqsplit # frequency separation, the paper's ref. [9]; see README "Baselines"
+    rate: 0         # point rate [points/s]; 0 = 1/T_f, the full machining rate
+    cutoff_hz: 0.5  # Butterworth low-pass cut-off for the slow stage [Hz]; our tuning
+    order: 2        # filter order
+  freqsplit_fastest:
+    kind: freqsplit # the same, at the fastest point rate at which it completes
+    rate: 0         # upper end of the search [points/s]; 0 = 1/T_f
+    cutoff_hz: 0.5
+    order: 2
+    bisect: true    # bisection between J / (0.9 time_limit_s) and `rate`
+
+extensions:         # your own baselines; see README "Add a baseline"
+  controller_modules: []    # Python files that define and register a controller (one file each)
+  rules: []                 # extra Snakemake rule files (.smk) the Snakefile includes
+  runs: []                  # names of runs those rules write as results/runs/{pattern}/{name}
 
 default_pattern: paper_like   # the pattern the paper's figures are drawn for
 default_controller: ecg       # and the controller

@@ -7,6 +7,7 @@ and the command exits with status 2 having written nothing.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -137,9 +138,21 @@ def cmd_compare(args: argparse.Namespace) -> None:
     """One table row per run directory: comparison.csv and comparison.md."""
     from . import compare, rundir
 
+    from . import recording
+
     runs = [rundir.read(path) for path in args.run]
     table = compare.table(runs)
     written = compare.write_table(table, Path(args.out_dir))
+    if args.figure_dir:
+        for name in sorted({r.info["pattern_name"] for r in runs}):
+            group = [r for r in runs if r.info["pattern_name"] == name]
+            written.append(compare.figure(group, Path(args.figure_dir) / f"comparison_{name}.png"))
+    if args.recording:
+        from .io import atomic_file
+
+        with atomic_file(args.recording) as tmp:
+            recording.write_comparison(runs, tmp)
+        written.append(Path(args.recording))
     print(compare.markdown(table))
     for path in written:
         print(path)
@@ -186,8 +199,19 @@ def cmd_run(args: argparse.Namespace) -> None:
 
     writable_parent(Path(args.out))  # fail before the work, not after it
     spec = cfg.controllers[args.controller]
-    controller = make(spec.name, spec.kind, spec.params, cfg, Resources(cfg, args.set_file or []))
+    resources = Resources(cfg, args.set_file or [])
+    controller = make(spec.name, spec.kind, spec.params, cfg, resources)
     reference = minimal_motion_reference(points, cfg.stroke.delta - cfg.stroke.eps)
+    tuning = None
+    if getattr(spec.params, "bisect", False):
+        from .controllers.freqsplit import point_rate
+        from .tuning import fastest_completing
+
+        hi = point_rate(spec.params, cfg)
+        best, history = fastest_completing(spec, points, reference, cfg, resources, hi)
+        rate = best if best is not None else history[-1]["rate"]
+        tuning = {"parameter": "rate", "value": rate, "completes": best is not None, "history": history}
+        controller = make(spec.name, spec.kind, dataclasses.replace(spec.params, rate=rate, bisect=False), cfg, resources)
     progress = sys.stderr.isatty() if args.progress is None else args.progress
     t0 = time.perf_counter()
     result = simulate(controller, points, reference, cfg, progress=progress)
@@ -195,6 +219,9 @@ def cmd_run(args: argparse.Namespace) -> None:
     x0 = initial_state(points, reference)
     run = rundir.assemble(result, points, reference, x0, cfg, spec.name, args.pattern, Path(args.pattern).stem)
     run.info["metrics"]["wall_time_s"] = wall
+    run.info["params"] = dataclasses.asdict(spec.params)
+    if tuning:
+        run.info["tuning"] = tuning
     rundir.write(run, args.out, recording=not args.no_recording)
     m = run.metrics
     print(
@@ -269,7 +296,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("compare", help="the comparison table of run directories (CSV and Markdown)")
     p.add_argument("--run", required=True, action="append", metavar="DIR", help="repeatable")
-    p.add_argument("--out-dir", required=True, metavar="DIR")
+    p.add_argument("--out-dir", required=True, metavar="DIR", help="for comparison.csv and comparison.md")
+    p.add_argument("--figure-dir", metavar="DIR", help="also write comparison_{pattern}.png here")
+    p.add_argument("--recording", metavar="FILE.rrd", help="also write one recording of all runs, each under /{pattern}/{controller}")
     p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("sets", help="the constraint-admissible set P-tilde of the ECG (eqs. 4, 5, 14) as .npz")

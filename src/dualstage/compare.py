@@ -24,6 +24,7 @@ COLUMNS = {
     "controller_median_ms": "controller median [ms]",
     "controller_p99_ms": "controller p99 [ms]",
     "fallbacks": "fallbacks",
+    "note": "note",
 }
 
 
@@ -46,7 +47,22 @@ def row(run) -> dict:
         "controller_median_ms": m["controller_time_median_s"] * 1e3,
         "controller_p99_ms": m["controller_time_p99_s"] * 1e3,
         "fallbacks": m["fallbacks"],
+        "note": note(info),
     }
+
+
+def note(info) -> str:
+    """What a reader needs to know about a row: a tuned setting, or where it stopped."""
+    parts = []
+    tuning = info.get("tuning")
+    if tuning:
+        found = "fastest completing" if tuning["completes"] else "none completes; slowest tried"
+        parts.append(f"{tuning['parameter']} {tuning['value']:.4g} ({found}, {len(tuning['history'])} runs)")
+    elif "rate" in info.get("params", {}):
+        parts.append(f"rate {info['params']['rate'] or 1 / (info['Ts'] / info['M']):.4g}")
+    if not info["metrics"]["complete"]:
+        parts.append(f"stuck after point {info['metrics']['n_machined']}")
+    return "; ".join(parts)
 
 
 def table(runs) -> pd.DataFrame:
@@ -72,3 +88,36 @@ def write_table(df: pd.DataFrame, out_dir: Path) -> list[Path]:
     with atomic_file(md) as tmp:
         tmp.write_text(markdown(df) + "\n")
     return [csv, md]
+
+
+def figure(runs, path: Path) -> Path:
+    """j(t) of every controller on one plot, and their slow-stage paths over the pattern (one pattern)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig, (ax_j, ax_xy) = plt.subplots(1, 2, figsize=(13, 5.5), gridspec_kw={"width_ratios": [3, 2]})
+    pattern = runs[0].pattern
+    ax_xy.plot(pattern[:, 0], pattern[:, 1], ".", ms=0.8, color="0.7", label="pattern")
+    for i, run in enumerate(sorted(runs, key=lambda r: r.info["controller"])):
+        t = run.machined["t"].to_numpy()
+        m = run.metrics
+        label = f"{run.info['controller']}: {m['n_machined']}/{run.info['n_points']}" + (f" in {m['machining_time_s']:.1f} s" if m["complete"] else " (stuck)")
+        ax_j.step(np.r_[0.0, t], np.arange(len(t) + 1), where="post", color=f"C{i}", label=label)
+        ax_xy.plot(run.samples["yx"], run.samples["yy"], "-", lw=0.9, color=f"C{i}", label=run.info["controller"])
+    ax_j.axhline(len(pattern), color="k", lw=0.6, ls=":")
+    ax_j.set_xlabel("time [s]")
+    ax_j.set_ylabel("points machined j(t)")
+    ax_j.legend(fontsize=8, loc="lower right")
+    ax_xy.set_aspect("equal")
+    ax_xy.set_xlabel("x [m]")
+    ax_xy.set_ylabel("y [m]")
+    ax_xy.legend(fontsize=7, loc="upper right")
+    fig.suptitle(f"Comparison on pattern {runs[0].info['pattern_name']}")
+    fig.tight_layout()
+    with atomic_file(path) as tmp:
+        fig.savefig(tmp, dpi=130, format="png")
+    plt.close(fig)
+    return path

@@ -10,6 +10,7 @@ one-line message naming the key.
 from __future__ import annotations
 
 import copy
+import hashlib
 import json
 from dataclasses import dataclass, field
 from functools import cache
@@ -145,6 +146,15 @@ class ControllerSpec:
 
 
 @dataclass(frozen=True)
+class Extensions:
+    """A user's own controllers (modules), Snakemake rules and the runs those rules write."""
+
+    controller_modules: tuple[str, ...]
+    rules: tuple[str, ...]
+    runs: tuple[str, ...]
+
+
+@dataclass(frozen=True)
 class Reference:
     methods: tuple[str, ...]
 
@@ -163,6 +173,7 @@ class Config:
     simulation: Simulation
     patterns: Mapping[str, PatternSpec]
     controllers: Mapping[str, ControllerSpec]
+    extensions: Extensions
     default_pattern: str
     default_controller: str
     reference: Reference
@@ -356,7 +367,14 @@ def _build(data: Mapping[str, Any]) -> Config:
         name: PatternSpec(name, spec["family"], MappingProxyType(validate_params(name, spec)))
         for name, spec in data["patterns"].items()
     }
+    ext = data["extensions"]
+    extensions = Extensions(tuple(ext["controller_modules"]), tuple(ext["rules"]), tuple(ext["runs"]))
+    for i, module in enumerate(extensions.controller_modules):
+        _import_controller_module(module, f"extensions.controller_modules.{i}")
     controllers = {name: _controller(name, spec) for name, spec in data["controllers"].items()}
+    clash = sorted(set(extensions.runs) & set(controllers))
+    if clash:
+        raise ConfigError(f"config key 'extensions.runs': {clash[0]!r} is also a configured controller; names must differ")
     default_pattern = str(data["default_pattern"])
     if default_pattern not in patterns:
         raise ConfigError(
@@ -379,11 +397,33 @@ def _build(data: Mapping[str, Any]) -> Config:
         simulation=simulation,
         patterns=MappingProxyType(patterns),
         controllers=MappingProxyType(controllers),
+        extensions=extensions,
         default_pattern=default_pattern,
         default_controller=default_controller,
         reference=reference,
         raw=_freeze(data),
     )
+
+
+def _import_controller_module(path: str, key: str) -> None:
+    """Import a user's controller file once, so that its @register runs."""
+    import importlib.util
+    import sys
+
+    file = Path(path).resolve()
+    if not file.is_file():
+        raise ConfigError(f"config key '{key}': no such Python file {path!r}")
+    name = f"dualstage_user_{file.stem}_{hashlib.sha1(str(file).encode()).hexdigest()[:8]}"
+    if name in sys.modules:
+        return
+    spec = importlib.util.spec_from_file_location(name, file)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    try:
+        spec.loader.exec_module(module)
+    except Exception as err:
+        del sys.modules[name]
+        raise ConfigError(f"config key '{key}': importing {path!r} failed ({type(err).__name__}: {err})") from None
 
 
 def _controller(name: str, spec: Mapping[str, Any]) -> ControllerSpec:

@@ -182,6 +182,29 @@ def stroke_boxes(points, J, half, unbounded):  # pragma: no cover - compiled
     return lo, hi
 
 
+@dataclass(frozen=True)
+class Targets:
+    """What the index prediction gives a step: predicted indexes, desired sequence (21) and boxes S_k."""
+
+    J: np.ndarray  # predicted machined counts at t_k..t_k+L
+    r: np.ndarray  # desired reference of both axes at t_k..t_k+L-1, shape (2, L)
+    box_lo: np.ndarray  # bounds on the positions at t_k+1..t_k+L, shape (2, L)
+    box_hi: np.ndarray
+
+
+def targets(points: np.ndarray, c_hat: np.ndarray, j: int, Y: np.ndarray, M: int, reach: float, half_box: float) -> Targets:
+    """Index prediction from predicted positions Y (2, L + 1), then eq. (21) and the stroke boxes."""
+    J = predict_indexes(points, j, Y, M, reach)
+    box_lo, box_hi = stroke_boxes(points, J, half_box, UNBOUNDED)
+    return Targets(J=J, r=desired_reference(c_hat, J), box_lo=box_lo, box_hi=box_hi)
+
+
+def warm_up() -> None:
+    """Compile the index predictor and the stroke boxes now (numba), not in the first control step."""
+    pts = np.zeros((2, 2))
+    targets(pts, pts, 0, np.zeros((2, 3)), 1, 1.0, 1.0)
+
+
 def constraint_bounds(model: GovernorModel, x: np.ndarray, box_lo: np.ndarray, box_hi: np.ndarray):
     """Bounds of the stacked constraints [Hw; pos_w] w for state x: (lower, upper)."""
     offset = model.pos_x @ x
@@ -197,27 +220,40 @@ def violation(model: GovernorModel, x: np.ndarray, w: np.ndarray, box_lo: np.nda
     return float(max(pset.max(), (y - box_hi).max(), (box_lo - y).max()))
 
 
-class FastQP:
-    """The QP of eq. (17) in DAQP: set up once, then only f and the bounds change, warm-started."""
+class DenseQP:
+    """A QP  min 0.5 w'Hw + f'w  s.t.  lower <= A w <= upper  in DAQP, set up once.
 
-    def __init__(self, model: GovernorModel, tol: float):
-        self.model = model
-        self.A = np.ascontiguousarray(np.vstack([model.Hw, model.pos_w]))
+    H and A are fixed; each :meth:`solve` updates only f and the bounds and
+    warm-starts from the last active set. Shared by the ECG and the MPC baseline.
+    """
+
+    def __init__(self, hessian: np.ndarray, A: np.ndarray, tol: float):
         self.qp = daqp.Model()
-        m = self.A.shape[0]
-        flag, _ = self.qp.setup(
-            model.hessian, np.zeros(model.nbar + 1), self.A, np.full(m, 1e30), np.full(m, -1e30), np.zeros(m, dtype=np.int32)
-        )
+        m = A.shape[0]
+        n = hessian.shape[0]
+        flag, _ = self.qp.setup(hessian, np.zeros(n), np.ascontiguousarray(A), np.full(m, 1e30), np.full(m, -1e30), np.zeros(m, dtype=np.int32))
         if flag < 0:
             raise RuntimeError(f"DAQP setup failed (exit flag {flag})")
         self.qp.settings = {"primal_tol": tol}
 
+    def solve(self, f: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray | None:
+        """The optimum, or None if the solver did not find one."""
+        self.qp.update(f=f, bupper=np.minimum(upper, 1e30), blower=np.maximum(lower, -1e30))
+        w, _, flag, _ = self.qp.solve()
+        return np.array(w) if flag in DAQP_OPTIMAL else None
+
+
+class FastQP:
+    """The QP of eq. (17) in DAQP (:class:`DenseQP`): per step only f and the bounds change."""
+
+    def __init__(self, model: GovernorModel, tol: float):
+        self.model = model
+        self.qp = DenseQP(model.hessian, np.vstack([model.Hw, model.pos_w]), tol)
+
     def solve(self, x: np.ndarray, r: np.ndarray, box_lo: np.ndarray, box_hi: np.ndarray) -> np.ndarray | None:
         """The optimal plan w, or None if the solver did not find one."""
         lower, upper = constraint_bounds(self.model, x, box_lo, box_hi)
-        self.qp.update(f=linear_term(self.model, r), bupper=upper, blower=np.maximum(lower, -1e30))
-        w, _, flag, _ = self.qp.solve()
-        return np.array(w) if flag in DAQP_OPTIMAL else None
+        return self.qp.solve(linear_term(self.model, r), lower, upper)
 
 
 class ReferenceQP:

@@ -67,7 +67,7 @@ def run_metrics(
         "complete": bool(n_machined == len(points)),
         "n_machined": n_machined,
         **bound,
-        "time_over_bound": t_last / bound["lower_bound_s"] if n_machined else float("nan"),
+        "time_over_bound": t_last / bound["lower_bound_s"] if n_machined == len(points) else float("nan"),
         "max_velocity_tf": float(np.max(steps["vel_max_tf"])),
         "max_acceleration_tf": float(np.max(steps["acc_max_tf"])),
         "max_velocity_tp": float(np.max(steps["vel_max_tp"])),

@@ -12,6 +12,7 @@ import hashlib
 import json
 import shutil
 import sys
+from functools import cache
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -54,10 +55,21 @@ def write_effective_config(cfg: Config, path: str | Path) -> str:
     return str(path)
 
 
+@cache
+def code_signature() -> str:
+    """A hash of the package's source: results are recomputed when the code that made them changes."""
+    root = Path(__file__).resolve().parent
+    digest = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        digest.update(path.relative_to(root).as_posix().encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
 def signature(cfg: Config, *keys: str) -> str:
-    """A short hash of the configuration values under the dotted ``keys``."""
+    """A short hash of the configuration values under the dotted ``keys`` and of the package's code."""
     data = cfg.to_dict()
-    picked = {}
+    picked = {"code": code_signature()}
     for key in keys:
         node: Any = data
         for part in key.split("."):

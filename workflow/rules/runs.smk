@@ -34,6 +34,8 @@ rule run_figures:
         "results/figures/fig8_stroke_y.png",
         "results/figures/fig9_velocity_acceleration.png",
         "results/figures/fig10_machined.png",
+    params:
+        sig=lambda w: dw.signature(CFG),
     log:
         "results/logs/run_figures.log",
     shell:
@@ -42,13 +44,17 @@ rule run_figures:
 
 rule compare:
     input:
-        expand("results/runs/{pattern}/{controller}", pattern=PATTERNS, controller=CONTROLLERS),
+        expand("results/runs/{pattern}/{controller}", pattern=PATTERNS, controller=CONTROLLERS + EXTRA_RUNS),
     output:
         "results/tables/comparison.csv",
         "results/tables/comparison.md",
+        expand("results/figures/comparison_{pattern}.png", pattern=PATTERNS),
+        "results/recordings/compare.rrd",
     params:
+        sig=lambda w: dw.signature(CFG),
         runs=lambda w, input: " ".join(f"--run {d}" for d in input),
     log:
         "results/logs/compare.log",
     shell:
-        "{DUALSTAGE} compare {params.runs} --out-dir results/tables > {log} 2>&1"
+        "{DUALSTAGE} compare {params.runs} --out-dir results/tables --figure-dir results/figures"
+        " --recording results/recordings/compare.rrd > {log} 2>&1"

@@ -52,6 +52,7 @@ class ExtendedCommandGovernor(Controller):
         self.reach = cfg.stroke.delta - tol.stroke_box_margin + tol.accept  # predictor's acceptance
         self.half_box = cfg.stroke.delta - tol.stroke_box_margin  # S_k
         self.M = cfg.timing.M
+        governor.warm_up()
 
     def reset(self, problem: Problem) -> None:
         self.points = np.ascontiguousarray(problem.points)
@@ -64,9 +65,8 @@ class ExtendedCommandGovernor(Controller):
         g, model = self.g, self.model
         shifted = self.plan if obs.k == 0 else np.array([g.shift(w) for w in self.plan])
         Y = np.array([g.predicted_positions(model, obs.x[a], shifted[a]) for a in range(2)])
-        J = g.predict_indexes(self.points, obs.j, Y, self.M, self.reach)
-        r = g.desired_reference(self.c_hat, J)
-        box_lo, box_hi = g.stroke_boxes(self.points, J, self.half_box, g.UNBOUNDED)
+        tg = g.targets(self.points, self.c_hat, obs.j, Y, self.M, self.reach, self.half_box)
+        r, box_lo, box_hi = tg.r, tg.box_lo, tg.box_hi
         plan = np.empty_like(shifted)
         status = STATUS_OPTIMAL
         for a in range(2):

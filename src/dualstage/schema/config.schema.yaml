@@ -6,7 +6,7 @@ description: >
   (eps < delta, lower < upper limits, ...) are made by dualstage.config.
 type: object
 additionalProperties: false
-required: [timing, limits, stroke, plant, governor, sets, tolerances, simulation, patterns, controllers, default_pattern, default_controller, reference]
+required: [timing, limits, stroke, plant, governor, sets, tolerances, simulation, patterns, controllers, extensions, default_pattern, default_controller, reference]
 $defs:
   positive: {type: number, exclusiveMinimum: 0}
   interval:
@@ -110,6 +110,17 @@ properties:
       required: [kind]
       properties:
         kind: {type: string}
+  extensions:
+    type: object
+    additionalProperties: false
+    required: [controller_modules, rules, runs]
+    properties:
+      controller_modules: {type: array, items: {type: string}}
+      rules: {type: array, items: {type: string}}
+      runs:
+        type: array
+        uniqueItems: true
+        items: {type: string, pattern: "^[A-Za-z0-9_-]+$"}
   default_pattern: {type: string}
   default_controller: {type: string}
   reference:

@@ -1,0 +1,54 @@
+"""The fastest setting at which a controller completes a pattern, by bisection on a rate parameter.
+
+Used for the frequency-split baseline (``bisect: true``): its point rate is
+searched between the slowest rate that fits the time limit and the
+configured one. Each candidate is a full run of the shared simulator;
+completion need not be monotone in the rate, so the answer is the fastest
+completing rate the bisection found, with its history.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from .controllers import make
+from .simulate import simulate
+
+SETTLE_S = 2.0  # after the open-loop command ends, the slow stage settles within this long (4 Hz servo)
+
+
+def fastest_completing(spec, points, reference, cfg, resources, hi: float, rel_tol: float = 0.02, max_runs: int = 14):
+    """Bisect the ``rate`` of controller ``spec`` between J / (0.9 T_limit) and ``hi``.
+
+    Returns
+    -------
+    (float | None, list[dict])
+        The fastest completing rate found (None if even the slowest fails) and
+        every candidate tried: rate, complete, machining time.
+    """
+    J = len(points)
+    lo = J / (0.9 * cfg.simulation.time_limit_s)
+    history = []
+
+    def completes(rate: float) -> bool:
+        params = dataclasses.replace(spec.params, rate=rate, bisect=False)
+        limit = min(cfg.simulation.time_limit_s, J / rate + SETTLE_S)  # nothing changes once the command ends
+        short = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, time_limit_s=limit))
+        run = simulate(make(spec.name, spec.kind, params, short, resources), points, reference, short)
+        done = len(run.machined["j"]) == J
+        history.append({"rate": rate, "complete": done, "machining_time_s": float(run.machined["t"][-1]) if len(run.machined["t"]) else None})
+        return done
+
+    if completes(hi):
+        return hi, history
+    if not completes(lo):
+        return None, history
+    while hi / lo > 1 + rel_tol and len(history) < max_runs:
+        mid = float(np.sqrt(lo * hi))  # rates span decades: bisect in log
+        if completes(mid):
+            lo = mid
+        else:
+            hi = mid
+    return lo, history
