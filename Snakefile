@@ -23,15 +23,15 @@ except ConfigError as err:
 
 DUALSTAGE = dw.console_script()
 CONFIG_FILE = dw.write_effective_config(CFG, "results/config.effective.yaml")
-PATTERNS = list(CFG.patterns)
-CONTROLLERS = list(CFG.controllers)
+PATTERNS = list(CFG.select.patterns)
+CONTROLLERS = list(CFG.select.controllers)
 EXTRA_RUNS = list(CFG.extensions.runs)  # written by a user's own rules (extensions.rules)
 DEFAULT = CFG.default_pattern
 
 
-wildcard_constraints:
-    pattern="|".join(PATTERNS),
-    controller="|".join(CONTROLLERS),
+wildcard_constraints:  # any configured one can be built; the selection is what `all` asks for
+    pattern="|".join(CFG.patterns),
+    controller="|".join(CFG.controllers),
 
 
 include: "workflow/rules/patterns.smk"

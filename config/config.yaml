@@ -101,6 +101,10 @@ controllers:        # name -> kind (a registered controller) and its parameters;
     order: 2
     bisect: true    # bisection between J / (0.9 time_limit_s) and `rate`
 
+select:            # which configured patterns and controllers the workflow runs: all, or a list of names
+  patterns: all
+  controllers: all
+
 extensions:         # your own baselines; see README "Add a baseline"
   controller_modules: []    # Python files that define and register a controller (one file each)
   rules: []                 # extra Snakemake rule files (.smk) the Snakefile includes

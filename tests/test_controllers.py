@@ -33,11 +33,18 @@ def test_step_contract(kind, cfg, resources, small_pattern, small_reference):
 
 
 @pytest.mark.parametrize("kind", sorted(REGISTRY))
-def test_machines_the_small_pattern(kind, cfg, resources, small_pattern, small_reference):
+def test_runs_the_small_pattern(kind, cfg, resources, small_pattern, small_reference):
+    """Every controller makes progress; one that claims to enforce the constraints completes within them."""
     name, params = configured(cfg, kind)
-    run = simulate(make(name, kind, params, cfg, resources), small_pattern, small_reference, cfg)
-    assert len(run.machined["j"]) == len(small_pattern)
+    ctrl = make(name, kind, params, cfg, resources)
+    run = simulate(ctrl, small_pattern, small_reference, cfg)
     assert set(run.steps) >= {"k", "t", "vx", "vy", "yx", "yy", "j", "solve_s", "status"}
+    assert len(run.machined["j"]) > 0
+    if ctrl.enforces_constraints:
+        assert len(run.machined["j"]) == len(small_pattern)
+        for q in ("pos", "vel", "acc"):
+            assert run.steps[f"excess_{q}_tf"].max() <= 0.0
+        assert not np.char.startswith(run.steps["status"].astype(str), "fallback").any()
 
 
 def test_unknown_kind_and_parameter():

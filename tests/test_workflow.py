@@ -14,13 +14,19 @@ ROOT = Path(__file__).resolve().parents[1]
 SNAKEMAKE = str(Path(sys.executable).with_name("snakemake"))
 
 TINY = {
-    "patterns": {
-        "paper_like": {"n_points": 300, "path_length": 0.3},
-        "pcb": {"n_components": 8},
-        "spiral": {"n_points": 200},
-        "raster": {"rows": 3, "columns": 40},
-    }
+    "patterns": {"paper_like": {"n_points": 300, "path_length": 0.3}, "pcb": {"n_components": 8}},
+    "select": {"patterns": ["paper_like", "pcb"]},
 }
+EXAMPLES = ("baselines/next_point.py", "my.yaml", "baselines/hold.smk", "baselines/hold_run.py", "my-rule.yaml")
+CONFIGS = ("tiny.yaml", "my.yaml", "my-rule.yaml")
+
+
+def readme_example(name):
+    """The code block that follows `<!-- example: NAME -->` in README.md, verbatim."""
+    text = (ROOT / "README.md").read_text()
+    after = text.split(f"<!-- example: {name} -->", 1)[1]
+    block = after.split("```", 2)[1]
+    return block.split("\n", 1)[1]  # drop the language tag
 
 
 def snakemake(cwd, *args):
@@ -34,7 +40,10 @@ def project(tmp_path_factory):
     shutil.copytree(ROOT / "workflow", d / "workflow")  # links resolved: the copy stands alone
     shutil.copytree(ROOT / "config", d / "config")
     (d / "tiny.yaml").write_text(yaml.safe_dump(TINY))
-    r = snakemake(d, "-j2", "--configfile", "tiny.yaml")
+    for name in EXAMPLES:  # README "Add a baseline", both ways, exactly as written there
+        (d / name).parent.mkdir(parents=True, exist_ok=True)
+        (d / name).write_text(readme_example(name))
+    r = snakemake(d, "-j2", "--configfile", *CONFIGS)
     assert r.returncode == 0, r.stderr[-3000:]
     return d
 
@@ -54,21 +63,35 @@ def test_outputs(project):
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     table = (project / "results" / "tables" / "reference.csv").read_text().splitlines()
     assert len(table) == 1 + 2 * len(TINY["patterns"])
-    comparison = (project / "results" / "tables" / "comparison.csv").read_text().splitlines()
-    assert len(comparison) == 1 + len(TINY["patterns"])
+    import pandas as pd
+
+    comparison = pd.read_csv(project / "results" / "tables" / "comparison.csv")
+    controllers = {"ecg", "mpc", "freqsplit", "freqsplit_fastest", "next_point", "hold"}
+    assert set(comparison.controller) == controllers
+    assert len(comparison) == len(controllers) * len(TINY["patterns"])
+    ecg = comparison[comparison.controller == "ecg"]
+    assert ecg.complete.all() and (ecg.velocity_excess_tf == 0).all() and (ecg.acceleration_excess_tf == 0).all()
+    assert (project / "results" / "recordings" / "compare.rrd").exists()
+
+
+def test_readme_baselines_appear_in_the_comparison(project):
+    """Both ways of adding a baseline produce run directories the comparison reads."""
+    for pattern in TINY["patterns"]:
+        for name in ("next_point", "hold"):
+            assert (project / "results" / "runs" / pattern / name / "run.json").exists()
 
 
 def test_nothing_to_redo(project):
-    r = snakemake(project, "-n", "--configfile", "tiny.yaml")
+    r = snakemake(project, "-n", "--configfile", *CONFIGS)
     assert r.returncode == 0 and "Nothing to be done" in r.stdout + r.stderr
 
 
 def test_a_change_reruns_only_what_depends_on_it(project):
-    r = snakemake(project, "-n", "--configfile", "tiny.yaml", "--config", "stroke={delta: 0.02}")
+    r = snakemake(project, "-n", "--configfile", *CONFIGS, "--config", "stroke={delta: 0.02}")
     out = r.stdout + r.stderr
     assert r.returncode == 0
     assert "rule reference:" in out and "rule pattern:" not in out and "rule admissible_set:" not in out
-    r = snakemake(project, "-n", "--configfile", "tiny.yaml", "--config", "governor={nbar: 5}")
+    r = snakemake(project, "-n", "--configfile", *CONFIGS, "--config", "governor={nbar: 5}")
     out = r.stdout + r.stderr
     assert "rule admissible_set:" in out and "rule reference:" not in out
 

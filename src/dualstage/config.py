@@ -146,6 +146,14 @@ class ControllerSpec:
 
 
 @dataclass(frozen=True)
+class Selection:
+    """The patterns and controllers the workflow runs (names, in configuration order)."""
+
+    patterns: tuple[str, ...]
+    controllers: tuple[str, ...]
+
+
+@dataclass(frozen=True)
 class Extensions:
     """A user's own controllers (modules), Snakemake rules and the runs those rules write."""
 
@@ -173,6 +181,7 @@ class Config:
     simulation: Simulation
     patterns: Mapping[str, PatternSpec]
     controllers: Mapping[str, ControllerSpec]
+    select: Selection
     extensions: Extensions
     default_pattern: str
     default_controller: str
@@ -372,6 +381,10 @@ def _build(data: Mapping[str, Any]) -> Config:
     for i, module in enumerate(extensions.controller_modules):
         _import_controller_module(module, f"extensions.controller_modules.{i}")
     controllers = {name: _controller(name, spec) for name, spec in data["controllers"].items()}
+    select = Selection(
+        patterns=_selection(data["select"]["patterns"], patterns, "select.patterns"),
+        controllers=_selection(data["select"]["controllers"], controllers, "select.controllers"),
+    )
     clash = sorted(set(extensions.runs) & set(controllers))
     if clash:
         raise ConfigError(f"config key 'extensions.runs': {clash[0]!r} is also a configured controller; names must differ")
@@ -397,12 +410,22 @@ def _build(data: Mapping[str, Any]) -> Config:
         simulation=simulation,
         patterns=MappingProxyType(patterns),
         controllers=MappingProxyType(controllers),
+        select=select,
         extensions=extensions,
         default_pattern=default_pattern,
         default_controller=default_controller,
         reference=reference,
         raw=_freeze(data),
     )
+
+
+def _selection(value: Any, names: Mapping[str, Any], key: str) -> tuple[str, ...]:
+    if value == "all":
+        return tuple(names)
+    unknown = [v for v in value if v not in names]
+    if unknown:
+        raise ConfigError(f"config key '{key}': unknown name {unknown[0]!r} (configured: {', '.join(names)})")
+    return tuple(value)
 
 
 def _import_controller_module(path: str, key: str) -> None:

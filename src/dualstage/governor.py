@@ -24,7 +24,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cvxpy as cp
 import daqp
 import numba
 import numpy as np
@@ -260,6 +259,9 @@ class ReferenceQP:
     """The same QP in cvxpy (Parameters, DPP), solved by Clarabel: the independent reference path."""
 
     def __init__(self, model: GovernorModel, tol: float):
+        import cvxpy as cp  # only this path needs it (slow to import)
+
+        self.cp = cp
         self.model = model
         nbar = model.nbar
         self.w = cp.Variable(nbar + 1)
@@ -283,6 +285,7 @@ class ReferenceQP:
         self.hi.value = box_hi - offset
         self.delta_r.value = r[:-1] - r[-1]
         self.r_end.value = float(r[-1])
+        cp = self.cp
         try:
             self.problem.solve(solver=cp.CLARABEL, **self.options)
         except cp.SolverError:

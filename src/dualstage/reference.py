@@ -20,7 +20,6 @@ bound (free end, given start).
 
 from __future__ import annotations
 
-import cvxpy as cp
 import numba
 import numpy as np
 
@@ -156,6 +155,8 @@ def minimal_motion_lp(c: np.ndarray, half_width: float) -> np.ndarray:
     The bound |c-hat_j - c_j| <= half_width is written as two linear
     inequalities; the end points are pinned to the targets.
     """
+    import cvxpy as cp  # slow to import; only the LP needs it
+
     lo, hi = _tube(c, half_width)
     c = np.asarray(c, dtype=float)
     if c.size == 1:

@@ -62,6 +62,7 @@ class Controller(abc.ABC):
 
     kind: ClassVar[str]
     Params: ClassVar[type]
+    enforces_constraints: ClassVar[bool] = False  # True: guarantees Y and the stroke (contract tests hold it to that)
 
     def __init__(self, name: str, params: Any, cfg, resources: "Resources"):
         self.name = name

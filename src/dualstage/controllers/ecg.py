@@ -34,6 +34,7 @@ class Params:
 class ExtendedCommandGovernor(Controller):
     kind = "ecg"
     Params = Params
+    enforces_constraints = True
 
     @classmethod
     def horizons(cls, cfg, params):

@@ -94,6 +94,7 @@ def mpc_model(cfg, params: Params, terminal) -> MpcModel:
 class BoundedTrackingErrorMPC(Controller):
     kind = "mpc"
     Params = Params
+    enforces_constraints = True
 
     @classmethod
     def horizons(cls, cfg, params):

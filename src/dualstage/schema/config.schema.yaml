@@ -6,7 +6,7 @@ description: >
   (eps < delta, lower < upper limits, ...) are made by dualstage.config.
 type: object
 additionalProperties: false
-required: [timing, limits, stroke, plant, governor, sets, tolerances, simulation, patterns, controllers, extensions, default_pattern, default_controller, reference]
+required: [timing, limits, stroke, plant, governor, sets, tolerances, simulation, patterns, controllers, select, extensions, default_pattern, default_controller, reference]
 $defs:
   positive: {type: number, exclusiveMinimum: 0}
   interval:
@@ -110,6 +110,13 @@ properties:
       required: [kind]
       properties:
         kind: {type: string}
+  select:
+    type: object
+    additionalProperties: false
+    required: [patterns, controllers]
+    properties:
+      patterns: {oneOf: [{const: all}, {type: array, minItems: 1, items: {type: string}}]}
+      controllers: {oneOf: [{const: all}, {type: array, minItems: 1, items: {type: string}}]}
   extensions:
     type: object
     additionalProperties: false

@@ -1,0 +1,46 @@
+"""The frequency-split baseline and the rate bisection."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from dualstage.controllers import make
+from dualstage.controllers.freqsplit import Params, point_rate, saturate
+from dualstage.simulate import simulate
+from dualstage.tuning import fastest_completing
+
+
+def test_saturation_limits_rate_and_second_difference():
+    Ts = 0.01
+    v = np.column_stack([np.r_[np.zeros(5), np.ones(50)], np.sin(np.arange(55))])
+    out = saturate(v, np.zeros(2), (-0.1, 0.1), (-10.0, 10.0), Ts)
+    rate = np.diff(np.vstack([np.zeros(2), out]), axis=0) / Ts
+    assert np.abs(rate).max() <= 0.1 + 1e-12
+    assert np.abs(np.diff(np.vstack([np.zeros(2), rate]), axis=0) / Ts).max() <= 10.0 + 1e-9
+
+
+def test_full_rate(cfg):
+    assert point_rate(Params(), cfg) == pytest.approx(1 / cfg.timing.Tf)
+    assert point_rate(Params(rate=1e9), cfg) == pytest.approx(1 / cfg.timing.Tf)  # never above one point per tick
+
+
+def test_slow_rate_completes_a_line_and_full_rate_gets_stuck(cfg, resources):
+    """A 0.1 m line of 200 points: at 50 points/s the slow stage follows, at 1/T_f it cannot."""
+    line = np.column_stack([np.linspace(0.08, 0.18, 200), np.full(200, 0.12)])
+    slow = simulate(make("f", "freqsplit", Params(rate=50.0), cfg, resources), line, line, cfg)
+    assert len(slow.machined["j"]) == 200
+    fast_cfg = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, time_limit_s=3.0))
+    fast = simulate(make("f", "freqsplit", Params(), fast_cfg, resources), line, line, fast_cfg)
+    assert len(fast.machined["j"]) < 200
+
+
+def test_bisection_finds_the_edge(cfg, resources, small_pattern, small_reference):
+    spec = dataclasses.replace(cfg.controllers["freqsplit_fastest"], name="f")
+    best, history = fastest_completing(spec, small_pattern, small_reference, cfg, resources, hi=1 / cfg.timing.Tf)
+    assert best is not None and any(h["complete"] and h["rate"] == best for h in history)
+    faster = [h for h in history if h["rate"] > best]
+    assert faster and not any(h["complete"] for h in faster)  # everything faster that was tried failed
+    assert min(h["rate"] for h in faster) / best <= 1.02 + 1e-9  # to the bisection's tolerance

@@ -1,0 +1,77 @@
+"""The bounded tracking-error MPC baseline."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.optimize
+
+from dualstage import sets
+from dualstage.controllers import make
+from dualstage.controllers.mpc import Params, mpc_model
+from dualstage.governor import UNBOUNDED
+
+
+@pytest.fixture(scope="module")
+def ctrl(cfg, resources):
+    return make("mpc", "mpc", cfg.controllers["mpc"].params, cfg, resources)
+
+
+def test_rows_are_irredundant_but_equivalent(cfg, resources, ctrl):
+    """Removing redundant rows over (x, u) keeps the feasible set: same LP optima as the full rows."""
+    m = ctrl.model
+    H_full = np.hstack([m.Gx, m.Gu])
+    assert len(m.g) < 6 * cfg.timing.N * m.horizon  # many of the per-sub-step rows were implied
+    rng = np.random.default_rng(0)
+    terminal = resources.admissible_set(0)
+    full = mpc_model_rows(cfg, terminal, m.horizon)
+    for _ in range(10):
+        c = rng.normal(size=H_full.shape[1])
+        a = scipy.optimize.linprog(-c, A_ub=H_full, b_ub=m.g, bounds=(None, None), method="highs")
+        b = scipy.optimize.linprog(-c, A_ub=full[0], b_ub=full[1], bounds=(None, None), method="highs")
+        assert a.fun == pytest.approx(b.fun, rel=1e-7, abs=1e-9)
+
+
+def mpc_model_rows(cfg, terminal, H):
+    """The unreduced rows, built independently of mpc_model: outputs at every sub-step and the terminal set."""
+    model = sets.prediction_model(cfg)
+    lo, hi = sets.bounds_at_instants(cfg)
+    n, N = model.n, cfg.timing.N
+    rows, b = [], []
+    x = np.hstack([np.eye(n), np.zeros((n, H))])
+    for k in range(H * N):
+        e = np.zeros(n + H)
+        e[n + k // N] = 1.0
+        z = model.C @ x + model.D @ e[None]
+        rows += [z, -z]
+        b += [hi, -lo]
+        x = model.A @ x + model.B @ e[None]
+    e = np.zeros((1, n + H))
+    e[0, -1] = 1.0
+    rows.append(terminal.H @ np.vstack([x, e]))
+    b.append(terminal.h)
+    return np.vstack(rows), np.concatenate(b)
+
+
+def test_shifted_solution_is_feasible(cfg, ctrl):
+    """Recursive feasibility: solve, apply the first command for T_s, and the shifted plan verifies."""
+    m = ctrl.model
+    x = np.array([0.1, 0.0])
+    r = np.full(m.horizon + 1, 0.18)
+    f = 2.0 * ctrl.params.tracking_weight * m.pos_u.T @ (m.pos_x @ x - r)
+    f[0] -= 2.0 * ctrl.params.rate_weight * x[0]
+    no_box = np.full(m.horizon + 1, UNBOUNDED)
+    upper = np.r_[m.g - m.Gx @ x, no_box - m.pos_x @ x]
+    lower = np.r_[np.full(len(m.g), -np.inf), -no_box - m.pos_x @ x]
+    u = ctrl.qps[0].solve(f, lower, upper)
+    assert ctrl._violation(x, u, -no_box, no_box) <= 1e-9
+    aset = sets.prediction_model(cfg)
+    for _ in range(cfg.timing.N):
+        x = aset.A @ x + aset.B[:, 0] * u[0]
+    assert ctrl._violation(x, np.r_[u[1:], u[-1]], -no_box, no_box) <= 1e-9
+    assert u[0] > 0.1  # it moves towards the reference
+
+
+def test_params_validated():
+    with pytest.raises(ValueError, match="tracking_weight"):
+        Params(tracking_weight=0.0)
