@@ -1,4 +1,4 @@
-"""Benchmark: the ECG's controller time per step (both axes) and the whole run, fast vs reference QP path.
+"""Benchmark: controller time per step (both axes) and the whole run: ECG fast and reference QP paths, and the MPC.
 
     python benchmarks/bench_governor.py [--pattern results/patterns/paper_like.csv] [--repeats 3]
 
@@ -6,7 +6,8 @@ Runs the closed loop on the pattern (default: the configured default
 pattern, generated if no file is given) with each QP path; reports the
 median and p99 of the controller's wall time per T_s step, their ratio to
 T_s, and the median wall time of the whole run (simulation included). The
-reference path is run once (it is slow).
+reference path is run once (it is slow). The MPC baseline uses the same
+DAQP treatment as the ECG's fast path.
 """
 
 from __future__ import annotations
@@ -39,14 +40,17 @@ def main():
     reference = minimal_motion_reference(points, cfg.stroke.delta - cfg.stroke.eps)
     resources = Resources(cfg)
     resources.admissible_set(cfg.governor.nbar)
+    resources.admissible_set(0)
     Ts = cfg.timing.Ts
     print(f"pattern: {len(points)} points; T_s = {Ts * 1e3:.1f} ms\n")
-    print("| QP path | steps | controller median [ms] | p99 [ms] | max [ms] | T_s / median | T_s / p99 | run wall time [s] | machining time [s] |")
+    print("| controller | steps | controller median [ms] | p99 [ms] | max [ms] | T_s / median | T_s / p99 | run wall time [s] | machining time [s] |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
-    for path, repeats in (("fast", args.repeats), ("reference", 1)):
+    cases = (("ecg (fast)", "ecg", Params(qp="fast"), args.repeats), ("ecg (reference)", "ecg", Params(qp="reference"), 1))
+    cases += (("mpc", "mpc", cfg.controllers["mpc"].params, args.repeats),)
+    for label, kind, params, repeats in cases:
         walls, solves = [], []
         for _ in range(repeats):
-            ctrl = make("ecg", "ecg", Params(qp=path), cfg, resources)
+            ctrl = make(label, kind, params, cfg, resources)
             t0 = time.perf_counter()
             run = simulate(ctrl, points, reference, cfg)
             walls.append(time.perf_counter() - t0)
@@ -54,7 +58,7 @@ def main():
         s = np.concatenate(solves)
         med, p99 = np.median(s), np.percentile(s, 99)
         print(
-            f"| {path} | {len(run.steps['k'])} | {med * 1e3:.3f} | {p99 * 1e3:.3f} | {s.max() * 1e3:.2f} | "
+            f"| {label} | {len(run.steps['k'])} | {med * 1e3:.3f} | {p99 * 1e3:.3f} | {s.max() * 1e3:.2f} | "
             f"{Ts / med:,.0f} | {Ts / p99:,.0f} | {statistics.median(walls):.2f} | {run.machined['t'][-1]:.3f} |"
         )
 
