@@ -80,6 +80,20 @@ patterns:           # named patterns; each run is {pattern} x {controller}
     jitter: 0.0
     margin: 0.03
 
+  limesdr:          # LimeSDR-USB 1v4 round holes, Altium, METRIC LZ 4:4 (CC-BY-3.0, Lime Microsystems / MyriadRF)
+    family: excellon
+    path: data/excellon/limesdr-usb-1v4-roundholes.drl   # provenance: data/excellon/SOURCES.md
+    offset: centre  # centre the holes in the stage's range, or [x, y]: where the file origin goes [m]
+    order: file     # the file's order, or 'nearest' (nearest neighbour within each tool)
+  a64:              # Olimex A64-OLinuXino rev. G plated holes, KiCad 5, inch decimal, routed slots (CC-BY-SA-3.0-US)
+    family: excellon
+    path: data/excellon/a64-olinuxino-revG-pth.drl
+    slots: drill    # routed slots drilled as overlapping hits, slot_pitch tool diameters apart; or 'skip'
+    slot_pitch: 0.5
+  hackrf:           # Great Scott Gadgets HackRF One, old KiCad, inch TZ, implied 2.4 format (GPL-2.0-or-later)
+    family: excellon
+    path: data/excellon/hackrf-one.drl
+
 controllers:        # name -> kind (a registered controller) and its parameters; runs are {pattern} x {controller}
   ecg:
     kind: ecg       # extended command governor, eqs. (15)-(18), (21)

@@ -35,11 +35,9 @@ def _key_value(text: str) -> tuple[str, object]:
 
 
 def _read_pattern(path: str | Path, cfg: Config) -> np.ndarray:
-    from .patterns import check_reachable, read_csv
+    from .patterns import read_pattern_file
 
-    points = read_csv(path)
-    check_reachable(points, cfg.reference_range, path)
-    return points
+    return read_pattern_file(path, cfg.reference_range)
 
 
 # -- subcommands ---------------------------------------------------------------------------
@@ -50,6 +48,11 @@ def cmd_pattern(args: argparse.Namespace) -> None:
     from .patterns import make_pattern, validate_params, write_csv
 
     cfg = _config(args)
+    if args.from_file:
+        points = _read_pattern(args.from_file, cfg)
+        write_csv(args.out, points)
+        print(f"{args.out}: {len(points)} points (from {args.from_file})")
+        return
     if args.name:
         if args.name not in cfg.patterns:
             raise InputError(f"--name: unknown pattern {args.name!r} (configured: {', '.join(cfg.patterns)})")
@@ -253,6 +256,7 @@ def build_parser() -> argparse.ArgumentParser:
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--name", help="a pattern configured under 'patterns'")
     src.add_argument("--family", help="a pattern family (paper_like, pcb, spiral, raster)")
+    src.add_argument("--from", dest="from_file", metavar="FILE", help="a CSV or an Excellon drill file (.drl), placed centred")
     p.add_argument("--seed", type=int, help="random seed (with --family)")
     p.add_argument("--param", metavar="KEY=VALUE", action="append", type=_key_value, help="family parameter (repeatable)")
     p.add_argument("--out", required=True, metavar="FILE.csv")
@@ -280,7 +284,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_figures)
 
     p = sub.add_parser("run", help="machine a pattern with a controller (two-time-scale simulation) into a run directory")
-    p.add_argument("--pattern", required=True, metavar="FILE.csv")
+    p.add_argument("--pattern", required=True, metavar="FILE", help="a pattern CSV or an Excellon drill file")
     p.add_argument("--controller", required=True, help="a controller configured under 'controllers' (ecg, ...)")
     p.add_argument("--out", required=True, metavar="DIR", help="the run directory (written atomically)")
     p.add_argument("--set-file", action="append", metavar="FILE.npz", help="admissible set artifact(s) to use (else computed)")

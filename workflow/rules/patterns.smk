@@ -4,7 +4,7 @@
 def pattern_source(wildcards):
     """A file-based pattern depends on its file."""
     spec = CFG.patterns[wildcards.pattern]
-    return [spec.params["path"]] if spec.family == "csv" else []
+    return [spec.params["path"]] if "path" in spec.params else []
 
 
 rule pattern:

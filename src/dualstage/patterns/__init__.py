@@ -16,7 +16,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..errors import ConfigError, InputError
-from . import files, paper_like, pcb, raster, spiral
+from . import excellon, files, paper_like, pcb, raster, spiral
 
 FAMILIES = {
     "paper_like": paper_like,
@@ -24,9 +24,11 @@ FAMILIES = {
     "spiral": spiral,
     "raster": raster,
     "csv": files,
+    "excellon": excellon,
 }
+DRILL_SUFFIXES = (".drl", ".xln", ".exc", ".drd", ".nc")
 
-__all__ = ["FAMILIES", "validate_params", "make_pattern", "check_reachable", "read_csv", "write_csv"]
+__all__ = ["FAMILIES", "validate_params", "make_pattern", "check_reachable", "read_csv", "write_csv", "read_pattern_file"]
 
 read_csv = files.read_csv
 write_csv = files.write_csv
@@ -113,3 +115,24 @@ def check_reachable(points: np.ndarray, box: tuple[float, float], source: str | 
             f"{source}: point {j} (x={x:.6g}, y={y:.6g}) is outside the reachable range "
             f"[{lo:.6g}, {hi:.6g}] m on both axes ({bad.size} such points)"
         )
+
+
+def read_pattern_file(path: str | Path, box: tuple[float, float]) -> np.ndarray:
+    """A user's pattern file: a CSV (x,y in metres) or an Excellon drill file (placed centred, file order).
+
+    Every point must be reachable; InputError otherwise, naming the file.
+    """
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix == ".csv":
+        points = read_csv(path)
+    elif suffix in DRILL_SUFFIXES:
+        params = excellon.Params(path=str(path))
+        points = excellon.generate(params, box, np.random.default_rng(0))
+    else:
+        raise InputError(
+            f"{path}: unknown pattern file type {path.suffix!r} (expected .csv, or an Excellon drill file: "
+            f"{', '.join(DRILL_SUFFIXES)})"
+        )
+    check_reachable(points, box, path)
+    return points

@@ -96,7 +96,7 @@ properties:
       type: object
       required: [family]
       properties:
-        family: {enum: [paper_like, pcb, spiral, raster, csv]}
+        family: {enum: [paper_like, pcb, spiral, raster, csv, excellon]}
         seed: {type: integer, minimum: 0}
         n_points: {type: integer, minimum: 1}
         margin: {type: number, minimum: 0}
