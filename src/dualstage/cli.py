@@ -198,9 +198,9 @@ def cmd_run(args: argparse.Namespace) -> None:
     if args.controller not in cfg.controllers:
         raise InputError(f"--controller: unknown controller {args.controller!r} (configured: {', '.join(cfg.controllers)})")
     points = _read_pattern(args.pattern, cfg)
-    from .io import writable_parent
+    from .io import check_writable
 
-    writable_parent(Path(args.out))  # fail before the work, not after it
+    check_writable(args.out)  # fail before the work, not after it
     spec = cfg.controllers[args.controller]
     resources = Resources(cfg, args.set_file or [])
     controller = make(spec.name, spec.kind, spec.params, cfg, resources)

@@ -18,6 +18,18 @@ def _umask() -> int:
     return mask
 
 
+def check_writable(path: str | Path) -> None:
+    """InputError if ``path`` could not be created, without creating anything (checked before the work)."""
+    path = Path(path).absolute()
+    ancestor = path.parent
+    while not ancestor.exists():
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise InputError(f"{path.parent}: cannot create output folder ({ancestor} is not a folder)")
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise InputError(f"{path.parent}: cannot create output folder ({ancestor} is not writable)")
+
+
 def writable_parent(path: str | Path) -> Path:
     """Create the folder of ``path`` if needed; InputError if it cannot be written."""
     path = Path(path)

@@ -72,7 +72,7 @@ def read_csv(path: str | Path) -> np.ndarray:
             try:
                 value = float(cell)
             except ValueError:
-                raise InputError(f"{path}: line {line}: column {col} is not a number ({cell!r})") from None
+                raise InputError(f"{path}: line {line}: column {col} is not a number ({cell!r}; must be a number of metres)") from None
             if not math.isfinite(value):
                 raise InputError(f"{path}: line {line}: column {col} is {cell} (must be a finite number of metres)")
             point.append(value)
