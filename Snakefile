@@ -56,3 +56,4 @@ rule all:
         "results/figures/set_slices.png",
         rules.run_figures.output,
         rules.compare.output,
+        rules.study.output,

@@ -51,6 +51,27 @@ tolerances:         # chosen together; see README "Tolerances" (solver << accept
 simulation:
   time_limit_s: 120.0         # stop and report incomplete after this simulated time [s]
   initial_state: rest_at_first_reference   # at rest at c_hat_1 = c_1; Sec. IV-B
+  mismatch:                   # the simulated plant against the prediction model (0: identical)
+    natural_frequency: 0.0    # relative error of the true omega_n (0.1: 10 % higher)
+    damping: 0.0              # relative error of the true zeta
+  noise:                      # Gaussian noise on the state the controller measures (std)
+    position: 0.0             # [m]
+    velocity: 0.0             # [m/s]
+    seed: 0
+
+robust:             # make the set robust to these bounds (0: nominal set); README "Model mismatch"
+  natural_frequency: 0.0      # |relative error of omega_n| the tightening covers
+  damping: 0.0                # |relative error of zeta|
+  noise_position: 0.0         # bound on the position measurement error [m]
+  noise_velocity: 0.0         # bound on the velocity measurement error [m/s]
+
+study:              # the mismatch and noise sweep (rule `study`)
+  pattern: pcb
+  controller: ecg
+  natural_frequency: [-0.2, -0.1, 0.0, 0.1, 0.2]
+  damping: [-0.2, 0.0, 0.2]
+  noise_position: [0.0, 2.0e-5]     # std [m]; velocity noise is position noise / T_p
+  robust_bound: {natural_frequency: 0.2, damping: 0.2, noise_position: 6.0e-5}   # the robust option (3 sigma)
 
 patterns:           # named patterns; each run is {pattern} x {controller}
   paper_like:       # default: rapid variation within a few delta along a path spanning the range
@@ -98,6 +119,9 @@ controllers:        # name -> kind (a registered controller) and its parameters;
   ecg:
     kind: ecg       # extended command governor, eqs. (15)-(18), (21)
     qp: fast        # 'fast': DAQP, set up once, warm-started; 'reference': cvxpy + Clarabel (slow)
+    deadline_s: 0.0       # a solve slower than this is discarded as late, the shifted plan applied (0: none)
+    fault_fraction: 0.0   # fault injection: this fraction of solves fails (README "Faults")
+    fault_kind: fail      # 'fail' (solver error) or 'timeout' (missed deadline)
   mpc:
     kind: mpc       # bounded tracking-error MPC, after the paper's ref. [12]; see README "Baselines"
     horizon: 0      # T_s steps optimised; 0 = governor.nbar, the ECG's horizon

@@ -129,15 +129,22 @@ def test_shifted_plan_stays_admissible(cfg, model, resources):
     assert g.violation(model, x, g.shift(w), -no_box, no_box) <= 1e-9
 
 
-def test_injected_failures_fall_back_to_the_shifted_plan(cfg, resources, small_pattern, small_reference):
-    """With 20 % of solves failing, the loop still completes, counts each fallback and stays admissible."""
-    ctrl = make("ecg", "ecg", Params(fail_fraction=0.2, seed=3), cfg, resources)
+@pytest.mark.parametrize("kind, status", [("fail", "fallback"), ("timeout", "fallback_timeout")])
+def test_injected_faults_fall_back_to_the_shifted_plan(cfg, resources, small_pattern, small_reference, kind, status):
+    """With 20 % of solves failing (or late), the loop completes, counts each fallback and stays admissible.
+
+    The constraints are checked on the true trajectory on the T_f grid by the independent re-simulation.
+    """
+    from test_simulate import check_on_fine_grid
+
+    ctrl = make("ecg", "ecg", Params(fault_fraction=0.2, fault_kind=kind, fault_seed=3), cfg, resources)
     run = simulate(ctrl, small_pattern, small_reference, cfg)
-    status = run.steps["status"]
-    assert (status == "fallback").sum() >= 0.2 * len(status)  # an axis fails with p = 0.2 on each of 2 axes
-    assert not (status == "fallback_unverified").any()
+    statuses = run.steps["status"]
+    # each step fails if either axis does: 1 - 0.8^2 = 36 % expected
+    assert 0.25 * len(statuses) <= (statuses == status).sum() <= 0.5 * len(statuses)
+    assert not (statuses == "fallback_unverified").any()
     assert len(run.machined["j"]) == len(small_pattern)
-    assert run.steps["excess_vel_tf"].max() <= 0 and run.steps["excess_acc_tf"].max() <= 0
+    check_on_fine_grid(cfg, run, small_pattern)
 
 
 def test_steady_progress(ecg_run, cfg):

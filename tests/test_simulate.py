@@ -61,12 +61,17 @@ class Replay(Controller):
 
 
 def test_ecg_run_checked_on_the_fine_grid(cfg, ecg_run, small_pattern):
+    check_on_fine_grid(cfg, ecg_run, small_pattern)
+
+
+def check_on_fine_grid(cfg, run, pattern):
     """Re-simulate the logged commands independently on the T_f grid (matrix exponential, both axes):
 
     positions match the log at every t_k, velocity and acceleration stay within Y at every tick, and
     every machined point is within delta of the true slow-stage position at its machining tick.
     """
-    steps, machined = ecg_run.steps, ecg_run.machined
+    small_pattern = pattern
+    steps, machined = run.steps, run.machined
     A, B, C, D = exact_step(cfg, cfg.timing.Tf)
     M, Tf = cfg.timing.M, cfg.timing.Tf
     X = np.array([[small_pattern[0, 0], 0.0], [small_pattern[0, 1], 0.0]])

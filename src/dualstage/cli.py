@@ -161,6 +161,21 @@ def cmd_compare(args: argparse.Namespace) -> None:
         print(path)
 
 
+def cmd_study(args: argparse.Namespace) -> None:
+    """The mismatch and noise sweep of the study controller on a pattern, nominal against robust set."""
+    from . import study
+
+    cfg = _config(args)
+    points = _read_pattern(args.pattern, cfg)
+    table = study.sweep(cfg, points)
+    written = study.write(table, Path(args.out_dir))
+    if args.figure:
+        written.append(study.figure(table, Path(args.figure)))
+    print(study.markdown(table))
+    for path in written:
+        print(path)
+
+
 def cmd_sets(args: argparse.Namespace) -> None:
     """Compute the constraint-admissible set P-tilde (5) and write it as .npz."""
     from . import sets
@@ -304,6 +319,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--figure-dir", metavar="DIR", help="also write comparison_{pattern}.png here")
     p.add_argument("--recording", metavar="FILE.rrd", help="also write one recording of all runs, each under /{pattern}/{controller}")
     p.set_defaults(func=cmd_compare)
+
+    p = sub.add_parser("study", help="model-mismatch and noise sweep (config 'study'), nominal against robust set")
+    p.add_argument("--pattern", required=True, metavar="FILE")
+    p.add_argument("--out-dir", required=True, metavar="DIR", help="for robustness.csv and robustness.md")
+    p.add_argument("--figure", metavar="FIG.png")
+    _common(p)
+    p.set_defaults(func=cmd_study)
 
     p = sub.add_parser("sets", help="the constraint-admissible set P-tilde of the ECG (eqs. 4, 5, 14) as .npz")
     p.add_argument("--out", required=True, metavar="FILE.npz")

@@ -122,9 +122,54 @@ class Tolerances:
 
 
 @dataclass(frozen=True)
+class Mismatch:
+    """Relative errors of the simulated plant's natural frequency and damping against the model."""
+
+    natural_frequency: float = 0.0
+    damping: float = 0.0
+
+
+@dataclass(frozen=True)
+class Noise:
+    """Standard deviations of the Gaussian noise on the measured state."""
+
+    position: float = 0.0
+    velocity: float = 0.0
+    seed: int = 0
+
+
+@dataclass(frozen=True)
 class Simulation:
     time_limit_s: float
     initial_state: str
+    mismatch: Mismatch = Mismatch()
+    noise: Noise = Noise()
+
+
+@dataclass(frozen=True)
+class Robust:
+    """The bounds the admissible set is made robust to (all 0: the nominal set)."""
+
+    natural_frequency: float = 0.0
+    damping: float = 0.0
+    noise_position: float = 0.0
+    noise_velocity: float = 0.0
+
+    @property
+    def active(self) -> bool:
+        return any((self.natural_frequency, self.damping, self.noise_position, self.noise_velocity))
+
+
+@dataclass(frozen=True)
+class Study:
+    """The mismatch and noise sweep."""
+
+    pattern: str
+    controller: str
+    natural_frequency: tuple[float, ...]
+    damping: tuple[float, ...]
+    noise_position: tuple[float, ...]
+    robust_bound: Robust
 
 
 @dataclass(frozen=True)
@@ -179,6 +224,8 @@ class Config:
     sets: Sets
     tolerances: Tolerances
     simulation: Simulation
+    robust: Robust
+    study: Study
     patterns: Mapping[str, PatternSpec]
     controllers: Mapping[str, ControllerSpec]
     select: Selection
@@ -371,7 +418,22 @@ def _build(data: Mapping[str, Any]) -> Config:
             f"the predictor accepted verifies (got {tolerances.accept})"
         )
     sim = data["simulation"]
-    simulation = Simulation(float(sim["time_limit_s"]), str(sim["initial_state"]))
+    simulation = Simulation(
+        float(sim["time_limit_s"]),
+        str(sim["initial_state"]),
+        Mismatch(float(sim["mismatch"]["natural_frequency"]), float(sim["mismatch"]["damping"])),
+        Noise(float(sim["noise"]["position"]), float(sim["noise"]["velocity"]), int(sim["noise"]["seed"])),
+    )
+    robust = Robust(**{k: float(v) for k, v in data["robust"].items()})
+    st_ = data["study"]
+    study = Study(
+        pattern=str(st_["pattern"]),
+        controller=str(st_["controller"]),
+        natural_frequency=tuple(map(float, st_["natural_frequency"])),
+        damping=tuple(map(float, st_["damping"])),
+        noise_position=tuple(map(float, st_["noise_position"])),
+        robust_bound=Robust(**{k: float(v) for k, v in st_["robust_bound"].items()}),
+    )
     patterns = {
         name: PatternSpec(name, spec["family"], MappingProxyType(validate_params(name, spec)))
         for name, spec in data["patterns"].items()
@@ -393,6 +455,10 @@ def _build(data: Mapping[str, Any]) -> Config:
         raise ConfigError(
             f"config key 'default_pattern': must be one of {', '.join(patterns)} (got {default_pattern!r})"
         )
+    if study.pattern not in patterns:
+        raise ConfigError(f"config key 'study.pattern': must be one of {', '.join(patterns)} (got {study.pattern!r})")
+    if study.controller not in controllers:
+        raise ConfigError(f"config key 'study.controller': must be one of {', '.join(controllers)} (got {study.controller!r})")
     default_controller = str(data["default_controller"])
     if default_controller not in controllers:
         raise ConfigError(
@@ -408,6 +474,8 @@ def _build(data: Mapping[str, Any]) -> Config:
         sets=sets,
         tolerances=tolerances,
         simulation=simulation,
+        robust=robust,
+        study=study,
         patterns=MappingProxyType(patterns),
         controllers=MappingProxyType(controllers),
         select=select,

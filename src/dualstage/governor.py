@@ -226,20 +226,36 @@ class DenseQP:
     warm-starts from the last active set. Shared by the ECG and the MPC baseline.
     """
 
-    def __init__(self, hessian: np.ndarray, A: np.ndarray, tol: float):
+    def __init__(self, hessian: np.ndarray, A: np.ndarray, tol: float, check_tol: float = 1e-7):
         self.qp = daqp.Model()
+        self.A = np.ascontiguousarray(A)
         m = A.shape[0]
         n = hessian.shape[0]
-        flag, _ = self.qp.setup(hessian, np.zeros(n), np.ascontiguousarray(A), np.full(m, 1e30), np.full(m, -1e30), np.zeros(m, dtype=np.int32))
+        self.cold = np.zeros(m, dtype=np.int32)
+        flag, _ = self.qp.setup(hessian, np.zeros(n), self.A, np.full(m, 1e30), np.full(m, -1e30), self.cold)
         if flag < 0:
             raise RuntimeError(f"DAQP setup failed (exit flag {flag})")
         self.qp.settings = {"primal_tol": tol}
+        self.check_tol = check_tol
 
     def solve(self, f: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray | None:
-        """The optimum, or None if the solver did not find one."""
-        self.qp.update(f=f, bupper=np.minimum(upper, 1e30), blower=np.maximum(lower, -1e30))
-        w, _, flag, _ = self.qp.solve()
-        return np.array(w) if flag in DAQP_OPTIMAL else None
+        """The optimum, or None if the solver did not find a point that meets the constraints.
+
+        A warm start from an active set left by an infeasible problem (a
+        measured state outside the set, under model mismatch) can end in a
+        point DAQP calls optimal that is not feasible; the answer is checked
+        and, if it fails, solved once more from a cold start.
+        """
+        upper, lower = np.minimum(upper, 1e30), np.maximum(lower, -1e30)
+        for sense in (None, self.cold):
+            self.qp.update(f=f, bupper=upper, blower=lower, sense=sense)
+            w, _, flag, _ = self.qp.solve()
+            if flag in DAQP_OPTIMAL:
+                w = np.array(w)
+                y = self.A @ w
+                if max((y - upper).max(), (lower - y).max()) <= self.check_tol:
+                    return w
+        return None
 
 
 class FastQP:

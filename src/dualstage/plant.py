@@ -61,6 +61,11 @@ def slow_stage(params: SlowStage) -> control.StateSpace:
     return control.ss(A, B, C, D, inputs=["u"], outputs=list(OUTPUTS), states=["y", "ydot"])
 
 
+def perturbed(params: SlowStage, natural_frequency: float, damping: float) -> SlowStage:
+    """The servo with relative errors in its natural frequency and damping (model mismatch)."""
+    return SlowStage(params.natural_frequency_hz * (1.0 + natural_frequency), params.damping * (1.0 + damping))
+
+
 def fast_stage(params: FastStage) -> control.StateSpace:
     """Continuous-time fast stage of one axis: first-order lag from r - y_s to y_f."""
     tau = params.time_constant_s

@@ -50,7 +50,7 @@ import scipy.optimize
 from .config import Config
 from .errors import InputError
 from .io import atomic_file
-from .plant import DiscreteModel, discretize, slow_stage
+from .plant import DiscreteModel, discretize, perturbed, slow_stage
 
 REDUNDANCY_TOL = 1e-9  # a row is redundant if no point of the rest exceeds it by more (unit rows)
 
@@ -160,28 +160,71 @@ def intersample_margins(cfg: Config, samples: int = 400) -> tuple[np.ndarray, np
     sys = slow_stage(cfg.plant.slow)
     Tp = cfg.timing.Tp
     z_lo, z_hi = cfg.limits.z_lo, cfg.limits.z_hi
-    n = sys.nstates
-
-    def output_map(tau: float) -> np.ndarray:  # z(t + tau) = G(tau) [x; v]
-        d = discretize(sys, tau) if tau > 0 else None
-        Ad = d.A if d else np.eye(n)
-        Bd = d.B if d else np.zeros((n, 1))
-        return np.asarray(sys.C) @ np.hstack([Ad, Bd]) + np.hstack([np.zeros_like(sys.C), sys.D])
-
-    G0, G1 = output_map(0.0), output_map(Tp)
-    # polytope {w = (x, v) : z_lo <= G0 w <= z_hi, z_lo <= G1 w <= z_hi}
-    A_poly = np.vstack([G0, -G0, G1, -G1])
-    b_poly = np.concatenate([z_hi, -z_lo, z_hi, -z_lo])
-    vertices = _vertices(A_poly, b_poly)
+    G0, G1 = output_map(sys, 0.0), output_map(sys, Tp)
+    vertices = admissible_vertices(cfg)
     taus = np.linspace(0.0, Tp, samples + 1)[1:-1]
     lo_margin = np.zeros(len(z_lo))
     hi_margin = np.zeros(len(z_hi))
     for tau in taus:
         s = tau / Tp
-        excess = (output_map(tau) - (1 - s) * G0 - s * G1) @ vertices.T  # (p, n_vertices)
+        excess = (output_map(sys, tau) - (1 - s) * G0 - s * G1) @ vertices.T  # (p, n_vertices)
         hi_margin = np.maximum(hi_margin, excess.max(axis=1))
         lo_margin = np.maximum(lo_margin, (-excess).max(axis=1))
     return lo_margin, hi_margin
+
+
+def output_map(sys, tau: float) -> np.ndarray:
+    """G(tau) with z(t + tau) = G(tau) [x(t); v] for a command v held from t (exact)."""
+    n = sys.nstates
+    d = discretize(sys, tau) if tau > 0 else None
+    Ad = d.A if d else np.eye(n)
+    Bd = d.B if d else np.zeros((n, 1))
+    return np.asarray(sys.C) @ np.hstack([Ad, Bd]) + np.hstack([np.zeros_like(np.asarray(sys.C)), np.asarray(sys.D)])
+
+
+def admissible_vertices(cfg: Config) -> np.ndarray:
+    """Vertices of {(x, v) : z(t) in Y and z(t + T_p) in Y}, v held: a bounded superset of the admitted states."""
+    sys = slow_stage(cfg.plant.slow)
+    z_lo, z_hi = cfg.limits.z_lo, cfg.limits.z_hi
+    G0, G1 = output_map(sys, 0.0), output_map(sys, cfg.timing.Tp)
+    A_poly = np.vstack([G0, -G0, G1, -G1])
+    b_poly = np.concatenate([z_hi, -z_lo, z_hi, -z_lo])
+    return _vertices(A_poly, b_poly)
+
+
+def robust_margins(cfg: Config, samples: int = 60) -> np.ndarray:
+    """How far the true outputs can stray from the nominal prediction during one T_s (both sides alike).
+
+    The controller re-plans every T_s from the measured state, so within a
+    step the true output differs from the nominal prediction (from the
+    measured state) by (a) the model error, z_true(tau; x, v) - z_model(tau; x, v),
+    for every true plant with |relative error| <= cfg.robust bounds in omega_n
+    and zeta (the corners and middles of that box), and (b) the measurement
+    error, G_x(tau) (x - x_measured), with |errors| <= the noise bounds. (a) is
+    maximised over the vertices of :func:`admissible_vertices` (it is linear in
+    (x, v)), (b) by the triangle inequality, both over tau in (0, T_s].
+    Recursive feasibility is not guaranteed with mismatch: a step whose QP is
+    infeasible falls back to the shifted plan.
+    """
+    rb = cfg.robust
+    nominal = slow_stage(cfg.plant.slow)
+    vertices = admissible_vertices(cfg)
+    taus = np.linspace(0.0, cfg.timing.Ts, samples + 1)[1:]
+    trues = [
+        slow_stage(perturbed(cfg.plant.slow, fw, fz))
+        for fw in (-rb.natural_frequency, 0.0, rb.natural_frequency)
+        for fz in (-rb.damping, 0.0, rb.damping)
+        if (fw, fz) != (0.0, 0.0)
+    ]
+    noise = np.array([rb.noise_position, rb.noise_velocity])
+    margin = np.zeros(3)
+    for tau in taus:
+        G = output_map(nominal, tau)
+        margin = np.maximum(margin, np.abs(G[:, :2]) @ noise)  # measurement error, state part
+        for true in trues:
+            err = (output_map(true, tau) - G) @ vertices.T
+            margin = np.maximum(margin, np.abs(err).max(axis=1) + np.abs(G[:, :2]) @ noise)
+    return margin
 
 
 def _vertices(A: np.ndarray, b: np.ndarray, tol: float = 1e-9) -> np.ndarray:
@@ -204,11 +247,15 @@ def _vertices(A: np.ndarray, b: np.ndarray, tol: float = 1e-9) -> np.ndarray:
 
 
 def bounds_at_instants(cfg: Config) -> tuple[np.ndarray, np.ndarray]:
-    """The bounds imposed at the T_p instants: Y itself ('paper') or Y shrunk by the inter-sample margins."""
+    """The bounds imposed at the T_p instants: Y shrunk by the inter-sample margins (unless 'paper')
+    and by the robust margins (if ``robust`` asks for them)."""
     z_lo, z_hi = cfg.limits.z_lo, cfg.limits.z_hi
-    if cfg.sets.intersample == "paper":
-        return z_lo, z_hi
-    lo_m, hi_m = intersample_margins(cfg)
+    lo_m = hi_m = np.zeros(3)
+    if cfg.sets.intersample != "paper":
+        lo_m, hi_m = intersample_margins(cfg)
+    if cfg.robust.active:
+        extra = robust_margins(cfg)
+        lo_m, hi_m = lo_m + extra, hi_m + extra
     lo, hi = z_lo + lo_m, z_hi - hi_m
     if cfg.sets.steady_state_margin <= max(lo_m[0], hi_m[0]):
         raise InputError(
@@ -229,6 +276,7 @@ def set_params(cfg: Config, nbar: int | None = None) -> dict[str, Any]:
         "plant.slow": d["plant"]["slow"],
         "governor.nbar": cfg.governor.nbar if nbar is None else nbar,
         "sets": d["sets"],
+        "robust": d["robust"],
     }
 
 

@@ -21,7 +21,7 @@ import numpy as np
 
 from .config import Config
 from .controllers.base import Controller, Observation, Problem
-from .plant import discretize, fast_stage, rest_state, slow_stage
+from .plant import discretize, fast_stage, perturbed, rest_state, slow_stage
 
 
 @dataclass
@@ -139,7 +139,10 @@ def simulate(controller: Controller, points: np.ndarray, reference: np.ndarray, 
     Ts, Tf, M, N = cfg.timing.Ts, cfg.timing.Tf, cfg.timing.M, cfg.timing.N
     delta = cfg.stroke.delta
     total = len(points)
-    tick = TickModel(cfg)
+    mismatch, noise = cfg.simulation.mismatch, cfg.simulation.noise
+    tick = TickModel(cfg, slow_stage(perturbed(cfg.plant.slow, mismatch.natural_frequency, mismatch.damping)))
+    noise_std = np.array([noise.position, noise.velocity])
+    noise_rng = np.random.default_rng(noise.seed)
     lag = float(np.exp(-Tf / cfg.plant.fast.time_constant_s))
     assert fast_stage(cfg.plant.fast).nstates == 1  # the lag above is this model's exact discretisation
     points = np.ascontiguousarray(points, dtype=float)
@@ -158,7 +161,8 @@ def simulate(controller: Controller, points: np.ndarray, reference: np.ndarray, 
     bar = _progress(total, progress)
     for k in range(max_steps):
         t = k * Ts
-        obs = Observation(k=k, t=t, x=X.copy(), j=j)
+        measured = X + noise_rng.normal(size=X.shape) * noise_std if noise_std.any() else X.copy()
+        obs = Observation(k=k, t=t, x=measured, j=j)
         t0 = time.perf_counter()
         decision = controller.step(obs)
         solve_s = time.perf_counter() - t0

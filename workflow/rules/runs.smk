@@ -1,7 +1,7 @@
 # Machine every pattern with every controller (two-time-scale simulation), then compare.
 # The rule is generic over {pattern} and {controller}: every controller writes the same run directory.
 
-RUN_KEYS = ("timing", "limits", "stroke", "plant", "governor", "sets", "tolerances", "simulation")
+RUN_KEYS = ("timing", "limits", "stroke", "plant", "governor", "sets", "tolerances", "simulation", "robust")
 
 
 def run_sets(wildcards):
@@ -58,3 +58,19 @@ rule compare:
     shell:
         "{DUALSTAGE} compare {params.runs} --out-dir results/tables --figure-dir results/figures"
         " --recording results/recordings/compare.rrd > {log} 2>&1"
+
+
+rule study:
+    input:
+        f"results/patterns/{CFG.study.pattern}.csv",
+    output:
+        "results/tables/robustness.csv",
+        "results/tables/robustness.md",
+        "results/figures/robustness.png",
+    params:
+        sig=lambda w: dw.signature(CFG, *RUN_KEYS, "study", f"controllers.{CFG.study.controller}"),
+    log:
+        "results/logs/study.log",
+    shell:
+        "{DUALSTAGE} study --pattern {input} --config {CONFIG_FILE} --out-dir results/tables"
+        " --figure results/figures/robustness.png > {log} 2>&1"

@@ -2,7 +2,7 @@
 # Each is computed once and shared by both axes; it is rebuilt only when its inputs change.
 
 
-SET_KEYS = ("timing.Ts", "timing.N", "limits", "plant.slow", "sets")
+SET_KEYS = ("timing.Ts", "timing.N", "limits", "plant.slow", "sets", "robust")
 
 
 rule admissible_set:

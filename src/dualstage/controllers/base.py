@@ -25,6 +25,7 @@ import numpy as np
 
 STATUS_OPTIMAL = "optimal"
 STATUS_FALLBACK = "fallback"  # the previous plan shifted by one block was applied
+STATUS_LATE = "fallback_timeout"  # ... because the solve missed its deadline
 STATUS_UNVERIFIED = "fallback_unverified"  # ... and it could not be verified either (model mismatch)
 STATUS_OPEN_LOOP = "open_loop"  # a controller without an admissibility check (e.g. frequency split)
 

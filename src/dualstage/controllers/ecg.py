@@ -10,24 +10,31 @@ which recursive feasibility makes admissible, and say so in the status.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
 
-from .base import STATUS_FALLBACK, STATUS_OPTIMAL, STATUS_UNVERIFIED, Controller, Decision, Observation, Problem, register
+from .base import STATUS_FALLBACK, STATUS_LATE, STATUS_OPTIMAL, STATUS_UNVERIFIED, Controller, Decision, Observation, Problem, register
 
 
 @dataclass(frozen=True)
 class Params:
     qp: str = "fast"  # 'fast' (DAQP, the default) or 'reference' (cvxpy + Clarabel)
-    fail_fraction: float = 0.0  # fault injection: this fraction of solves is treated as failed
-    seed: int = 0  # of the fault injection
+    deadline_s: float = 0.0  # a solve that takes longer is discarded as late (0: no deadline)
+    fault_fraction: float = 0.0  # fault injection: this fraction of solves fails ...
+    fault_kind: str = "fail"  # ... as a solver failure ('fail') or as a missed deadline ('timeout')
+    fault_seed: int = 0
 
     def __post_init__(self):
         if self.qp not in ("fast", "reference"):
             raise ValueError(f"qp: must be fast or reference (got {self.qp!r})")
-        if not 0.0 <= self.fail_fraction <= 1.0:
-            raise ValueError(f"fail_fraction: must be in [0, 1] (got {self.fail_fraction})")
+        if not self.deadline_s >= 0:
+            raise ValueError(f"deadline_s: must be >= 0 s (got {self.deadline_s})")
+        if not 0.0 <= self.fault_fraction <= 1.0:
+            raise ValueError(f"fault_fraction: must be in [0, 1] (got {self.fault_fraction})")
+        if self.fault_kind not in ("fail", "timeout"):
+            raise ValueError(f"fault_kind: must be fail or timeout (got {self.fault_kind!r})")
 
 
 @register
@@ -60,7 +67,7 @@ class ExtendedCommandGovernor(Controller):
         self.c_hat = problem.reference
         nbar = self.model.nbar
         self.plan = np.array([self.g.hold(problem.x0[a, 0], nbar) for a in range(2)])
-        self.faults = np.random.default_rng(self.params.seed)
+        self.faults = np.random.default_rng(self.params.fault_seed)
 
     def step(self, obs: Observation) -> Decision:
         g, model = self.g, self.model
@@ -71,15 +78,26 @@ class ExtendedCommandGovernor(Controller):
         plan = np.empty_like(shifted)
         status = STATUS_OPTIMAL
         for a in range(2):
-            w = self.qps[a].solve(obs.x[a], r[a], box_lo[a], box_hi[a])
-            if self.params.fail_fraction and self.faults.random() < self.params.fail_fraction:
-                w = None  # injected solver fault
+            w, late = self._solve(a, obs.x[a], r[a], box_lo[a], box_hi[a])
             if w is None or g.violation(model, obs.x[a], w, box_lo[a], box_hi[a]) > self.verify_tol:
-                w = shifted[a]
-                ok = g.violation(model, obs.x[a], w, box_lo[a], box_hi[a]) <= self.verify_tol
-                status = STATUS_FALLBACK if ok and status != STATUS_UNVERIFIED else STATUS_UNVERIFIED
+                w = shifted[a]  # recursive feasibility: the previous plan, one block on
+                if g.violation(model, obs.x[a], w, box_lo[a], box_hi[a]) > self.verify_tol:
+                    status = STATUS_UNVERIFIED
+                elif status == STATUS_OPTIMAL:
+                    status = STATUS_LATE if late else STATUS_FALLBACK
             plan[a] = w
         self.plan = plan
         command = plan[:, 0] + plan[:, -1]
         predicted = np.array([g.predicted_positions(model, obs.x[a], plan[a]) for a in range(2)])
         return Decision(command=command, status=status, predicted=predicted)
+
+    def _solve(self, axis, x, r, box_lo, box_hi):
+        """(plan or None, whether it missed its deadline); injected faults act here."""
+        p = self.params
+        injected = p.fault_fraction > 0 and self.faults.random() < p.fault_fraction
+        if injected and p.fault_kind == "fail":
+            return None, False
+        t0 = time.perf_counter()
+        w = self.qps[axis].solve(x, r, box_lo, box_hi)
+        late = (injected and p.fault_kind == "timeout") or (p.deadline_s > 0 and time.perf_counter() - t0 > p.deadline_s)
+        return (None, True) if late else (w, False)

@@ -6,7 +6,7 @@ description: >
   (eps < delta, lower < upper limits, ...) are made by dualstage.config.
 type: object
 additionalProperties: false
-required: [timing, limits, stroke, plant, governor, sets, tolerances, simulation, patterns, controllers, select, extensions, default_pattern, default_controller, reference]
+required: [timing, limits, stroke, plant, governor, sets, tolerances, simulation, robust, study, patterns, controllers, select, extensions, default_pattern, default_controller, reference]
 $defs:
   positive: {type: number, exclusiveMinimum: 0}
   interval:
@@ -84,10 +84,52 @@ properties:
   simulation:
     type: object
     additionalProperties: false
-    required: [time_limit_s, initial_state]
+    required: [time_limit_s, initial_state, mismatch, noise]
     properties:
       time_limit_s: {$ref: "#/$defs/positive"}
       initial_state: {enum: [rest_at_first_reference]}
+      mismatch:
+        type: object
+        additionalProperties: false
+        required: [natural_frequency, damping]
+        properties:
+          natural_frequency: {type: number, exclusiveMinimum: -1, maximum: 1}
+          damping: {type: number, exclusiveMinimum: -1, maximum: 1}
+      noise:
+        type: object
+        additionalProperties: false
+        required: [position, velocity, seed]
+        properties:
+          position: {type: number, minimum: 0}
+          velocity: {type: number, minimum: 0}
+          seed: {type: integer, minimum: 0}
+  robust:
+    type: object
+    additionalProperties: false
+    required: [natural_frequency, damping, noise_position, noise_velocity]
+    properties:
+      natural_frequency: {type: number, minimum: 0, exclusiveMaximum: 1}
+      damping: {type: number, minimum: 0, exclusiveMaximum: 1}
+      noise_position: {type: number, minimum: 0}
+      noise_velocity: {type: number, minimum: 0}
+  study:
+    type: object
+    additionalProperties: false
+    required: [pattern, controller, natural_frequency, damping, noise_position, robust_bound]
+    properties:
+      pattern: {type: string}
+      controller: {type: string}
+      natural_frequency: {type: array, minItems: 1, items: {type: number, exclusiveMinimum: -1, maximum: 1}}
+      damping: {type: array, minItems: 1, items: {type: number, exclusiveMinimum: -1, maximum: 1}}
+      noise_position: {type: array, minItems: 1, items: {type: number, minimum: 0}}
+      robust_bound:
+        type: object
+        additionalProperties: false
+        required: [natural_frequency, damping, noise_position]
+        properties:
+          natural_frequency: {type: number, minimum: 0, exclusiveMaximum: 1}
+          damping: {type: number, minimum: 0, exclusiveMaximum: 1}
+          noise_position: {type: number, minimum: 0}
   patterns:
     type: object
     minProperties: 1

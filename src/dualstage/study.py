@@ -1,0 +1,128 @@
+"""Model mismatch and measurement noise: a sweep of the closed loop, nominal against robust set.
+
+For every setting of the sweep (``study`` in the configuration) -- the
+simulated plant's natural frequency and damping off by a relative error,
+and Gaussian noise on the measured position -- the controller machines the
+study pattern twice: with the nominal admissible set, and with the robust
+option, the set whose constraints are tightened by
+:func:`dualstage.sets.robust_margins` for the configured bound. Each row
+reports completion, machining time, the largest constraint excess on the
+T_f grid (relative to the limit) and the fallbacks.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .config import Config, Mismatch, Noise
+from .controllers import Resources, make
+from .io import atomic_file
+from .reference import minimal_motion_reference
+from .sets import robust_margins
+from .simulate import simulate
+
+STEADY_STATE_FACTOR = 2.0  # V' keeps this multiple of the robust position margin from the limits
+
+
+def robust_config(cfg: Config) -> Config:
+    """The configuration of the robust option: the study's bound, V' shrunk to stay inside the tightened Y."""
+    robust = cfg.study.robust_bound
+    cfg = dataclasses.replace(cfg, robust=robust)
+    margin = robust_margins(cfg)[0] + cfg.sets.steady_state_margin
+    return dataclasses.replace(cfg, sets=dataclasses.replace(cfg.sets, steady_state_margin=max(cfg.sets.steady_state_margin, STEADY_STATE_FACTOR * margin)))
+
+
+def sweep(cfg: Config, points: np.ndarray) -> pd.DataFrame:
+    """Run the study's controller on ``points`` at every setting, nominal and robust."""
+    st = cfg.study
+    spec = cfg.controllers[st.controller]
+    variants = {"nominal": cfg, "robust": robust_config(cfg)}
+    resources = {name: Resources(c) for name, c in variants.items()}
+    rows = []
+    for (fw, fz, noise), (variant, vcfg) in itertools.product(
+        itertools.product(st.natural_frequency, st.damping, st.noise_position), variants.items()
+    ):
+        sim = dataclasses.replace(vcfg.simulation, mismatch=Mismatch(fw, fz), noise=Noise(noise, 0.0, 0))
+        run_cfg = dataclasses.replace(vcfg, simulation=sim)
+        reference = minimal_motion_reference(points, run_cfg.stroke.delta - run_cfg.stroke.eps)
+        run = simulate(make(spec.name, spec.kind, spec.params, run_cfg, resources[variant]), points, reference, run_cfg)
+        s = run.steps
+        status = np.asarray(s["status"]).astype(str)
+        excess = {
+            q: float(np.max(s[f"excess_{q}_tf"])) / lim
+            for q, lim in (("pos", cfg.limits.position[1] - cfg.limits.position[0]), ("vel", cfg.limits.velocity[1]), ("acc", cfg.limits.acceleration[1]))
+        }
+        rows.append(
+            {
+                "natural_frequency_error": fw,
+                "damping_error": fz,
+                "noise_position_m": noise,
+                "set": variant,
+                "complete": len(run.machined["j"]) == len(points),
+                "machined": len(run.machined["j"]),
+                "machining_time_s": float(run.machined["t"][-1]) if len(run.machined["t"]) else float("nan"),
+                "max_excess_rel": max(0.0, *excess.values()),
+                "velocity_excess_rel": max(0.0, excess["vel"]),
+                "acceleration_excess_rel": max(0.0, excess["acc"]),
+                "fallbacks": int(np.sum(np.char.startswith(status, "fallback"))),
+                "unverified": int(np.sum(status == "fallback_unverified")),
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def markdown(table: pd.DataFrame) -> str:
+    cols = ["natural_frequency_error", "damping_error", "noise_position_m", "set", "complete", "machining_time_s", "velocity_excess_rel", "acceleration_excess_rel", "fallbacks", "unverified"]
+    heads = ["omega_n error", "zeta error", "noise [m]", "set", "complete", "machining time [s]", "velocity excess", "acceleration excess", "fallbacks", "unverified"]
+    lines = ["| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
+    for _, r in table[cols].iterrows():
+        cells = [
+            f"{r.natural_frequency_error:+.0%}", f"{r.damping_error:+.0%}", f"{r.noise_position_m:.0e}" if r.noise_position_m else "0", r.set, str(r.complete),
+            f"{r.machining_time_s:.2f}", f"{r.velocity_excess_rel:.2%}", f"{r.acceleration_excess_rel:.2%}", str(r.fallbacks), str(r.unverified),
+        ]  # fmt: skip
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def figure(table: pd.DataFrame, path: Path) -> Path:
+    """Largest excess and machining time against the natural-frequency error, nominal against robust."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax_e, ax_t) = plt.subplots(1, 2, figsize=(12, 4.5))
+    for (variant, noise), group in table.groupby(["set", "noise_position_m"]):
+        worst = group.groupby("natural_frequency_error").agg(excess=("max_excess_rel", "max"), time=("machining_time_s", "max"))
+        style = "-o" if variant == "nominal" else "--s"
+        label = f"{variant} set, noise {noise:.0e} m" if noise else f"{variant} set, no noise"
+        ax_e.plot(worst.index * 100, worst.excess * 100, style, label=label)
+        ax_t.plot(worst.index * 100, worst.time, style, label=label)
+    ax_e.set_xlabel("natural-frequency error of the plant [%] (worst over the damping errors)")
+    ax_e.set_ylabel("largest excess over a limit on the $T_f$ grid [% of limit]")
+    ax_t.set_xlabel("natural-frequency error of the plant [%]")
+    ax_t.set_ylabel("machining time [s] (worst over the damping errors)")
+    for ax in (ax_e, ax_t):
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3)
+    fig.suptitle("Model mismatch and measurement noise: nominal set against the robust option")
+    fig.tight_layout()
+    with atomic_file(path) as tmp:
+        fig.savefig(tmp, dpi=130, format="png")
+    plt.close(fig)
+    return path
+
+
+def write(table: pd.DataFrame, out_dir: Path) -> list[Path]:
+    out_dir = Path(out_dir)
+    csv, md = out_dir / "robustness.csv", out_dir / "robustness.md"
+    with atomic_file(csv) as tmp:
+        table.to_csv(tmp, index=False, float_format="%.9g")
+    with atomic_file(md) as tmp:
+        tmp.write_text(markdown(table) + "\n")
+    return [csv, md]

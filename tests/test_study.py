@@ -1,0 +1,43 @@
+"""Model mismatch and noise: the robust option and the sweep."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from dualstage import sets, study
+from dualstage.config import Mismatch, Study
+from dualstage.controllers import Resources, make
+from dualstage.simulate import simulate
+
+
+def test_robust_margins_grow_with_the_bound(cfg):
+    margins = [
+        sets.robust_margins(dataclasses.replace(cfg, robust=dataclasses.replace(cfg.robust, natural_frequency=b)))
+        for b in (0.05, 0.1, 0.2)
+    ]
+    assert np.all(np.diff(np.array(margins), axis=0) > 0)
+    noise = sets.robust_margins(dataclasses.replace(cfg, robust=dataclasses.replace(cfg.robust, noise_position=1e-4)))
+    assert noise[0] == pytest.approx(1e-4, rel=0.05)  # a position error shows up as itself at first
+
+
+def test_mismatch_does_not_freeze_the_loop(cfg, resources, small_pattern, small_reference):
+    """A plant 20 % faster than the model: the measured state leaves the set, and the loop carries on."""
+    mis = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, mismatch=Mismatch(0.2, 0.0)))
+    run = simulate(make("ecg", "ecg", cfg.controllers["ecg"].params, mis, resources), small_pattern, small_reference, mis)
+    assert len(run.machined["j"]) == len(small_pattern)
+    assert np.any(run.steps["status"] != "optimal")  # the mismatch is felt
+
+
+def test_sweep_nominal_against_robust(cfg, small_pattern):
+    """With the plant 20 % faster and 20 % less damped, the nominal set is exceeded, the robust one is not."""
+    small = dataclasses.replace(cfg, study=Study("pcb", "ecg", (0.0, 0.2), (-0.2,), (0.0,), cfg.study.robust_bound))
+    table = study.sweep(small, small_pattern)
+    assert len(table) == 4 and set(table.set) == {"nominal", "robust"}
+    worst = table[(table.natural_frequency_error == 0.2)].set_index("set")
+    assert worst.loc["nominal", "max_excess_rel"] > 0.01
+    assert worst.loc["robust", "max_excess_rel"] == 0.0
+    assert table.complete.all()
+    assert "| +20% | -20% | 0 | robust | True |" in study.markdown(table)
