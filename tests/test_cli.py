@@ -108,3 +108,27 @@ def test_run_unwritable_output(tmp_path, small_pattern):
     r = run("run", "--pattern", str(pat), "--controller", "ecg", "--out", str(blocker / "sub" / "out"))
     assert r.returncode == 2 and "cannot create output folder" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("sig", ["SIGTERM", "SIGKILL"])
+def test_interrupted_run_leaves_no_run_directory(tmp_path, sig):
+    """A long run stopped midway leaves nothing that looks like a finished run directory."""
+    import signal
+    import time as _time
+
+    pat = tmp_path / "long.csv"
+    assert main(["pattern", "--family", "paper_like", "--param", "n_points=50000", "--param", "path_length=20.0", "--out", str(pat)]) == 0
+    out = tmp_path / "runs" / "long" / "ecg"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "dualstage", "run", "--pattern", str(pat), "--controller", "ecg", "--out", str(out),
+         "--set", "simulation.time_limit_s=3000"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+    )  # fmt: skip
+    _time.sleep(4.0)  # past start-up, inside the simulation (about 6 s of work for 50000 points)
+    assert proc.poll() is None, "the run finished before it could be interrupted"
+    proc.send_signal(getattr(signal, sig))
+    proc.wait(timeout=30)
+    assert proc.returncode != 0
+    assert not out.exists()
+    leftovers = list((tmp_path / "runs").rglob("*")) if (tmp_path / "runs").exists() else []
+    assert not any(p.name == "run.json" for p in leftovers)

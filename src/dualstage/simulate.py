@@ -14,6 +14,7 @@ every point is machined, or at ``simulation.time_limit_s`` (incomplete).
 from __future__ import annotations
 
 import time
+from array import array
 from dataclasses import dataclass
 
 import numba
@@ -121,7 +122,7 @@ def machine(pos, points, j, delta, yf, lag):  # pragma: no cover - compiled
                 ticks[count] = m
                 count += 1
                 j += 1
-    return j, ticks[:count], strokes[:count], max_fast, max_error
+    return j, ticks[:count].copy(), strokes[:count].copy(), max_fast, max_error  # copies: a view would keep the (M, 2) buffer alive
 
 
 def simulate(controller: Controller, points: np.ndarray, reference: np.ndarray, cfg: Config, progress: bool = False) -> RunResult:
@@ -151,9 +152,11 @@ def simulate(controller: Controller, points: np.ndarray, reference: np.ndarray, 
     controller.reset(problem)
     max_steps = int(np.floor(cfg.simulation.time_limit_s / Ts)) + 1
 
-    cols = {name: [] for name in ("k", "t", "vx", "vy", "yx", "yy", "j", "solve_s", "status")}
-    extra = {name: [] for name in EXTRA_COLUMNS}
-    machined_j, machined_t, machined_e = [], [], []
+    # columns grow as typed arrays (8 bytes a value), so memory follows the outputs
+    cols = {name: array("d") for name in ("k", "t", "vx", "vy", "yx", "yy", "j", "solve_s")}
+    statuses: list[str] = []
+    extra = {name: array("d") for name in EXTRA_COLUMNS}
+    machined_j, machined_t, machined_e = array("q"), array("d"), []
     samples = []
     yf = np.zeros(2)
     j = 0
@@ -174,10 +177,11 @@ def simulate(controller: Controller, points: np.ndarray, reference: np.ndarray, 
         j_before = j
         j, ticks, strokes, fast_max, tool_error = machine(pos, points, j, delta, yf, lag)
         machined_j.extend(range(j_before, j))
-        machined_t.extend((k * M + ticks) * Tf)
+        machined_t.extend(((k * M + ticks) * Tf).tolist())
         machined_e.append(strokes)
-        for name, value in (("k", k), ("t", t), ("vx", v[0]), ("vy", v[1]), ("yx", X[0, 0]), ("yy", X[1, 0]), ("j", j_before), ("solve_s", solve_s), ("status", decision.status)):
+        for name, value in (("k", k), ("t", t), ("vx", v[0]), ("vy", v[1]), ("yx", X[0, 0]), ("yy", X[1, 0]), ("j", j_before), ("solve_s", solve_s)):
             cols[name].append(value)
+        statuses.append(decision.status)
         for name, value in (
             ("vel_max_tf", np.abs(z[..., 1]).max()),
             ("acc_max_tf", np.abs(z[..., 2]).max()),
@@ -200,16 +204,19 @@ def simulate(controller: Controller, points: np.ndarray, reference: np.ndarray, 
             break
     if bar is not None:
         bar.close()
-    steps = {name: np.asarray(values) for name, values in {**cols, **extra}.items()}
-    steps["status"] = np.asarray(cols["status"], dtype=object)
+    steps = {name: np.frombuffer(values, dtype=float).copy() for name, values in cols.items()}
+    for name in ("k", "j"):
+        steps[name] = steps[name].astype(np.int64)
+    steps["status"] = np.asarray(statuses, dtype=object)
+    steps.update({name: np.frombuffer(values, dtype=float).copy() for name, values in extra.items()})
     sample_arr = np.vstack(samples)
     strokes_all = np.vstack(machined_e) if machined_e else np.zeros((0, 2))
     sample_cols = ["t"] + [f"{q}{a}" for a in "xy" for q in ("y", "yd", "ydd")]
     return RunResult(
         steps=steps,
         machined={
-            "j": np.asarray(machined_j, dtype=np.int64),
-            "t": np.asarray(machined_t, dtype=float),
+            "j": np.frombuffer(machined_j, dtype=np.int64).copy(),
+            "t": np.frombuffer(machined_t, dtype=float).copy(),
             "ex": strokes_all[:, 0],
             "ey": strokes_all[:, 1],
         },
