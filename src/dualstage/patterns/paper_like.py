@@ -36,18 +36,30 @@ class Params:
             raise ValueError(f"margin: must be >= 0 (got {self.margin})")
 
 
+def _curve(ctrl: np.ndarray, lo: float, hi: float, per_point: int) -> tuple[np.ndarray, np.ndarray]:
+    """The clipped natural cubic spline through ``ctrl`` and its arc length, ``per_point`` samples a control point."""
+    spline = CubicSpline(np.arange(len(ctrl)), ctrl, bc_type="natural")
+    curve = np.clip(spline(np.linspace(0, len(ctrl) - 1, per_point * len(ctrl))), lo, hi)  # it may bulge out
+    arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(curve, axis=0).T))])
+    return curve, arc
+
+
 def centre_path(length: float, lo: float, hi: float, rng: np.random.Generator, samples: int = 20000) -> np.ndarray:
-    """A smooth random path inside [lo, hi]^2, sampled at equal arc length, of total ``length``."""
+    """A smooth random path inside [lo, hi]^2, sampled at equal arc length, of total ``length``.
+
+    New random control points are drawn, one more each time, until the
+    spline through them is long enough. A coarse sampling of each candidate
+    (an inscribed polyline, so never longer than the curve) rules out the
+    clearly short ones cheaply, which keeps long paths (many control points)
+    fast; only a candidate that may be long enough is measured finely.
+    """
     n_ctrl = 4
     while True:
         ctrl = rng.uniform(lo, hi, size=(n_ctrl, 2))
-        spline = CubicSpline(np.arange(n_ctrl), ctrl, bc_type="natural")
-        s = np.linspace(0, n_ctrl - 1, samples * n_ctrl)
-        curve = np.clip(spline(s), lo, hi)  # the spline may bulge past its control points
-        seg = np.hypot(*np.diff(curve, axis=0).T)
-        arc = np.concatenate([[0.0], np.cumsum(seg)])
-        if arc[-1] >= length:
-            break
+        if _curve(ctrl, lo, hi, 200)[1][-1] >= length * (1 - 1e-3):
+            curve, arc = _curve(ctrl, lo, hi, samples)
+            if arc[-1] >= length:
+                break
         n_ctrl += 1
     stations = np.linspace(0.0, length, samples)
     return np.column_stack([np.interp(stations, arc, curve[:, k]) for k in range(2)])
