@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from .io import atomic_file
+from . import io
 
 COLUMNS = {
     "pattern": "pattern",
@@ -81,22 +81,14 @@ def markdown(df: pd.DataFrame) -> str:
 
 
 def write_table(df: pd.DataFrame, out_dir: Path) -> list[Path]:
-    out_dir = Path(out_dir)
-    csv, md = out_dir / "comparison.csv", out_dir / "comparison.md"
-    with atomic_file(csv) as tmp:
-        df.to_csv(tmp, index=False, float_format="%.9g")
-    with atomic_file(md) as tmp:
-        tmp.write_text(markdown(df) + "\n")
-    return [csv, md]
+    return io.write_table(df, out_dir, "comparison", markdown(df))
 
 
 def figure(runs, path: Path) -> Path:
     """j(t) of every controller on one plot, and their slow-stage paths over the pattern (one pattern)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     import numpy as np
+
+    from .plots import plt, save
 
     fig, (ax_j, ax_xy) = plt.subplots(1, 2, figsize=(13, 5.5), gridspec_kw={"width_ratios": [3, 2]})
     pattern = runs[0].pattern
@@ -116,8 +108,4 @@ def figure(runs, path: Path) -> Path:
     ax_xy.set_ylabel("y [m]")
     ax_xy.legend(fontsize=7, loc="upper right")
     fig.suptitle(f"Comparison on pattern {runs[0].info['pattern_name']}")
-    fig.tight_layout()
-    with atomic_file(path) as tmp:
-        fig.savefig(tmp, dpi=130, format="png")
-    plt.close(fig)
-    return path
+    return save(fig, path)

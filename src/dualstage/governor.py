@@ -191,17 +191,54 @@ class Targets:
     box_hi: np.ndarray
 
 
-def targets(points: np.ndarray, c_hat: np.ndarray, j: int, Y: np.ndarray, M: int, reach: float, half_box: float) -> Targets:
+def targets(points: np.ndarray, c_hat: np.ndarray, j: int, Y: np.ndarray, rule: StrokeRule) -> Targets:
     """Index prediction from predicted positions Y (2, L + 1), then eq. (21) and the stroke boxes."""
-    J = predict_indexes(points, j, Y, M, reach)
-    box_lo, box_hi = stroke_boxes(points, J, half_box, UNBOUNDED)
+    J = predict_indexes(points, j, Y, rule.M, rule.reach)
+    box_lo, box_hi = stroke_boxes(points, J, rule.half_box, UNBOUNDED)
     return Targets(J=J, r=desired_reference(c_hat, J), box_lo=box_lo, box_hi=box_hi)
+
+
+@dataclass(frozen=True)
+class StrokeRule:
+    """The index predictor's reach and the stroke boxes' half width (tolerances chosen together; README)."""
+
+    reach: float  # a point fits an interval if within this of both ends: delta - margin + accept
+    half_box: float  # S_k: |y_s - c_j| <= delta - margin
+    M: int  # at most M points per interval
+
+    @classmethod
+    def from_config(cls, cfg: Config) -> "StrokeRule":
+        tol = cfg.tolerances
+        return cls(cfg.stroke.delta - tol.stroke_box_margin + tol.accept, cfg.stroke.delta - tol.stroke_box_margin, cfg.timing.M)
+
+
+def choose(candidate, shifted: np.ndarray, violation, tol: float, late: bool = False) -> tuple[np.ndarray, str]:
+    """The candidate plan if it verifies, else the previous plan shifted on (recursive feasibility).
+
+    ``violation(plan)`` is its largest constraint violation; the status says
+    which was applied and whether the fallback verified.
+    """
+    from .controllers.base import STATUS_FALLBACK, STATUS_LATE, STATUS_OPTIMAL, STATUS_UNVERIFIED
+
+    if candidate is not None and violation(candidate) <= tol:
+        return candidate, STATUS_OPTIMAL
+    if violation(shifted) > tol:
+        return shifted, STATUS_UNVERIFIED
+    return shifted, STATUS_LATE if late else STATUS_FALLBACK
+
+
+def worst(statuses) -> str:
+    """The status of a step from those of its axes: the least reassuring one."""
+    from .controllers.base import STATUS_FALLBACK, STATUS_LATE, STATUS_OPTIMAL, STATUS_UNVERIFIED
+
+    order = (STATUS_UNVERIFIED, STATUS_FALLBACK, STATUS_LATE, STATUS_OPTIMAL)
+    return min(statuses, key=order.index)
 
 
 def warm_up() -> None:
     """Compile the index predictor and the stroke boxes now (numba), not in the first control step."""
     pts = np.zeros((2, 2))
-    targets(pts, pts, 0, np.zeros((2, 3)), 1, 1.0, 1.0)
+    targets(pts, pts, 0, np.zeros((2, 3)), StrokeRule(1.0, 1.0, 1))
 
 
 def constraint_bounds(model: GovernorModel, x: np.ndarray, box_lo: np.ndarray, box_hi: np.ndarray):

@@ -74,3 +74,14 @@ def atomic_dir(path: str | Path) -> Iterator[Path]:
     finally:
         if tmp.exists():
             shutil.rmtree(tmp)
+
+
+def write_table(table, out_dir: str | Path, stem: str, markdown: str) -> list[Path]:
+    """``stem``.csv (full precision) and ``stem``.md beside it, each written atomically."""
+    out_dir = Path(out_dir)
+    csv, md = out_dir / f"{stem}.csv", out_dir / f"{stem}.md"
+    with atomic_file(csv) as tmp:
+        table.to_csv(tmp, index=False, float_format="%.9g")
+    with atomic_file(md) as tmp:
+        tmp.write_text(markdown + "\n")
+    return [csv, md]

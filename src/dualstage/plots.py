@@ -22,7 +22,8 @@ DPI = 150
 AXES = ("x", "y")
 
 
-def _save(fig: plt.Figure, path: Path) -> Path:
+def save(fig: plt.Figure, path: Path) -> Path:
+    """Lay out, write as PNG (atomically) and close."""
     fig.tight_layout()
     with atomic_file(path) as tmp:
         fig.savefig(tmp, dpi=DPI, format="png")
@@ -46,7 +47,7 @@ def fig1_pattern(points: np.ndarray, ref: np.ndarray, cfg: Config, path: Path) -
     ax.set_ylabel("$y$ [m]")
     ax.set_title(f"Fig. 1: pattern ({len(points)} points) and minimal-motion reference")
     ax.legend(loc="upper right", fontsize=8)
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def fig2_targets(points: np.ndarray, path: Path) -> Path:
@@ -58,7 +59,7 @@ def fig2_targets(points: np.ndarray, path: Path) -> Path:
         ax.set_ylabel(f"$c^{AXES[i]}_j$ [m]")
     axs[-1].set_xlabel("point index $j$")
     axs[0].set_title("Fig. 2: target sequences")
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def fig_reference_axis(points: np.ndarray, ref: np.ndarray, axis: int, cfg: Config, figure: int, path: Path) -> Path:
@@ -75,7 +76,7 @@ def fig_reference_axis(points: np.ndarray, ref: np.ndarray, axis: int, cfg: Conf
     ax.set_title(f"Fig. {figure}: desired reference sequence, {AXES[axis]}-axis")
     ax.legend(loc="best", fontsize=8)
     ax.set_xlim(j[0], j[-1])
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def reference_figures(points: np.ndarray, ref: np.ndarray, cfg: Config, out_dir: Path) -> list[Path]:
@@ -131,7 +132,7 @@ def set_slices(aset, cfg: Config, path: Path) -> Path:
         ax.set_ylabel(ylabel)
         ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2)
     fig.suptitle(f"Constraint-admissible set $\\tilde P$: nbar = {aset.nbar}, N = {aset.N}, kstar = {aset.kstar}, {aset.rows_after} rows")
-    return _save(fig, path)
+    return save(fig, path)
 
 
 # -- the closed loop, from a run directory (Figs. 6-10) -------------------------------------
@@ -170,7 +171,7 @@ def fig6_response_2d(run, path: Path) -> Path:
     m = run.metrics
     ax.set_title(f"Fig. 6: {run.info['controller']}: {m['n_machined']} points in {m['machining_time_s']:.2f} s")
     ax.legend(loc="upper right", fontsize=8)
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def fig_stroke_axis(run, axis: int, figure: int, path: Path, zoom_s: float = 2.0) -> Path:
@@ -198,7 +199,7 @@ def fig_stroke_axis(run, axis: int, figure: int, path: Path, zoom_s: float = 2.0
     axs[0].legend(loc="upper right", fontsize=8, ncol=3)
     axs[0].set_title(f"Fig. {figure}: slow-stage {name} position within the stroke of the points machined in each $T_s$")
     axs[1].set_title(f"zoom: {zoom_s:g} s", fontsize=9)
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def fig9_velocity_acceleration(run, path: Path) -> Path:
@@ -217,7 +218,7 @@ def fig9_velocity_acceleration(run, path: Path) -> Path:
         f"Fig. 9: at the $T_p$ instants; largest on the $T_f$ grid |v| = {m['max_velocity_tf']:.4g} m/s, "
         f"|a| = {m['max_acceleration_tf']:.4g} m/s$^2$"
     )
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def fig10_machined(run, path: Path) -> Path:
@@ -233,7 +234,7 @@ def fig10_machined(run, path: Path) -> Path:
     axs[1].set_xlabel("time [s]")
     axs[1].legend(fontsize=8)
     axs[0].set_title(f"Fig. 10: {len(t)} of {run.info['n_points']} points machined")
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def run_figures(run, out_dir: Path) -> list[Path]:

@@ -53,28 +53,25 @@ def initial_state(problem_points: np.ndarray, reference: np.ndarray) -> np.ndarr
     return np.array([rest_state(reference[0, a]) for a in range(2)])
 
 
+def _responses(model, steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """Phi[m], Gam[m] with x(m) = Phi[m] x(0) + Gam[m] v, m = 0..steps, for a command v held."""
+    n = model.n
+    Phi, Gam = np.empty((steps + 1, n, n)), np.empty((steps + 1, n))
+    Phi[0], Gam[0] = np.eye(n), 0.0
+    for m in range(steps):
+        Phi[m + 1] = model.A @ Phi[m]
+        Gam[m + 1] = model.A @ Gam[m] + model.B[:, 0]
+    return Phi, Gam
+
+
 class TickModel:
     """Exact response of one axis over a T_s step, at every T_f tick and at every T_p instant."""
 
     def __init__(self, cfg: Config, plant=None):
         sys = plant if plant is not None else slow_stage(cfg.plant.slow)
-        M, N = cfg.timing.M, cfg.timing.N
         f = discretize(sys, cfg.timing.Tf)
-        n = f.n
-        # x(m) = Phi[m] x0 + Gam[m] v for m = 0..M
-        self.Phi = np.empty((M + 1, n, n))
-        self.Gam = np.empty((M + 1, n))
-        self.Phi[0], self.Gam[0] = np.eye(n), 0.0
-        for m in range(M):
-            self.Phi[m + 1] = f.A @ self.Phi[m]
-            self.Gam[m + 1] = f.A @ self.Gam[m] + f.B[:, 0]
-        p = discretize(sys, cfg.timing.Tp)
-        self.Phi_p = np.empty((N + 1, n, n))
-        self.Gam_p = np.empty((N + 1, n))
-        self.Phi_p[0], self.Gam_p[0] = np.eye(n), 0.0
-        for i in range(N):
-            self.Phi_p[i + 1] = p.A @ self.Phi_p[i]
-            self.Gam_p[i + 1] = p.A @ self.Gam_p[i] + p.B[:, 0]
+        self.Phi, self.Gam = _responses(f, cfg.timing.M)
+        self.Phi_p, self.Gam_p = _responses(discretize(sys, cfg.timing.Tp), cfg.timing.N)
         self.C, self.D = f.C, f.D[:, 0]
 
     def ticks(self, X: np.ndarray, v: np.ndarray) -> np.ndarray:

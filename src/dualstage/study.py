@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from . import io
 from .config import Config, Mismatch, Noise
 from .controllers import Resources, make
-from .io import atomic_file
 from .reference import minimal_motion_reference
 from .sets import robust_margins
 from .simulate import simulate
@@ -91,10 +91,7 @@ def markdown(table: pd.DataFrame) -> str:
 
 def figure(table: pd.DataFrame, path: Path) -> Path:
     """Largest excess and machining time against the natural-frequency error, nominal against robust."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .plots import plt, save
 
     fig, (ax_e, ax_t) = plt.subplots(1, 2, figsize=(12, 4.5))
     for (variant, noise), group in table.groupby(["set", "noise_position_m"]):
@@ -111,18 +108,8 @@ def figure(table: pd.DataFrame, path: Path) -> Path:
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3)
     fig.suptitle("Model mismatch and measurement noise: nominal set against the robust option")
-    fig.tight_layout()
-    with atomic_file(path) as tmp:
-        fig.savefig(tmp, dpi=130, format="png")
-    plt.close(fig)
-    return path
+    return save(fig, path)
 
 
 def write(table: pd.DataFrame, out_dir: Path) -> list[Path]:
-    out_dir = Path(out_dir)
-    csv, md = out_dir / "robustness.csv", out_dir / "robustness.md"
-    with atomic_file(csv) as tmp:
-        table.to_csv(tmp, index=False, float_format="%.9g")
-    with atomic_file(md) as tmp:
-        tmp.write_text(markdown(table) + "\n")
-    return [csv, md]
+    return io.write_table(table, out_dir, "robustness", markdown(table))

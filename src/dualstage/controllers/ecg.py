@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .base import STATUS_FALLBACK, STATUS_LATE, STATUS_OPTIMAL, STATUS_UNVERIFIED, Controller, Decision, Observation, Problem, register
+from .base import Controller, Decision, Observation, Problem, register
 
 
 @dataclass(frozen=True)
@@ -54,12 +54,9 @@ class ExtendedCommandGovernor(Controller):
         self.g = governor
         self.aset = resources.admissible_set(cfg.governor.nbar)
         self.model = governor.governor_model(self.aset, cfg)
-        tol = cfg.tolerances
-        self.qps = [governor.QP_PATHS[params.qp](self.model, tol.solver) for _ in range(2)]
-        self.verify_tol = tol.verify
-        self.reach = cfg.stroke.delta - tol.stroke_box_margin + tol.accept  # predictor's acceptance
-        self.half_box = cfg.stroke.delta - tol.stroke_box_margin  # S_k
-        self.M = cfg.timing.M
+        self.qps = [governor.QP_PATHS[params.qp](self.model, cfg.tolerances.solver) for _ in range(2)]
+        self.verify_tol = cfg.tolerances.verify
+        self.rule = governor.StrokeRule.from_config(cfg)
         governor.warm_up()
 
     def reset(self, problem: Problem) -> None:
@@ -73,23 +70,18 @@ class ExtendedCommandGovernor(Controller):
         g, model = self.g, self.model
         shifted = self.plan if obs.k == 0 else np.array([g.shift(w) for w in self.plan])
         Y = np.array([g.predicted_positions(model, obs.x[a], shifted[a]) for a in range(2)])
-        tg = g.targets(self.points, self.c_hat, obs.j, Y, self.M, self.reach, self.half_box)
-        r, box_lo, box_hi = tg.r, tg.box_lo, tg.box_hi
+        tg = g.targets(self.points, self.c_hat, obs.j, Y, self.rule)
         plan = np.empty_like(shifted)
-        status = STATUS_OPTIMAL
+        statuses = []
         for a in range(2):
-            w, late = self._solve(a, obs.x[a], r[a], box_lo[a], box_hi[a])
-            if w is None or g.violation(model, obs.x[a], w, box_lo[a], box_hi[a]) > self.verify_tol:
-                w = shifted[a]  # recursive feasibility: the previous plan, one block on
-                if g.violation(model, obs.x[a], w, box_lo[a], box_hi[a]) > self.verify_tol:
-                    status = STATUS_UNVERIFIED
-                elif status == STATUS_OPTIMAL:
-                    status = STATUS_LATE if late else STATUS_FALLBACK
-            plan[a] = w
+            x, lo, hi = obs.x[a], tg.box_lo[a], tg.box_hi[a]
+            w, late = self._solve(a, x, tg.r[a], lo, hi)
+            plan[a], status = g.choose(w, shifted[a], lambda p: g.violation(model, x, p, lo, hi), self.verify_tol, late)
+            statuses.append(status)
         self.plan = plan
         command = plan[:, 0] + plan[:, -1]
         predicted = np.array([g.predicted_positions(model, obs.x[a], plan[a]) for a in range(2)])
-        return Decision(command=command, status=status, predicted=predicted)
+        return Decision(command=command, status=g.worst(statuses), predicted=predicted)
 
     def _solve(self, axis, x, r, box_lo, box_hi):
         """(plan or None, whether it missed its deadline); injected faults act here."""

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .base import STATUS_FALLBACK, STATUS_OPTIMAL, STATUS_UNVERIFIED, Controller, Decision, Observation, Problem, register
+from .base import Controller, Decision, Observation, Problem, register
 
 
 @dataclass(frozen=True)
@@ -108,11 +108,8 @@ class BoundedTrackingErrorMPC(Controller):
         self.model = mpc_model(cfg, params, resources.admissible_set(0))
         m = self.model
         self.qps = [governor.DenseQP(m.hessian, np.vstack([m.Gu, m.pos_u]), cfg.tolerances.solver) for _ in range(2)]
-        tol = cfg.tolerances
-        self.verify_tol = tol.verify
-        self.reach = cfg.stroke.delta - tol.stroke_box_margin + tol.accept
-        self.half_box = cfg.stroke.delta - tol.stroke_box_margin
-        self.M = cfg.timing.M
+        self.verify_tol = cfg.tolerances.verify
+        self.rule = governor.StrokeRule.from_config(cfg)
         governor.warm_up()
 
     def reset(self, problem: Problem) -> None:
@@ -133,24 +130,21 @@ class BoundedTrackingErrorMPC(Controller):
         m, g = self.model, self.g
         shifted = self.plan if obs.k == 0 else np.hstack([self.plan[:, 1:], self.plan[:, -1:]])
         Y = np.array([self._positions(obs.x[a], shifted[a]) for a in range(2)])
-        tg = g.targets(self.points, self.c_hat, obs.j, Y, self.M, self.reach, self.half_box)
+        tg = g.targets(self.points, self.c_hat, obs.j, Y, self.rule)
         r = np.hstack([tg.r[:, 1:], tg.r[:, -1:]])  # desired positions at t_k+1..t_k+L
         plan = np.empty_like(shifted)
-        status = STATUS_OPTIMAL
+        statuses = []
         for a in range(2):
-            x = obs.x[a]
+            x, lo, hi = obs.x[a], tg.box_lo[a], tg.box_hi[a]
             f = 2.0 * self.params.tracking_weight * m.pos_u.T @ (m.pos_x @ x - r[a])
             f[0] -= 2.0 * self.params.rate_weight * self.last[a]
             offset = m.pos_x @ x
-            upper = np.r_[m.g - m.Gx @ x, tg.box_hi[a] - offset]
-            lower = np.r_[np.full(len(m.g), -np.inf), tg.box_lo[a] - offset]
+            upper = np.r_[m.g - m.Gx @ x, hi - offset]
+            lower = np.r_[np.full(len(m.g), -np.inf), lo - offset]
             u = self.qps[a].solve(f, lower, upper)
-            if u is None or self._violation(x, u, tg.box_lo[a], tg.box_hi[a]) > self.verify_tol:
-                u = shifted[a]
-                ok = self._violation(x, u, tg.box_lo[a], tg.box_hi[a]) <= self.verify_tol
-                status = STATUS_FALLBACK if ok and status != STATUS_UNVERIFIED else STATUS_UNVERIFIED
-            plan[a] = u
+            plan[a], status = g.choose(u, shifted[a], lambda p: self._violation(x, p, lo, hi), self.verify_tol)
+            statuses.append(status)
         self.plan = plan
         self.last = plan[:, 0].copy()
         predicted = np.array([self._positions(obs.x[a], plan[a]) for a in range(2)])
-        return Decision(command=plan[:, 0].copy(), status=status, predicted=predicted)
+        return Decision(command=plan[:, 0].copy(), status=g.worst(statuses), predicted=predicted)
