@@ -30,3 +30,8 @@ def positive(value: float, key: str) -> None:
 def at_least(value: int, minimum: int, key: str) -> None:
     if not (isinstance(value, int) and value >= minimum):
         raise ValueError(f"{key}: must be an integer >= {minimum} (got {value!r})")
+
+
+def nonnegative(value: float, key: str) -> None:
+    if not value >= 0:
+        raise ValueError(f"{key}: must be >= 0 (got {value})")

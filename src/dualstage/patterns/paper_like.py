@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from ._box import at_least, inner, positive
+from ._box import at_least, inner, nonnegative, positive
 
 
 @dataclass(frozen=True)
@@ -32,8 +32,7 @@ class Params:
         at_least(self.n_points, 2, "n_points")
         positive(self.band, "band")
         positive(self.path_length, "path_length")
-        if self.margin < 0:
-            raise ValueError(f"margin: must be >= 0 (got {self.margin})")
+        nonnegative(self.margin, "margin")
 
 
 def _curve(ctrl: np.ndarray, lo: float, hi: float, per_point: int) -> tuple[np.ndarray, np.ndarray]:

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._box import at_least, inner
+from ._box import at_least, inner, nonnegative
 
 MM = 1e-3
 
@@ -28,8 +28,7 @@ class Params:
     def __post_init__(self):
         at_least(self.seed, 0, "seed")
         at_least(self.n_components, 1, "n_components")
-        if self.margin < 0:
-            raise ValueError(f"margin: must be >= 0 (got {self.margin})")
+        nonnegative(self.margin, "margin")
 
 
 def _dual_row(n: int, pitch: float, spacing: float) -> np.ndarray:

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._box import at_least, inner
+from ._box import at_least, inner, nonnegative
 
 
 @dataclass(frozen=True)
@@ -21,10 +21,8 @@ class Params:
         at_least(self.seed, 0, "seed")
         at_least(self.rows, 1, "rows")
         at_least(self.columns, 2, "columns")
-        if self.jitter < 0:
-            raise ValueError(f"jitter: must be >= 0 (got {self.jitter})")
-        if self.margin < 0:
-            raise ValueError(f"margin: must be >= 0 (got {self.margin})")
+        nonnegative(self.jitter, "jitter")
+        nonnegative(self.margin, "margin")
 
 
 def generate(p: Params, box: tuple[float, float], rng: np.random.Generator) -> np.ndarray:
