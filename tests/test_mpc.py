@@ -8,7 +8,7 @@ import scipy.optimize
 
 from dualstage import sets
 from dualstage.controllers import make
-from dualstage.controllers.mpc import Params, mpc_model
+from dualstage.controllers.mpc import Params
 from dualstage.governor import UNBOUNDED
 
 

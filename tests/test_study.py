@@ -9,7 +9,7 @@ import pytest
 
 from dualstage import sets, study
 from dualstage.config import Mismatch, Study
-from dualstage.controllers import Resources, make
+from dualstage.controllers import make
 from dualstage.simulate import simulate
 
 

@@ -99,7 +99,7 @@ def set_slices(aset, cfg: Config, path: Path) -> Path:
     """
     from .sets import initial_output_map, slice_polygon
 
-    dim, n = aset.dim, aset.n
+    dim = aset.dim
     mid = float(np.mean(aset.rho_range))
     e_pos, e_vel, e_rho = np.eye(dim)[0], np.eye(dim)[1], np.eye(dim)[-1]
     panels = [
