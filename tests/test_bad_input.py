@@ -27,7 +27,7 @@ def case(tmp_path, name):
         "csv-nan": ("x,y\nnan,0.1\n", "p.csv: line 2: column x is nan (must be a finite number of metres)"),
         "csv-inf": ("x,y\n0.1,-inf\n", "p.csv: line 2: column y is -inf (must be a finite number of metres)"),
         "csv-empty": ("", "p.csv: empty file (expected a header with columns x,y"),
-        "csv-out-of-range": ("x,y\n0.1,0.1\n0.3,0.1\n", "p.csv: point 1 (x=0.3, y=0.1) is outside the reachable range [0.001, 0.249] m"),
+        "csv-out-of-range": ("x,y\n0.1,0.1\n0.3,0.1\n", "p.csv: line 3: point 1 (x=0.3, y=0.1) is outside the reachable range [0.001, 0.249] m"),
     }
     if name in files:
         content, match = files[name]

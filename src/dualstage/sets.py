@@ -35,8 +35,11 @@ hundred) and redundant ones are removed (:func:`remove_redundant`).
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import itertools
+import os
+import sys
 import json
 import time
 from dataclasses import dataclass, field
@@ -454,7 +457,8 @@ def remove_redundant(H: np.ndarray, h: np.ndarray, rays: int = 4000, seed: int =
         rows, _ = first_hit(origin, rng.normal(size=(rays // 4, dim)) @ shape.T)
         irredundant[rows] = True
 
-    highs = highspy.Highs()
+    with _quiet_stdout():  # HiGHS prints a banner from C++ when the first instance is made
+        highs = highspy.Highs()
     highs.setOptionValue("output_flag", False)
     cost = np.where(irredundant, h, h + 1.0)
     highs.addVars(m, np.zeros(m), np.full(m, highspy.kHighsInf))
@@ -485,6 +489,20 @@ def remove_redundant(H: np.ndarray, h: np.ndarray, rays: int = 4000, seed: int =
             highs.changeColCost(j, h[j])
     keep = ~redundant
     return H[keep], h[keep]
+
+
+@contextlib.contextmanager
+def _quiet_stdout():
+    """Silence the process's file descriptor 1 (C and C++ output included) for a moment."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        with open(os.devnull, "wb") as null:
+            os.dup2(null.fileno(), 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
 
 
 def _retry_maximise(c: np.ndarray, H: np.ndarray, h: np.ndarray) -> np.ndarray | None:

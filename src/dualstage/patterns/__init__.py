@@ -98,7 +98,7 @@ def make_pattern(name: str, family: str, params: Mapping[str, Any], box: tuple[f
     return points
 
 
-def check_reachable(points: np.ndarray, box: tuple[float, float], source: str | Path) -> None:
+def check_reachable(points: np.ndarray, box: tuple[float, float], source: str | Path, lines: np.ndarray | None = None) -> None:
     """Raise InputError naming the first point outside the reachable range ``box``.
 
     A target is reachable when the slow stage can hold still under it, with
@@ -111,8 +111,9 @@ def check_reachable(points: np.ndarray, box: tuple[float, float], source: str | 
     if bad.size:
         j = int(bad[0])
         x, y = points[j]
+        where = f"line {lines[j]}: point {j}" if lines is not None else f"point {j}"
         raise InputError(
-            f"{source}: point {j} (x={x:.6g}, y={y:.6g}) is outside the reachable range "
+            f"{source}: {where} (x={x:.6g}, y={y:.6g}) is outside the reachable range "
             f"[{lo:.6g}, {hi:.6g}] m on both axes ({bad.size} such points)"
         )
 
@@ -124,8 +125,9 @@ def read_pattern_file(path: str | Path, box: tuple[float, float]) -> np.ndarray:
     """
     path = Path(path)
     suffix = path.suffix.lower()
+    lines = None
     if suffix == ".csv":
-        points = read_csv(path)
+        points, lines = files.read_csv_lines(path)
     elif suffix in DRILL_SUFFIXES:
         params = excellon.Params(path=str(path))
         points = excellon.generate(params, box, np.random.default_rng(0))
@@ -134,5 +136,5 @@ def read_pattern_file(path: str | Path, box: tuple[float, float]) -> np.ndarray:
             f"{path}: unknown pattern file type {path.suffix!r} (expected .csv, or an Excellon drill file: "
             f"{', '.join(DRILL_SUFFIXES)})"
         )
-    check_reachable(points, box, path)
+    check_reachable(points, box, path, lines)
     return points

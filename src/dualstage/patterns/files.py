@@ -46,6 +46,11 @@ def read_csv(path: str | Path) -> np.ndarray:
     InputError
         Missing file or column, a non-number, NaN or infinity, no data rows.
     """
+    return read_csv_lines(path)[0]
+
+
+def read_csv_lines(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`read_csv`, and the file line of each point (for messages)."""
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8-sig")
@@ -62,7 +67,7 @@ def read_csv(path: str | Path) -> np.ndarray:
     if missing:
         raise InputError(f"{path}: line 1: missing column '{missing[0]}' (header must name columns x and y)")
     ix, iy = names.index("x"), names.index("y")
-    rows = []
+    rows, lines = [], []
     for line, row in enumerate(reader, start=2):
         if not row or all(not cell.strip() for cell in row):
             continue
@@ -77,9 +82,10 @@ def read_csv(path: str | Path) -> np.ndarray:
                 raise InputError(f"{path}: line {line}: column {col} is {cell} (must be a finite number of metres)")
             point.append(value)
         rows.append(point)
+        lines.append(line)
     if not rows:
         raise InputError(f"{path}: no data rows (expected one row per point after the header x,y)")
-    return np.array(rows, dtype=float)
+    return np.array(rows, dtype=float), np.array(lines)
 
 
 def write_csv(path: str | Path, points: np.ndarray) -> None:
