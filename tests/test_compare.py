@@ -10,7 +10,7 @@ from dualstage.simulate import initial_state
 
 
 def test_table_figure_and_notes(tmp_path, cfg, ecg_run, small_pattern, small_reference):
-    x0 = initial_state(small_pattern, small_reference)
+    x0 = initial_state(small_reference)
     run = rundir.assemble(ecg_run, small_pattern, small_reference, x0, cfg, "ecg", "s.csv", "small")
     stuck = rundir.Run(
         {**run.info, "controller": "zz", "metrics": {**run.metrics, "complete": False, "n_machined": 10}},

@@ -25,7 +25,7 @@ def configured(cfg, kind):
 def test_step_contract(kind, cfg, resources, small_pattern, small_reference):
     name, params = configured(cfg, kind)
     ctrl = make(name, kind, params, cfg, resources)
-    x0 = initial_state(small_pattern, small_reference)
+    x0 = initial_state(small_reference)
     ctrl.reset(Problem(points=small_pattern, reference=small_reference, x0=x0))
     d = ctrl.step(Observation(k=0, t=0.0, x=x0.copy(), j=0))
     assert isinstance(d, Decision) and isinstance(d.status, str)

@@ -67,7 +67,8 @@ class Shadow:
 
     def __init__(self, model, tol):
         self.model = model
-        self.fast, self.reference = g.FastQP(model, tol), g.ReferenceQP(model, 1e-10)
+        precise = dataclasses.replace(tol, solver=1e-10)
+        self.fast, self.reference = g.FastQP(model, tol), g.ReferenceQP(model, precise)
         self.diffs, self.worse, self.gaps = [], [], []
 
     def solve(self, x, r, box_lo, box_hi):
@@ -92,7 +93,7 @@ def test_fast_and_reference_paths_agree(cfg, resources, small_pattern, small_ref
     """
     short = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, time_limit_s=100 * cfg.timing.Ts))
     ctrl = make("ecg", "ecg", Params(), short, resources)
-    ctrl.qps = [Shadow(ctrl.model, cfg.tolerances.solver) for _ in range(2)]
+    ctrl.qps = [Shadow(ctrl.model, cfg.tolerances) for _ in range(2)]
     simulate(ctrl, small_pattern, small_reference, short)
     diffs = np.concatenate([q.diffs for q in ctrl.qps])
     assert len(diffs) > 100 and np.median(diffs) < 1e-6 and diffs.max() < 1e-4
@@ -107,8 +108,8 @@ def test_qp_answer_is_optimal_and_admissible(cfg, model):
     box_lo = np.full(model.nbar + 1, -g.UNBOUNDED)
     box_hi = np.full(model.nbar + 1, g.UNBOUNDED)
     box_hi[:3] = 0.105  # the next three instants must stay near the start
-    fast = g.FastQP(model, cfg.tolerances.solver).solve(x, r, box_lo, box_hi)
-    ref = g.ReferenceQP(model, 1e-10).solve(x, r, box_lo, box_hi)
+    fast = g.FastQP(model, cfg.tolerances).solve(x, r, box_lo, box_hi)
+    ref = g.ReferenceQP(model, dataclasses.replace(cfg.tolerances, solver=1e-10)).solve(x, r, box_lo, box_hi)
     assert g.violation(model, x, fast, box_lo, box_hi) <= 1e-9
     assert g.cost(model, fast, r) <= g.cost(model, ref, r) + 1e-9
     np.testing.assert_allclose(fast, ref, atol=1e-5)
@@ -122,7 +123,7 @@ def test_shifted_plan_stays_admissible(cfg, model, resources):
     x = np.array([0.1, 0.0])
     r = np.full(model.nbar + 1, 0.2)
     no_box = np.full(model.nbar + 1, g.UNBOUNDED)
-    w = g.FastQP(model, cfg.tolerances.solver).solve(x, r, -no_box, no_box)
+    w = g.FastQP(model, cfg.tolerances).solve(x, r, -no_box, no_box)
     A, B = aset.model.A, aset.model.B
     for _ in range(aset.N):
         x = A @ x + B[:, 0] * (w[0] + w[-1])

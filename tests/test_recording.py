@@ -12,7 +12,7 @@ from dualstage.simulate import initial_state
 
 @pytest.fixture(scope="module")
 def rrd(tmp_path_factory, cfg, ecg_run, small_pattern, small_reference):
-    run = rundir.assemble(ecg_run, small_pattern, small_reference, initial_state(small_pattern, small_reference), cfg, "ecg", "s.csv", "small")
+    run = rundir.assemble(ecg_run, small_pattern, small_reference, initial_state(small_reference), cfg, "ecg", "s.csv", "small")
     out = rundir.write(run, tmp_path_factory.mktemp("rec") / "run")
     return out / "recording.rrd", run
 

@@ -14,7 +14,7 @@ from dualstage.simulate import initial_state
 
 @pytest.fixture(scope="module")
 def run(cfg, ecg_run, small_pattern, small_reference):
-    x0 = initial_state(small_pattern, small_reference)
+    x0 = initial_state(small_reference)
     return rundir.assemble(ecg_run, small_pattern, small_reference, x0, cfg, "ecg", "small.csv", "small")
 
 

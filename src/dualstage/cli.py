@@ -235,7 +235,7 @@ def cmd_run(args: argparse.Namespace) -> None:
     t0 = time.perf_counter()
     result = simulate(controller, points, reference, cfg, progress=progress)
     wall = time.perf_counter() - t0
-    x0 = initial_state(points, reference)
+    x0 = initial_state(reference)
     run = rundir.assemble(result, points, reference, x0, cfg, spec.name, args.pattern, Path(args.pattern).stem)
     run.info["metrics"]["wall_time_s"] = wall
     run.info["params"] = dataclasses.asdict(spec.params)

@@ -28,7 +28,7 @@ import daqp
 import numba
 import numpy as np
 
-from .config import Config
+from .config import Config, Tolerances
 from .sets import AdmissibleSet
 
 UNBOUNDED = 1e3  # [m]: stands for "no stroke box" (positions are O(0.1 m))
@@ -263,7 +263,7 @@ class DenseQP:
     warm-starts from the last active set. Shared by the ECG and the MPC baseline.
     """
 
-    def __init__(self, hessian: np.ndarray, A: np.ndarray, tol: float, check_tol: float = 1e-7):
+    def __init__(self, hessian: np.ndarray, A: np.ndarray, tol: float, check_tol: float):
         self.qp = daqp.Model()
         self.A = np.ascontiguousarray(A)
         m = A.shape[0]
@@ -281,7 +281,8 @@ class DenseQP:
         A warm start from an active set left by an infeasible problem (a
         measured state outside the set, under model mismatch) can end in a
         point DAQP calls optimal that is not feasible; the answer is checked
-        and, if it fails, solved once more from a cold start.
+        (to ``check_tol``, the acceptance tolerance of a QP answer) and, if it
+        fails, solved once more from a cold start.
         """
         upper, lower = np.minimum(upper, 1e30), np.maximum(lower, -1e30)
         for sense in (None, self.cold):
@@ -298,9 +299,9 @@ class DenseQP:
 class FastQP:
     """The QP of eq. (17) in DAQP (:class:`DenseQP`): per step only f and the bounds change."""
 
-    def __init__(self, model: GovernorModel, tol: float):
+    def __init__(self, model: GovernorModel, tol: Tolerances):
         self.model = model
-        self.qp = DenseQP(model.hessian, np.vstack([model.Hw, model.pos_w]), tol)
+        self.qp = DenseQP(model.hessian, np.vstack([model.Hw, model.pos_w]), tol.solver, tol.verify)
 
     def solve(self, x: np.ndarray, r: np.ndarray, box_lo: np.ndarray, box_hi: np.ndarray) -> np.ndarray | None:
         """The optimal plan w, or None if the solver did not find one."""
@@ -311,7 +312,7 @@ class FastQP:
 class ReferenceQP:
     """The same QP in cvxpy (Parameters, DPP), solved by Clarabel: the independent reference path."""
 
-    def __init__(self, model: GovernorModel, tol: float):
+    def __init__(self, model: GovernorModel, tol: Tolerances):
         import cvxpy as cp  # only this path needs it (slow to import)
 
         self.cp = cp
@@ -329,7 +330,7 @@ class ReferenceQP:
         constraints = [model.Hw @ self.w <= self.rhs, model.pos_w @ self.w >= self.lo, model.pos_w @ self.w <= self.hi]
         self.problem = cp.Problem(cp.Minimize(objective), constraints)
         assert self.problem.is_dpp()
-        self.options = {"tol_feas": tol, "tol_gap_abs": tol, "tol_gap_rel": tol}
+        self.options = {"tol_feas": tol.solver, "tol_gap_abs": tol.solver, "tol_gap_rel": tol.solver}
 
     def solve(self, x: np.ndarray, r: np.ndarray, box_lo: np.ndarray, box_hi: np.ndarray) -> np.ndarray | None:
         offset = self.model.pos_x @ x

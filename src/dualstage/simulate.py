@@ -48,7 +48,7 @@ def excess(z: np.ndarray, lo: np.ndarray, hi: np.ndarray, grid: str):
     return [(f"excess_{q}_{grid}", float(worst[i])) for i, q in enumerate(OUTPUTS)]
 
 
-def initial_state(problem_points: np.ndarray, reference: np.ndarray) -> np.ndarray:
+def initial_state(reference: np.ndarray) -> np.ndarray:
     """At rest at the first reference point (c-hat_1 = c_1), both axes; shape (2, n)."""
     return np.array([rest_state(reference[0, a]) for a in range(2)])
 
@@ -144,7 +144,7 @@ def simulate(controller: Controller, points: np.ndarray, reference: np.ndarray, 
     lag = float(np.exp(-Tf / cfg.plant.fast.time_constant_s))
     assert fast_stage(cfg.plant.fast).nstates == 1  # the lag above is this model's exact discretisation
     points = np.ascontiguousarray(points, dtype=float)
-    X = initial_state(points, reference)
+    X = initial_state(reference)
     problem = Problem(points=points, reference=reference, x0=X.copy())
     controller.reset(problem)
     max_steps = int(np.floor(cfg.simulation.time_limit_s / Ts)) + 1

@@ -54,7 +54,7 @@ class ExtendedCommandGovernor(Controller):
         self.g = governor
         self.aset = resources.admissible_set(cfg.governor.nbar)
         self.model = governor.governor_model(self.aset, cfg)
-        self.qps = [governor.QP_PATHS[params.qp](self.model, cfg.tolerances.solver) for _ in range(2)]
+        self.qps = [governor.QP_PATHS[params.qp](self.model, cfg.tolerances) for _ in range(2)]
         self.verify_tol = cfg.tolerances.verify
         self.rule = governor.StrokeRule.from_config(cfg)
         governor.warm_up()

@@ -107,7 +107,8 @@ class BoundedTrackingErrorMPC(Controller):
         self.g = governor
         self.model = mpc_model(cfg, params, resources.admissible_set(0))
         m = self.model
-        self.qps = [governor.DenseQP(m.hessian, np.vstack([m.Gu, m.pos_u]), cfg.tolerances.solver) for _ in range(2)]
+        tol = cfg.tolerances
+        self.qps = [governor.DenseQP(m.hessian, np.vstack([m.Gu, m.pos_u]), tol.solver, tol.verify) for _ in range(2)]
         self.verify_tol = cfg.tolerances.verify
         self.rule = governor.StrokeRule.from_config(cfg)
         governor.warm_up()
