@@ -213,14 +213,17 @@ class StrokeRule:
 
 
 def choose(candidate, shifted: np.ndarray, violation, tol: float, late: bool = False) -> tuple[np.ndarray, str]:
-    """The candidate plan if it verifies, else the previous plan shifted on (recursive feasibility).
+    """The QP's plan if it has one, else the previous plan shifted on (recursive feasibility).
 
-    ``violation(plan)`` is its largest constraint violation; the status says
-    which was applied and whether the fallback verified.
+    A QP path returns only a plan it has verified against its constraints to
+    ``tolerances.verify`` (:class:`DenseQP`, :class:`ReferenceQP`), so only
+    the fallback is checked here: ``violation(plan)`` is its largest
+    constraint violation, and the status says which was applied and whether
+    the fallback verified.
     """
     from .controllers.base import STATUS_FALLBACK, STATUS_LATE, STATUS_OPTIMAL, STATUS_UNVERIFIED
 
-    if candidate is not None and violation(candidate) <= tol:
+    if candidate is not None:
         return candidate, STATUS_OPTIMAL
     if violation(shifted) > tol:
         return shifted, STATUS_UNVERIFIED
@@ -331,6 +334,7 @@ class ReferenceQP:
         self.problem = cp.Problem(cp.Minimize(objective), constraints)
         assert self.problem.is_dpp()
         self.options = {"tol_feas": tol.solver, "tol_gap_abs": tol.solver, "tol_gap_rel": tol.solver}
+        self.verify_tol = tol.verify
 
     def solve(self, x: np.ndarray, r: np.ndarray, box_lo: np.ndarray, box_hi: np.ndarray) -> np.ndarray | None:
         offset = self.model.pos_x @ x
@@ -346,7 +350,8 @@ class ReferenceQP:
             return None
         if self.problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or self.w.value is None:
             return None
-        return np.array(self.w.value)
+        w = np.array(self.w.value)
+        return w if violation(self.model, x, w, box_lo, box_hi) <= self.verify_tol else None
 
 
 QP_PATHS = {"fast": FastQP, "reference": ReferenceQP}

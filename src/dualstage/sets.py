@@ -592,6 +592,13 @@ def save(aset: AdmissibleSet, path: str | Path) -> None:
             )
 
 
+def check_params(params: dict[str, Any], expect: dict[str, Any], path: str | Path) -> None:
+    """InputError if an artifact's parameters are not ``expect`` (stale, or from another configuration)."""
+    if params_signature(params) != params_signature(expect):
+        differ = sorted(k for k in set(params) | set(expect) if params.get(k) != expect.get(k))
+        raise InputError(f"{path}: built from other parameters ({', '.join(differ)} differ); rebuild it")
+
+
 def load(path: str | Path, expect: dict[str, Any] | None = None) -> AdmissibleSet:
     """Read a set artifact; with ``expect`` (see :func:`set_params`), refuse one built from other parameters."""
     path = Path(path)
@@ -606,9 +613,8 @@ def load(path: str | Path, expect: dict[str, Any] | None = None) -> AdmissibleSe
     if not needed <= set(d):
         raise InputError(f"{path}: not a set artifact (missing {', '.join(sorted(needed - set(d)))})")
     params = json.loads(str(d["params"]))
-    if expect is not None and params_signature(params) != params_signature(expect):
-        differ = sorted(k for k in set(params) | set(expect) if params.get(k) != expect.get(k))
-        raise InputError(f"{path}: built from other parameters ({', '.join(differ)} differ); rebuild it")
+    if expect is not None:
+        check_params(params, expect, path)
     model = DiscreteModel(d["Ap"], d["Bp"], d["Cp"], d["Dp"], float(d["Tp"]))
     return AdmissibleSet(
         H=d["H"],

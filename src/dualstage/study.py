@@ -43,13 +43,13 @@ def sweep(cfg: Config, points: np.ndarray) -> pd.DataFrame:
     spec = cfg.controllers[st.controller]
     variants = {"nominal": cfg, "robust": robust_config(cfg)}
     resources = {name: Resources(c) for name, c in variants.items()}
+    reference = minimal_motion_reference(points, cfg.stroke.delta - cfg.stroke.eps)  # the same in every setting
     rows = []
     for (fw, fz, noise), (variant, vcfg) in itertools.product(
         itertools.product(st.natural_frequency, st.damping, st.noise_position), variants.items()
     ):
         sim = dataclasses.replace(vcfg.simulation, mismatch=Mismatch(fw, fz), noise=Noise(noise, 0.0, 0))
         run_cfg = dataclasses.replace(vcfg, simulation=sim)
-        reference = minimal_motion_reference(points, run_cfg.stroke.delta - run_cfg.stroke.eps)
         run = simulate(make(spec.name, spec.kind, spec.params, run_cfg, resources[variant]), points, reference, run_cfg)
         s = run.steps
         status = np.asarray(s["status"]).astype(str)

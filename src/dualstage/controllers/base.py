@@ -100,7 +100,7 @@ class Resources:
         self._sets: dict[int, Any] = {}
         for path in set_files:
             aset = sets.load(path)
-            sets.load(path, expect=sets.set_params(cfg, aset.nbar))  # refuse one built from other parameters
+            sets.check_params(aset.params, sets.set_params(cfg, aset.nbar), path)  # refuse a stale or foreign one
             self._sets[aset.nbar] = aset
 
     def admissible_set(self, nbar: int):
