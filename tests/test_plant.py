@@ -27,14 +27,33 @@ def test_poles_match_parameters(cfg, sys):
     np.testing.assert_allclose(-poles.real / np.abs(poles), zeta, rtol=1e-12)
 
 
-def test_acceleration_output_is_derivative_of_velocity(sys):
-    """Row 3 of (C, D) is d/dt of row 2: check on a random state and input."""
-    rng = np.random.default_rng(0)
-    x, u = rng.normal(size=2), rng.normal()
-    xdot = sys.A @ x + sys.B[:, 0] * u
-    z = sys.C @ x + sys.D[:, 0] * u
-    assert z[2] == pytest.approx(xdot[1])
-    assert z[1] == pytest.approx(xdot[0])
+@pytest.mark.parametrize("params", [SlowStage(4.0, 0.8), SlowStage(2.0, 1.2)], ids=["default", "overdamped"])
+def test_outputs_are_derivatives_of_the_position(params):
+    """Velocity and acceleration outputs equal the derivatives of the position, found independently.
+
+    The step response from rest of w^2 / ((s - p1)(s - p2)) is
+    y(t) = 1 + (p2 e^(p1 t) - p1 e^(p2 t)) / (p1 - p2) (textbook, either
+    damping); it is differentiated numerically (central differences) and
+    compared with the model's outputs z = C x + D u along its own exact
+    trajectory.
+    """
+    sys = slow_stage(params)
+    w, zeta = 2 * np.pi * params.natural_frequency_hz, params.damping
+    p1, p2 = np.roots([1.0, 2 * zeta * w, w * w]).astype(complex)
+
+    def y(t):
+        return (1 + (p2 * np.exp(p1 * t) - p1 * np.exp(p2 * t)) / (p1 - p2)).real
+
+    def derivative(f, t, h):  # central differences, Richardson-extrapolated: O(h^4)
+        d1 = lambda s: (f(t + s) - f(t - s)) / (2 * s)  # noqa: E731
+        return d1(h) + (d1(h) - d1(2 * h)) / 3
+
+    h = 1e-4
+    for t in (0.01, 0.05, 0.13, 0.4):
+        z = sys.C @ discretize(sys, t).B[:, 0] + sys.D[:, 0]  # from rest, unit command held since 0
+        assert z[0] == pytest.approx(y(t), abs=1e-12)
+        assert z[1] == pytest.approx(derivative(y, t, h), rel=1e-7, abs=1e-9)
+        assert z[2] == pytest.approx(derivative(lambda s: derivative(y, s, h), t, h), rel=1e-6, abs=1e-6)
 
 
 def test_exact_zoh(cfg, sys):

@@ -215,16 +215,23 @@ def test_save_load_round_trip_and_staleness(aset, small_cfg, tmp_path):
 
 
 def test_redundancy_removal_keeps_the_set(aset, small_cfg):
-    """Every removed row is implied: re-adding all rows changes no LP maximum in random directions."""
+    """Every removed row is implied: re-adding all rows, register and tail, changes no LP maximum.
+
+    The directions: every coordinate both ways, and 100 random ones.
+    """
     rng = np.random.default_rng(5)
     model = sets.prediction_model(small_cfg)
     lo, hi = sets.bounds_at_instants(small_cfg)
     n0, dim = aset.nbar * aset.N, aset.dim
     Phi = sets.register_outputs(model, aset.N, aset.nbar, n0).reshape(-1, dim)
-    H_full = np.vstack([Phi, -Phi, aset.H])
-    h_full = np.concatenate([np.tile(hi, n0), -np.tile(lo, n0), aset.h])
-    for _ in range(20):
-        c = rng.normal(size=dim)
+    H_xi, h_xi, _ = sets._tail_set(model, lo, hi, aset.rho_range, small_cfg.sets.max_steps)
+    H_tail = H_xi @ sets.tail_map(model, aset.N, aset.nbar)
+    H_full = np.vstack([Phi, -Phi, H_tail, aset.H])
+    h_full = np.concatenate([np.tile(hi, n0), -np.tile(lo, n0), h_xi, aset.h])
+    assert len(h_full) - len(aset.h) == aset.rows_before  # everything the recursion produced is back
+    directions = [*np.eye(dim), *-np.eye(dim), *rng.normal(size=(100, dim))]
+    for c in directions:
         a = scipy.optimize.linprog(-c, A_ub=aset.H, b_ub=aset.h, bounds=(None, None), method="highs")
         b = scipy.optimize.linprog(-c, A_ub=H_full, b_ub=h_full, bounds=(None, None), method="highs")
+        assert a.status == 0 and b.status == 0
         assert a.fun == pytest.approx(b.fun, rel=1e-7, abs=1e-9)
