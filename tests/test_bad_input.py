@@ -105,6 +105,7 @@ def test_at_least_fifteen_distinct_cases():
     assert len(set(CASES)) >= 15
 
 
+@pytest.mark.slow
 def test_good_input_runs(tmp_path, capsys):
     """The same command with good input succeeds (so the cases above fail for their own reason)."""
     csv = tmp_path / "p.csv"

@@ -73,6 +73,7 @@ def test_reference_table(tmp_path):
     assert (t.travel_rel_diff < 1e-7).all()
 
 
+@pytest.mark.slow
 def test_run_writes_a_run_directory(tmp_path, small_pattern):
     pat = tmp_path / "p.csv"
     write_csv(pat, small_pattern[:120])
@@ -110,6 +111,7 @@ def test_run_unwritable_output(tmp_path, small_pattern):
     assert len(r.stderr.strip().splitlines()) == 1
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", ["SIGTERM", "SIGKILL"])
 def test_interrupted_run_leaves_no_run_directory(tmp_path, sig):
     """A long run stopped midway leaves nothing that looks like a finished run directory."""
