@@ -16,7 +16,8 @@ The operators are a curated set, one plausible slip per place (+ <-> -,
 * <-> /, < <-> <=, == <-> !=, and/or, not, unary minus, numbers, loops,
 break/continue, True/False), not cosmic-ray's full cross product of
 operators. Mutants judged equivalent (same behaviour) are listed with a reason
-in ``scripts/mutation_equivalent.txt`` and left out of the score.
+in ``scripts/mutation_equivalent.txt`` (by module, operator and the source line
+they change, so the list survives edits elsewhere) and left out of the score.
 
 Writes ``results/mutation/{module}.sqlite`` (resumable sessions),
 ``results/mutation/{module}.survivors.txt`` and ``results/mutation/summary.md``.
@@ -82,16 +83,20 @@ def config(module: str) -> Path:
     return path
 
 
-def equivalent() -> dict[tuple[str, int, str], str]:
-    """(module, line, operator) -> reason, from scripts/mutation_equivalent.txt."""
+def equivalent() -> dict[tuple[str, str, str], str]:
+    """(module, operator, the original source line, stripped) -> reason, from scripts/mutation_equivalent.txt."""
     table = {}
     path = ROOT / "scripts" / "mutation_equivalent.txt"
     for line in path.read_text().splitlines() if path.exists() else []:
         if line.strip() and not line.startswith("#"):
-            where, operator, reason = (part.strip() for part in line.split("|", 2))
-            module, lineno = where.rsplit(":", 1)
-            table[(module, int(lineno), operator)] = reason
+            module, operator, source, reason = (part.strip() for part in line.split(" | ", 3))
+            table[(module, operator, source)] = reason
     return table
+
+
+def original_line(diff: str) -> str:
+    """The source line a mutant changed (the diff's removed line), stripped."""
+    return next((d[1:].strip() for d in diff.splitlines() if d.startswith("-") and not d.startswith("---")), "")
 
 
 def run(module: str) -> dict:
@@ -111,7 +116,7 @@ def run(module: str) -> dict:
         if result is None or result.get("worker_outcome") == "skipped":
             continue
         mutation = item["mutations"][0]
-        key = (module, mutation["start_pos"][0], mutation["operator_name"])
+        key = (module, mutation["operator_name"], original_line(result.get("diff") or ""))
         counts["mutants"] += 1
         if result["worker_outcome"] == "abnormal" or result["test_outcome"] == "incompetent":
             counts["incompetent"] += 1  # the mutant does not import or run at all: killed, counted apart
@@ -121,7 +126,7 @@ def run(module: str) -> dict:
             counts["equivalent"] += 1
         else:
             counts["survived"] += 1
-            survivors.append(f"{module}:{key[1]} | {key[2]} |\n{result.get('diff', '')}")
+            survivors.append(f"{module} | {key[1]} | {key[2]} | (line {mutation['start_pos'][0]})\n{result.get('diff', '')}")
     (OUT / f"{module.replace('/', '.')}.survivors.txt").write_text("\n".join(survivors))
     judged = counts["killed"] + counts["incompetent"] + counts["survived"]
     counts["score"] = (counts["killed"] + counts["incompetent"]) / judged if judged else float("nan")

@@ -77,6 +77,49 @@ def test_taut_string_is_the_shortest_path(tube):
     np.testing.assert_allclose(ref, x.value, atol=1e-4)  # the SOCP answer is only as close as its flat optimum allows
 
 
+def cone_taut_string(lo, hi):
+    """The shortest path through the tube by the O(J^2) visibility cone, independent of the funnel.
+
+    From a knot, the slopes that pass every later tube form a cone [s_lo, s_hi];
+    at the first index where it closes, the string bends at the bound that
+    set the violated side (a ceiling if the cone closed from above, a floor if
+    from below), which becomes the next knot. The pinned end closes it last.
+    """
+    J = len(lo)
+    knots = [(0, lo[0])]
+    while knots[-1][0] < J - 1:
+        ax, ay = knots[-1]
+        s_lo, s_hi, arg_lo, arg_hi = -np.inf, np.inf, None, None
+        nxt = None
+        for j in range(ax + 1, J):
+            a, b = (lo[j] - ay) / (j - ax), (hi[j] - ay) / (j - ax)
+            if a > s_hi:  # the floor at j is above every slope that clears the ceilings: bend under a ceiling
+                nxt = (arg_hi, hi[arg_hi])
+                break
+            if b < s_lo:  # the ceiling at j is below every slope that clears the floors: bend over a floor
+                nxt = (arg_lo, lo[arg_lo])
+                break
+            if a > s_lo:
+                s_lo, arg_lo = a, j
+            if b < s_hi:
+                s_hi, arg_hi = b, j
+        knots.append(nxt if nxt is not None else (J - 1, lo[J - 1]))
+    kx, ky = np.array(knots, dtype=float).T
+    return np.interp(np.arange(J, dtype=float), kx, ky)
+
+
+@settings(max_examples=300, deadline=None)
+@given(tubes)
+def test_taut_string_matches_the_visibility_cone(tube):
+    """The funnel (O(J)) and the visibility cone (O(J^2)) give the same string, to rounding."""
+    n, w, seed, kind = tube
+    c = make_targets(n, seed, kind)
+    lo, hi = c - w, c + w
+    lo[0] = hi[0] = c[0]
+    lo[-1] = hi[-1] = c[-1]
+    np.testing.assert_allclose(taut_string(lo, hi), cone_taut_string(lo, hi), rtol=0, atol=1e-12)
+
+
 def test_taut_string_known_answer():
     """A tube that steps up by 2 and back: the string bends only where a bound forces it.
 
@@ -110,6 +153,14 @@ def test_bad_inputs():
         minimal_motion_axis(np.zeros(3), 0.1, "magic")
     with pytest.raises(ValueError, match="pinned"):
         taut_string(np.zeros(3), np.ones(3))
+    with pytest.raises(ValueError, match="1-D"):
+        taut_string(np.zeros((2, 2)), np.zeros((2, 2)))
+    with pytest.raises(ValueError, match="non-empty"):
+        taut_string(np.zeros(0), np.zeros(0))
+    with pytest.raises(ValueError, match="equal length"):
+        taut_string(np.zeros(3), np.zeros(4))
+    with pytest.raises(ValueError, match="empty somewhere"):
+        taut_string(np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.5, 0.0]))
 
 
 def test_two_axes():

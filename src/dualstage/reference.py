@@ -143,9 +143,10 @@ def _funnel(lo, hi):  # pragma: no cover - compiled; exercised through taut_stri
                     break
         lx[lt], ly[lt] = x, py_
         lt += 1
-    if kx[n - 1] != J - 1:  # the pinned end closes the funnel; its chain is straight
-        kx[n], ky[n] = J - 1, lo[J - 1]
-        n += 1
+    # No closing knot is needed: the pinned end (lo = hi at J - 1) always becomes one. Its upper
+    # point either starts a fresh upper chain, which its lower point then wraps at once, or ends
+    # a convex upper chain whose slopes from the apex are all at most its own, so its lower point
+    # wraps the whole chain up to and including itself.
     return kx, ky, n
 
 
