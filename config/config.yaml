@@ -119,6 +119,7 @@ controllers:        # name -> kind (a registered controller) and its parameters;
   ecg:
     kind: ecg       # extended command governor, eqs. (15)-(18), (21)
     qp: fast        # 'fast': DAQP, set up once, warm-started; 'reference': cvxpy + Clarabel (slow)
+    eq21: machined_by     # eq. (21): r at the first point not yet machined by t_k+l (the formula; default)
     deadline_s: 0.0       # a solve slower than this is discarded as late, the shifted plan applied (0: none)
     fault_fraction: 0.0   # fault injection: this fraction of solves fails (README "Faults")
     fault_kind: fail      # 'fail' (solver error) or 'timeout' (missed deadline)
@@ -127,6 +128,18 @@ controllers:        # name -> kind (a registered controller) and its parameters;
     horizon: 0      # T_s steps optimised; 0 = governor.nbar, the ECG's horizon
     tracking_weight: 1.0    # q on (y - r)^2 at the T_s instants [1/m^2]; our tuning
     rate_weight: 0.01       # q_du on (u_i - u_(i-1))^2 [1/m^2]; our tuning
+  ecg_eq21_interval_end:
+    kind: ecg       # the same ECG, eq. (21) read as the paper's sentence: r at the first point after
+    eq21: interval_end    # those machined within [t_k+l, t_k+l+1); default 'machined_by' (docs/beyond-the-paper.md)
+  ecg_track:
+    kind: ecg_track # beyond the paper: the ECG's plan and P-tilde, cost on the predicted positions
+    tracking_weight: 1.0  # q on (y(t_k+l) - r(t_k+l))^2 [1/m^2]; our tuning (as the MPC's)
+    end_weight: 0.01      # R on (r(t_k+nbar) - rho)^2 [1/m^2]; the ECG's R, eq. (17)
+    rate_weight: 0.01     # q_du on (v_i - v_(i-1))^2 [1/m^2]; our tuning (as the MPC's)
+    eq21: interval_end    # reading of eq. (21): the paper's sentence, faster on every pattern (docs/beyond-the-paper.md)
+  ecg_track_eq21_machined_by:
+    kind: ecg_track # the same, eq. (21) read as the formula (the paper ECG's default)
+    eq21: machined_by
   freqsplit:
     kind: freqsplit # frequency separation, the paper's ref. [9]; see README "Baselines"
     rate: 0         # point rate [points/s]; 0 = 1/T_f, the full machining rate

@@ -75,3 +75,24 @@ def test_stale_set_file_is_refused(tmp_path, cfg):
     sets.save(sets.admissible_set(other), tmp_path / "s.npz")
     with pytest.raises(InputError, match="built from other parameters"):
         Resources(load_config(overrides={"governor.nbar": 3}), [str(tmp_path / "s.npz")])
+
+
+BEYOND_THE_PAPER = ("ecg_track", "ecg_track_eq21_machined_by", "ecg_eq21_interval_end")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", BEYOND_THE_PAPER)
+def test_beyond_the_paper_keeps_every_limit_on_every_pattern(name, cfg, resources):
+    """Every shipped pattern machined completely, no limit exceeded on the true T_f trajectory (independent re-simulation)."""
+    from test_simulate import check_on_fine_grid
+
+    from dualstage.patterns import make_pattern
+    from dualstage.reference import minimal_motion_reference
+
+    spec = cfg.controllers[name]
+    for pattern in cfg.patterns.values():
+        points = make_pattern(pattern.name, pattern.family, pattern.params, cfg.reference_range)
+        reference = minimal_motion_reference(points, cfg.stroke.delta - cfg.stroke.eps)
+        run = simulate(make(name, spec.kind, spec.params, cfg, resources), points, reference, cfg)
+        assert (run.steps["status"] == "optimal").all(), pattern.name
+        check_on_fine_grid(cfg, run, points)

@@ -63,25 +63,33 @@ def test_stroke_boxes_contain_exactly_the_admissible_positions():
 
 
 class Shadow:
-    """Solves each QP with both paths; records the largest difference of the commands; returns the fast answer."""
+    """Wraps the ECG's solve: checks the compiled step's QP data against the Python path (FastQP), solves
+    with both QP paths, records the largest difference of the commands and returns the fast answer."""
 
-    def __init__(self, model, tol):
-        self.model = model
+    def __init__(self, ctrl, tol):
+        self.model = ctrl.model
         precise = dataclasses.replace(tol, solver=1e-10)
-        self.fast, self.reference = g.FastQP(model, tol), g.ReferenceQP(model, precise)
+        self.fast, self.reference = g.FastQP(self.model, tol), g.ReferenceQP(self.model, precise)
+        self.inner = ctrl.solve
         self.diffs, self.worse, self.gaps = [], [], []
 
-    def solve(self, x, r, box_lo, box_hi):
-        w, w_ref = self.fast.solve(x, r, box_lo, box_hi), self.reference.solve(x, r, box_lo, box_hi)
+    def __call__(self, axis, x, f, lower, upper, r, box_lo, box_hi):
+        np.testing.assert_allclose(f, g.linear_term(self.model, r), rtol=1e-12, atol=1e-12)
+        want_lo, want_up = g.constraint_bounds(self.model, x, box_lo, box_hi)
+        np.testing.assert_allclose(upper, want_up, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(lower[len(self.model.h) :], want_lo[len(self.model.h) :], rtol=0, atol=1e-12)
+        w, late = self.inner(axis, x, f, lower, upper, r, box_lo, box_hi)
+        np.testing.assert_allclose(w, self.fast.solve(x, r, box_lo, box_hi), atol=1e-12)
+        w_ref = self.reference.solve(x, r, box_lo, box_hi)
         self.diffs.append(abs((w[0] + w[-1]) - (w_ref[0] + w_ref[-1])))
         # how much worse the fast answer's objective is, where the reference answer is admissible
         if g.violation(self.model, x, w_ref, box_lo, box_hi) <= 1e-9:
             self.worse.append(g.cost(self.model, w, r) - g.cost(self.model, w_ref, r))
-        return w
+        return w, late
 
 
 def test_fast_and_reference_paths_agree(cfg, resources, small_pattern, small_reference):
-    """On every QP of a run (72 steps), both paths reach the same optimum.
+    """On every QP of a run (72 steps), both paths reach the same optimum, and the compiled step's QP data is eq. (17)'s.
 
     The objective is very flat along some directions (R = 0.01 against
     N Q = 3, and many rows nearly active), so an interior-point answer
@@ -93,11 +101,11 @@ def test_fast_and_reference_paths_agree(cfg, resources, small_pattern, small_ref
     """
     short = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, time_limit_s=100 * cfg.timing.Ts))
     ctrl = make("ecg", "ecg", Params(), short, resources)
-    ctrl.qps = [Shadow(ctrl.model, cfg.tolerances) for _ in range(2)]
+    ctrl.solve = shadow = Shadow(ctrl, cfg.tolerances)
     simulate(ctrl, small_pattern, small_reference, short)
-    diffs = np.concatenate([q.diffs for q in ctrl.qps])
+    diffs = np.array(shadow.diffs)
     assert len(diffs) > 100 and np.median(diffs) < 1e-6 and diffs.max() < 1e-4
-    worse = np.concatenate([q.worse for q in ctrl.qps])
+    worse = np.array(shadow.worse)
     assert len(worse) > 0.9 * len(diffs) and worse.max() <= 1e-12 and np.abs(worse).max() <= 1e-9
 
 

@@ -54,21 +54,35 @@ def mpc_model_rows(cfg, terminal, H):
 
 
 def test_shifted_solution_is_feasible(cfg, ctrl):
-    """Recursive feasibility: solve, apply the first command for T_s, and the shifted plan verifies."""
-    m = ctrl.model
+    """Recursive feasibility: solve, apply the first command for T_s, and the shifted plan verifies.
+
+    The QP's linear term and Hessian are written out here from the MPC's cost and compared with the planner's.
+    """
+    from dualstage.governor import excess
+
+    m, pm = ctrl.model, ctrl.plan_model
+    p = ctrl.params
     x = np.array([0.1, 0.0])
     r = np.full(m.horizon + 1, 0.18)
-    f = 2.0 * ctrl.params.tracking_weight * m.pos_u.T @ (m.pos_x @ x - r)
-    f[0] -= 2.0 * ctrl.params.rate_weight * x[0]
+    f = 2.0 * p.tracking_weight * m.pos_u.T @ (m.pos_x @ x - r)
+    f[0] -= 2.0 * p.rate_weight * x[0]
+    np.testing.assert_allclose(pm.Fx @ x + pm.Fr @ r + pm.f_last * x[0], f, atol=1e-12)
+    diff = np.eye(m.horizon) - np.eye(m.horizon, k=-1)
+    np.testing.assert_allclose(pm.hessian, 2 * (p.tracking_weight * m.pos_u.T @ m.pos_u + p.rate_weight * diff.T @ diff))
     no_box = np.full(m.horizon + 1, UNBOUNDED)
-    upper = np.r_[m.g - m.Gx @ x, no_box - m.pos_x @ x]
-    lower = np.r_[np.full(len(m.g), -np.inf), -no_box - m.pos_x @ x]
-    u = ctrl.qps[0].solve(f, lower, upper)
-    assert ctrl._violation(x, u, -no_box, no_box) <= 1e-9
+
+    def bounds(x):
+        upper = np.r_[m.g - m.Gx @ x, no_box - m.pos_x @ x]
+        return np.r_[np.full(len(m.g), -1e30), -no_box - m.pos_x @ x], upper
+
+    u = ctrl.qps[0].solve(f, *bounds(x))
+    assert excess(ctrl.A, u, *bounds(x)) <= 1e-9
     aset = sets.prediction_model(cfg)
     for _ in range(cfg.timing.N):
         x = aset.A @ x + aset.B[:, 0] * u[0]
-    assert ctrl._violation(x, np.r_[u[1:], u[-1]], -no_box, no_box) <= 1e-9
+    shifted = pm.shift @ u
+    np.testing.assert_array_equal(shifted, np.r_[u[1:], u[-1]])
+    assert excess(ctrl.A, shifted, *bounds(x)) <= 1e-9
     assert u[0] > 0.1  # it moves towards the reference
 
 

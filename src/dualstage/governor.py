@@ -181,6 +181,66 @@ def stroke_boxes(points, J, half, unbounded):  # pragma: no cover - compiled
     return lo, hi
 
 
+INFINITE = 1e30  # DAQP's "no bound"
+
+
+@numba.njit(cache=True)
+def prepare(first, plan, x, last, model_arrays, points, c_hat, j, reach, half, M, after):  # pragma: no cover - compiled
+    """A planning step up to its QPs (:mod:`dualstage.controllers.planning`), both axes at once.
+
+    The shifted plan, the predicted positions from it, the indexes J
+    (:func:`predict_indexes`), the desired sequence r of eq. (21) in the
+    reading ``after`` (False: c-hat at J_l; True: at J_(l+1)), the boxes
+    (:func:`stroke_boxes`), the QP's bounds and its linear term.
+
+    ``model_arrays`` = (Ax, b, pos_x, pos_w, Fx, Fr, f_last, shift). Returns
+    (shifted (2, nv), J (L + 1), r (2, L), box_lo (2, L), box_hi (2, L),
+    lower (2, m + L), upper (2, m + L), f (2, nv)).
+    """
+    Ax, b, pos_x, pos_w, Fx, Fr, f_last, shift = model_arrays
+    L = pos_x.shape[0]
+    m = b.shape[0]
+    shifted = plan.copy() if first else plan @ shift.T
+    Y = np.empty((2, L + 1))
+    Y[:, 0] = x[:, 0]
+    Y[:, 1:] = x @ pos_x.T + shifted @ pos_w.T
+    J = predict_indexes(points, j, Y, M, reach)
+    box_lo, box_hi = stroke_boxes(points, J, half, UNBOUNDED)
+    last_point = c_hat.shape[0] - 1
+    r = np.empty((2, L))
+    for ell in range(L):
+        idx = min(J[ell + 1] if after else J[ell], last_point)
+        r[0, ell], r[1, ell] = c_hat[idx, 0], c_hat[idx, 1]
+    lower = np.empty((2, m + L))
+    upper = np.empty((2, m + L))
+    f = x @ Fx.T + r @ Fr.T
+    for a in range(2):
+        upper[a, :m] = b - Ax @ x[a]
+        lower[a, :m] = -INFINITE
+        offset = pos_x @ x[a]
+        upper[a, m:] = box_hi[a] - offset
+        lower[a, m:] = box_lo[a] - offset
+        f[a] += f_last * last[a]
+    return shifted, J, r, box_lo, box_hi, lower, upper, f
+
+
+@numba.njit(cache=True)
+def excess(A, w, lower, upper):  # pragma: no cover - compiled
+    """Largest violation of lower <= A w <= upper (<= 0: met)."""
+    y = A @ w
+    return max((y - upper).max(), (lower - y).max())
+
+
+@numba.njit(cache=True)
+def finish(x, plan, pos_x, pos_w, command):  # pragma: no cover - compiled
+    """Predicted positions y(t_k..t_k+L) (2, L + 1) and the commands (2,) of the applied plan."""
+    L = pos_x.shape[0]
+    Y = np.empty((2, L + 1))
+    Y[:, 0] = x[:, 0]
+    Y[:, 1:] = x @ pos_x.T + plan @ pos_w.T
+    return Y, plan @ command
+
+
 @dataclass(frozen=True)
 class Targets:
     """What the index prediction gives a step: predicted indexes, desired sequence (21) and boxes S_k."""

@@ -6,6 +6,8 @@ block (maximal, at most M per interval, eq. 15); build the desired sequence
 against P-tilde and S_k; apply v = x-bar_1 + rho (18). If a solve fails or
 its answer does not verify, apply the previous plan shifted by one block,
 which recursive feasibility makes admissible, and say so in the status.
+The step is the shared planner's (:mod:`.planning`); this module gives it
+the plan w = (x-bar, rho) and the cost (17).
 """
 
 from __future__ import annotations
@@ -15,12 +17,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .base import Controller, Decision, Observation, Problem, register
+from .base import register
+from .planning import EQ21_READINGS, PlanModel, PlanningController
 
 
 @dataclass(frozen=True)
 class Params:
     qp: str = "fast"  # 'fast' (DAQP, the default) or 'reference' (cvxpy + Clarabel)
+    eq21: str = "machined_by"  # the reading of eq. (21): 'machined_by' or 'interval_end' (planning.EQ21_READINGS)
     deadline_s: float = 0.0  # a solve that takes longer is discarded as late (0: no deadline)
     fault_fraction: float = 0.0  # fault injection: this fraction of solves fails ...
     fault_kind: str = "fail"  # ... as a solver failure ('fail') or as a missed deadline ('timeout')
@@ -29,6 +33,7 @@ class Params:
     def __post_init__(self):
         if self.qp not in ("fast", "reference"):
             raise ValueError(f"qp: must be fast or reference (got {self.qp!r})")
+        check_eq21(self.eq21)
         if not self.deadline_s >= 0:
             raise ValueError(f"deadline_s: must be >= 0 s (got {self.deadline_s})")
         if not 0.0 <= self.fault_fraction <= 1.0:
@@ -37,11 +42,44 @@ class Params:
             raise ValueError(f"fault_kind: must be fail or timeout (got {self.fault_kind!r})")
 
 
+def check_eq21(reading: str) -> None:
+    if reading not in EQ21_READINGS:
+        raise ValueError(f"eq21: must be one of {', '.join(EQ21_READINGS)} (got {reading!r})")
+
+
+def register_plan(model, hessian: np.ndarray, Fx: np.ndarray, Fr: np.ndarray, f_last: np.ndarray) -> PlanModel:
+    """The plan w = (x-bar_1..x-bar_nbar, rho) over P-tilde, with a given cost (the ECG's and the tracking ECG's)."""
+    nbar = model.nbar
+    nv = nbar + 1
+    shift = np.zeros((nv, nv))  # x-bar_2..x-bar_nbar, a zero block, the same rho (governor.shift)
+    shift[np.arange(nbar - 1), np.arange(1, nbar)] = 1.0
+    shift[nbar, nbar] = 1.0
+    command = np.zeros(nv)
+    command[0] += 1.0  # v = x-bar_1 + rho (18)
+    command[-1] += 1.0
+    hold = np.zeros(nv)
+    hold[-1] = 1.0
+    return PlanModel(
+        Ax=model.Hx, Aw=model.Hw, b=model.h, pos_x=model.pos_x, pos_w=model.pos_w, hessian=hessian,
+        Fx=Fx, Fr=Fr, f_last=f_last, shift=shift, command=command, hold=hold,
+    )  # fmt: skip
+
+
+def ecg_plan(model) -> PlanModel:
+    """Cost (17): f = -2 (N Q (r_0..r_(nbar-1) - r_nbar), R r_nbar) is linear in r alone (governor.linear_term)."""
+    nbar = model.nbar
+    Fr = np.zeros((nbar + 1, nbar + 1))
+    Fr[:nbar, :nbar] = np.eye(nbar)
+    Fr[:nbar, nbar] = -1.0
+    Fr *= -2.0 * model.block_weight
+    Fr[nbar, nbar] = -2.0 * model.end_weight
+    return register_plan(model, model.hessian, np.zeros((nbar + 1, model.n)), Fr, np.zeros(nbar + 1))
+
+
 @register
-class ExtendedCommandGovernor(Controller):
+class ExtendedCommandGovernor(PlanningController):
     kind = "ecg"
     Params = Params
-    enforces_constraints = True
 
     @classmethod
     def horizons(cls, cfg, params):
@@ -51,45 +89,24 @@ class ExtendedCommandGovernor(Controller):
         from .. import governor  # solvers are loaded only when a controller is built
 
         super().__init__(name, params, cfg, resources)
-        self.g = governor
-        self.aset = resources.admissible_set(cfg.governor.nbar)
-        self.model = governor.governor_model(self.aset, cfg)
-        self.qps = [governor.QP_PATHS[params.qp](self.model, cfg.tolerances) for _ in range(2)]
-        self.verify_tol = cfg.tolerances.verify
-        self.rule = governor.StrokeRule.from_config(cfg)
-        governor.warm_up()
+        self.model = governor.governor_model(resources.admissible_set(cfg.governor.nbar), cfg)
+        self.setup(ecg_plan(self.model))
+        self.reference_qps = [governor.ReferenceQP(self.model, cfg.tolerances) for _ in range(2)] if params.qp == "reference" else None
 
-    def reset(self, problem: Problem) -> None:
-        self.points = np.ascontiguousarray(problem.points)
-        self.c_hat = problem.reference
-        nbar = self.model.nbar
-        self.plan = np.array([self.g.hold(problem.x0[a, 0], nbar) for a in range(2)])
+    def reset(self, problem):
+        super().reset(problem)
         self.faults = np.random.default_rng(self.params.fault_seed)
 
-    def step(self, obs: Observation) -> Decision:
-        g, model = self.g, self.model
-        shifted = self.plan if obs.k == 0 else np.array([g.shift(w) for w in self.plan])
-        Y = np.array([g.predicted_positions(model, obs.x[a], shifted[a]) for a in range(2)])
-        tg = g.targets(self.points, self.c_hat, obs.j, Y, self.rule)
-        plan = np.empty_like(shifted)
-        statuses = []
-        for a in range(2):
-            x, lo, hi = obs.x[a], tg.box_lo[a], tg.box_hi[a]
-            w, late = self._solve(a, x, tg.r[a], lo, hi)
-            plan[a], status = g.choose(w, shifted[a], lambda p: g.violation(model, x, p, lo, hi), self.verify_tol, late)
-            statuses.append(status)
-        self.plan = plan
-        command = plan[:, 0] + plan[:, -1]
-        predicted = np.array([g.predicted_positions(model, obs.x[a], plan[a]) for a in range(2)])
-        return Decision(command=command, status=g.worst(statuses), predicted=predicted)
-
-    def _solve(self, axis, x, r, box_lo, box_hi):
+    def solve(self, axis, x, f, lower, upper, r, box_lo, box_hi):
         """(plan or None, whether it missed its deadline); injected faults act here."""
         p = self.params
         injected = p.fault_fraction > 0 and self.faults.random() < p.fault_fraction
         if injected and p.fault_kind == "fail":
             return None, False
         t0 = time.perf_counter()
-        w = self.qps[axis].solve(x, r, box_lo, box_hi)
+        if self.reference_qps is None:
+            w = self.qps[axis].solve(f, lower, upper)
+        else:
+            w = self.reference_qps[axis].solve(x, r, box_lo, box_hi)
         late = (injected and p.fault_kind == "timeout") or (p.deadline_s > 0 and time.perf_counter() - t0 > p.deadline_s)
         return (None, True) if late else (w, False)

@@ -24,7 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .base import Controller, Decision, Observation, Problem, register
+from .base import register
+from .planning import PlanModel, PlanningController
 
 
 @dataclass(frozen=True)
@@ -51,12 +52,11 @@ class MpcModel:
     g: np.ndarray
     pos_x: np.ndarray  # y(t_k+l) = pos_x[l-1] x + pos_u[l-1] u, l = 1..L
     pos_u: np.ndarray
-    hessian: np.ndarray
     horizon: int
 
 
 def mpc_model(cfg, params: Params, terminal) -> MpcModel:
-    """Build the condensed QP from the prediction model, Y (tightened as the ECG's) and the terminal set."""
+    """Build the condensed prediction and rows from the prediction model, Y (tightened as the ECG's) and the terminal set."""
     from ..sets import bounds_at_instants, normalise, prediction_model, remove_redundant
 
     model = prediction_model(cfg)
@@ -84,68 +84,50 @@ def mpc_model(cfg, params: Params, terminal) -> MpcModel:
     Gall, gall = normalise(np.vstack(rows), np.concatenate(bounds))
     Gall, gall = remove_redundant(Gall, gall)
     pos = np.array(pos)
-    P = pos[:, n:]
-    diff = np.eye(H) - np.eye(H, k=-1)  # u_i - u_(i-1); u_(-1) enters the linear term
-    hessian = 2.0 * (params.tracking_weight * P.T @ P + params.rate_weight * diff.T @ diff)
-    return MpcModel(Gx=Gall[:, :n], Gu=Gall[:, n:], g=gall, pos_x=pos[:, :n], pos_u=P, hessian=hessian, horizon=H)
+    return MpcModel(Gx=Gall[:, :n], Gu=Gall[:, n:], g=gall, pos_x=pos[:, :n], pos_u=pos[:, n:], horizon=H)
+
+
+def tracking_terms(pos_x: np.ndarray, pos_w: np.ndarray, weight: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Hessian and linear-term maps of  weight * sum_l (y(t_k+l) - r(t_k+l))^2,  l = 1..L, y = pos_x x + pos_w w.
+
+    The desired positions are r(t_k+1..t_k+L-1) and, for the last instant,
+    r(t_k+L-1) again (the desired sequence (21) has L values, r(t_k..t_k+L-1)):
+    r_future = select @ r. Returns (H, F_x, F_r) with f = F_x x + F_r r.
+    """
+    L = pos_x.shape[0]
+    select = np.eye(L, k=1)
+    select[-1, -1] = 1.0
+    return 2.0 * weight * pos_w.T @ pos_w, 2.0 * weight * pos_w.T @ pos_x, -2.0 * weight * pos_w.T @ select
+
+
+def mpc_plan(m: MpcModel, params: Params) -> PlanModel:
+    """The MPC as a plan w = u_0..u_(H-1): it shifts by dropping u_0 and holding u_(H-1) once more."""
+    H = m.horizon
+    hessian, Fx, Fr = tracking_terms(m.pos_x, m.pos_u, params.tracking_weight)
+    diff = np.eye(H) - np.eye(H, k=-1)  # u_i - u_(i-1); u_(-1), the last command, enters the linear term
+    hessian = hessian + 2.0 * params.rate_weight * diff.T @ diff
+    f_last = np.zeros(H)
+    f_last[0] = -2.0 * params.rate_weight
+    shift = np.eye(H, k=1)
+    shift[-1, -1] = 1.0
+    command = np.zeros(H)
+    command[0] = 1.0
+    return PlanModel(
+        Ax=m.Gx, Aw=m.Gu, b=m.g, pos_x=m.pos_x, pos_w=m.pos_u, hessian=hessian,
+        Fx=Fx, Fr=Fr, f_last=f_last, shift=shift, command=command, hold=np.ones(H),
+    )  # fmt: skip
 
 
 @register
-class BoundedTrackingErrorMPC(Controller):
+class BoundedTrackingErrorMPC(PlanningController):
     kind = "mpc"
     Params = Params
-    enforces_constraints = True
 
     @classmethod
     def horizons(cls, cfg, params):
         return (0,)  # the terminal set: the reference governor's
 
     def __init__(self, name, params, cfg, resources):
-        from .. import governor
-
         super().__init__(name, params, cfg, resources)
-        self.g = governor
         self.model = mpc_model(cfg, params, resources.admissible_set(0))
-        m = self.model
-        tol = cfg.tolerances
-        self.qps = [governor.DenseQP(m.hessian, np.vstack([m.Gu, m.pos_u]), tol.solver, tol.verify) for _ in range(2)]
-        self.verify_tol = cfg.tolerances.verify
-        self.rule = governor.StrokeRule.from_config(cfg)
-        governor.warm_up()
-
-    def reset(self, problem: Problem) -> None:
-        self.points = np.ascontiguousarray(problem.points)
-        self.c_hat = problem.reference
-        self.plan = np.repeat(problem.x0[:, :1], self.model.horizon, axis=1)  # hold the start
-        self.last = problem.x0[:, 0].copy()
-
-    def _positions(self, x, u):
-        return np.r_[x[0], self.model.pos_x @ x + self.model.pos_u @ u]
-
-    def _violation(self, x, u, lo, hi):
-        m = self.model
-        y = m.pos_x @ x + m.pos_u @ u
-        return float(max((m.Gx @ x + m.Gu @ u - m.g).max(), (y - hi).max(), (lo - y).max()))
-
-    def step(self, obs: Observation) -> Decision:
-        m, g = self.model, self.g
-        shifted = self.plan if obs.k == 0 else np.hstack([self.plan[:, 1:], self.plan[:, -1:]])
-        Y = np.array([self._positions(obs.x[a], shifted[a]) for a in range(2)])
-        tg = g.targets(self.points, self.c_hat, obs.j, Y, self.rule)
-        r = np.hstack([tg.r[:, 1:], tg.r[:, -1:]])  # desired positions at t_k+1..t_k+L
-        plan = np.empty_like(shifted)
-        statuses = []
-        for a in range(2):
-            x, lo, hi = obs.x[a], tg.box_lo[a], tg.box_hi[a]
-            f = 2.0 * self.params.tracking_weight * m.pos_u.T @ (m.pos_x @ x - r[a])
-            f[0] -= 2.0 * self.params.rate_weight * self.last[a]
-            offset = m.pos_x @ x
-            upper = np.r_[m.g - m.Gx @ x, hi - offset]
-            lower = np.r_[np.full(len(m.g), -np.inf), lo - offset]
-            u = self.qps[a].solve(f, lower, upper)
-            plan[a], status = g.choose(u, shifted[a], lambda p: self._violation(x, p, lo, hi), self.verify_tol)
-            statuses.append(status)
-        self.plan = plan
-        self.last = plan[:, 0].copy()
-        predicted = np.array([self._positions(obs.x[a], plan[a]) for a in range(2)])
-        return Decision(command=plan[:, 0].copy(), status=g.worst(statuses), predicted=predicted)
+        self.setup(mpc_plan(self.model, params))

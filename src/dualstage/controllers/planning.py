@@ -1,0 +1,127 @@
+"""The shared planner of the ECG-like controllers: the paper's ECG, the tracking ECG and the MPC baseline.
+
+Each of them, per axis, re-plans a vector w every T_s with one QP
+
+    minimise    0.5 w' H w + f' w,      f = F_x x + F_r r + f_last v_(k-1)
+    subject to  A_x x + A_w w <= b                    (P-tilde, or the MPC's rows)
+                lo_l <= y(t_k+l) <= hi_l, l = 1..L    (stroke boxes S_k)
+                y(t_k+l) = pos_x[l-1] x + pos_w[l-1] w
+
+and applies the command v = c' w. What differs between them is only the data
+of :class:`PlanModel` (what w means, the shift that carries the last plan one
+T_s on, the cost): the step itself -- shift, predicted positions, index
+prediction, desired sequence (21), stroke boxes, QP bounds and linear term,
+solve, verification, fallback, the :class:`~.base.Decision` -- is here, once.
+
+The per-step work other than the QP runs in compiled kernels
+(:func:`dualstage.governor.prepare` before the solves, ``finish`` after), so
+that the step's time is mostly the solver's (benchmarks/bench_governor.py
+reports the split).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .base import Controller, Decision, Observation, Problem
+
+EQ21_READINGS = ("machined_by", "interval_end")
+"""Eq. (21), r(t_k+l) = c-hat at: the first point not yet machined by t_k+l (``machined_by``, the formula
+with j(k+l|k) the last point machined by t_k+l), or the first point after those machined within
+[t_k+l, t_k+l+1) (``interval_end``, the paper's sentence "the first point outside of the sequence to be
+machined within the current sampling period")."""
+
+
+@dataclass(frozen=True)
+class PlanModel:
+    """Everything a planning controller's QP needs that does not change between steps (both axes alike)."""
+
+    Ax: np.ndarray  # admissibility rows, state part (m, n)
+    Aw: np.ndarray  # ... plan part (m, nv)
+    b: np.ndarray
+    pos_x: np.ndarray  # y(t_k+l) = pos_x[l-1] x + pos_w[l-1] w, l = 1..L
+    pos_w: np.ndarray
+    hessian: np.ndarray  # H of 0.5 w'Hw (constant: DAQP is set up once)
+    Fx: np.ndarray  # f = Fx x + Fr r + f_last v_(k-1); r: the desired sequence r(t_k..t_k+L-1)
+    Fr: np.ndarray
+    f_last: np.ndarray
+    shift: np.ndarray  # the previous plan carried one T_s on: w_shifted = shift @ w
+    command: np.ndarray  # v = command @ w
+    hold: np.ndarray  # position * hold: the plan that holds a position from rest there (admissible if it is in V')
+
+    @property
+    def A(self) -> np.ndarray:
+        """The stacked constraint matrix of the QP: admissibility rows, then the positions (for S_k)."""
+        return np.vstack([self.Aw, self.pos_w])
+
+
+class PlanningController(Controller):
+    """A controller that re-plans w by one QP per axis per T_s (subclasses build the :class:`PlanModel`).
+
+    Subclasses set ``self.plan_model`` (and may override :meth:`solve`) in
+    ``__init__`` after calling :meth:`setup`; ``eq21`` (a Params field, if
+    the kind has one) picks the reading of eq. (21).
+    """
+
+    enforces_constraints = True
+
+    def setup(self, plan_model: PlanModel) -> None:
+        from .. import governor  # solvers and compiled kernels are loaded only when a controller is built
+
+        self.g = governor
+        tol = self.cfg.tolerances
+        self.plan_model = plan_model
+        self.A = np.ascontiguousarray(plan_model.A)
+        self.qps = [governor.DenseQP(plan_model.hessian, self.A, tol.solver, tol.verify) for _ in range(2)]
+        self.verify_tol = tol.verify
+        rule = governor.StrokeRule.from_config(self.cfg)
+        self.rule = (rule.reach, rule.half_box, rule.M)
+        self.after = getattr(self.params, "eq21", EQ21_READINGS[0]) == "interval_end"
+        pm = plan_model
+        self.arrays = tuple(np.ascontiguousarray(a, dtype=float) for a in (pm.Ax, pm.b, pm.pos_x, pm.pos_w, pm.Fx, pm.Fr, pm.f_last, pm.shift))
+        governor.warm_up()
+        self._compile()
+
+    def _compile(self) -> None:
+        """Compile the kernels for these array types now, not in the first control step."""
+        pm = self.plan_model
+        nv, n = pm.Aw.shape[1], pm.Ax.shape[1]
+        pts = np.zeros((2, 2))
+        g = self.g
+        out = g.prepare(True, np.zeros((2, nv)), np.zeros((2, n)), np.zeros(2), self.arrays, pts, pts, 0, 1.0, 1.0, 1, self.after)
+        g.excess(self.A, np.zeros(nv), out[5][0], out[6][0])
+        g.finish(np.zeros((2, n)), np.zeros((2, nv)), self.arrays[2], self.arrays[3], np.ascontiguousarray(pm.command, dtype=float))
+
+    def reset(self, problem: Problem) -> None:
+        self.points = np.ascontiguousarray(problem.points, dtype=float)
+        self.c_hat = np.ascontiguousarray(problem.reference, dtype=float)
+        start = problem.x0[:, 0]
+        self.plan = start[:, None] * self.plan_model.hold[None, :]
+        self.last = start.astype(float).copy()
+        self.command_vec = np.ascontiguousarray(self.plan_model.command, dtype=float)
+
+    def solve(self, axis: int, x, f, lower, upper, r, box_lo, box_hi):
+        """(the QP's plan or None, whether it was late): DAQP; the ECG overrides it for faults and its cvxpy path."""
+        return self.qps[axis].solve(f, lower, upper), False
+
+    def step(self, obs: Observation) -> Decision:
+        g = self.g
+        x = obs.x
+        reach, half, M = self.rule
+        shifted, J, r, box_lo, box_hi, lower, upper, f = g.prepare(
+            obs.k == 0, self.plan, x, self.last, self.arrays, self.points, self.c_hat, obs.j, reach, half, M, self.after
+        )
+        plan = np.empty_like(shifted)
+        statuses = []
+        for a in range(2):
+            w, late = self.solve(a, x[a], f[a], lower[a], upper[a], r[a], box_lo[a], box_hi[a])
+            lo, up = lower[a], upper[a]
+            plan[a], status = g.choose(w, shifted[a], lambda p: g.excess(self.A, p, lo, up), self.verify_tol, late)
+            statuses.append(status)
+        self.plan = plan
+        predicted, command = g.finish(x, plan, self.arrays[2], self.arrays[3], self.command_vec)
+        self.last = command
+        return Decision(command=command, status=g.worst(statuses), predicted=predicted)
