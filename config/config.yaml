@@ -37,9 +37,12 @@ governor:           # extended command governor, eqs. (13), (17)
 
 sets:               # constraint-admissible set P-tilde, eqs. (4), (5), (14)
   steady_state_margin: 0.001    # V' = {rho : p_min + m <= rho <= p_max - m} in int V [m]; eq. (5)
-  intersample: tightened        # 'tightened': Y shrunk at the T_p instants by a model-derived bound
-                                # on the excursion between them (no excess on the T_f grid);
+  intersample: tightened        # 'tightened': Y imposed at intersample_points points per T_p interval and
+                                # at the acceleration's left limit at block ends, shrunk by a model-derived
+                                # bound on the excursion between points (no excess on the T_f grid);
                                 # 'paper': Y at the T_p instants only, as in Sec. IV-A.1
+  intersample_points: 2         # constrained points per T_p interval with 'tightened' (1: the T_p instants);
+                                # our choice, docs/beyond-the-paper.md "Inter-sample constraints"
   max_steps: 2000               # give up the Gilbert-Tan recursion after this many T_p sub-steps
 
 tolerances:         # chosen together; see README "Tolerances" (solver << accept << box margin < eps)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.linalg
 import scipy.optimize
 
 from dualstage import sets
@@ -21,7 +22,7 @@ def test_rows_are_irredundant_but_equivalent(cfg, resources, ctrl):
     """Removing redundant rows over (x, u) keeps the feasible set: same LP optima as the full rows."""
     m = ctrl.model
     H_full = np.hstack([m.Gx, m.Gu])
-    assert len(m.g) < 6 * cfg.timing.N * m.horizon  # many of the per-sub-step rows were implied
+    assert len(m.g) < 6 * cfg.timing.N * m.horizon * cfg.sets.intersample_points  # many of the per-point rows were implied
     rng = np.random.default_rng(0)
     terminal = resources.admissible_set(0)
     full = mpc_model_rows(cfg, terminal, m.horizon)
@@ -33,19 +34,29 @@ def test_rows_are_irredundant_but_equivalent(cfg, resources, ctrl):
 
 
 def mpc_model_rows(cfg, terminal, H):
-    """The unreduced rows, built independently of mpc_model: outputs at every sub-step and the terminal set."""
+    """The unreduced rows, built independently of mpc_model: outputs at every constrained point of every
+    sub-step (matrix exponential at the offsets), the left limits at block ends, and the terminal set."""
+    from dualstage.plant import slow_stage
+
     model = sets.prediction_model(cfg)
     lo, hi = sets.bounds_at_instants(cfg)
+    q = cfg.sets.intersample_points
+    sys = slow_stage(cfg.plant.slow)
     n, N = model.n, cfg.timing.N
+    big = np.zeros((n + 1, n + 1))
+    big[:n, :n], big[:n, n:] = sys.A, sys.B
+    C, D = np.asarray(sys.C), np.asarray(sys.D)
     rows, b = [], []
     x = np.hstack([np.eye(n), np.zeros((n, H))])
     for k in range(H * N):
-        e = np.zeros(n + H)
-        e[n + k // N] = 1.0
-        z = model.C @ x + model.D @ e[None]
-        rows += [z, -z]
-        b += [hi, -lo]
-        x = model.A @ x + model.B @ e[None]
+        e = np.zeros((1, n + H))
+        e[0, n + k // N] = 1.0
+        for s in range(q + 1 if k % N == N - 1 else q):
+            E = scipy.linalg.expm(big * s * cfg.timing.Tp / q)
+            z = C @ (E[:n, :n] @ x + E[:n, n:] @ e) + D @ e
+            rows += [z, -z]
+            b += [hi, -lo]
+        x = model.A @ x + model.B @ e
     e = np.zeros((1, n + H))
     e[0, -1] = 1.0
     rows.append(terminal.H @ np.vstack([x, e]))

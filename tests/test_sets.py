@@ -62,6 +62,25 @@ class Simulator:
     def at_instants(self, theta, nbar, steps):
         return self.outputs(theta, nbar, steps)[:, :: self.fine]
 
+    def left_limits(self, theta, nbar):
+        """z at the end of each block, under the block's own command (the left limit); shape (points, nbar, 3)."""
+        theta = np.atleast_2d(theta)
+        x = theta[:, : self.n].copy()
+        rho = theta[:, -1]
+        out = np.empty((len(theta), nbar, 3))
+        for k in range(nbar * self.N):
+            v = theta[:, self.n + k // self.N] + rho
+            for _ in range(self.fine):
+                x = x @ self.Ad.T + v[:, None] * self.Bd[:, 0]
+            if k % self.N == self.N - 1:
+                out[:, k // self.N] = x @ self.C.T + v[:, None] * self.D[:, 0]
+        return out
+
+    def at_constrained_points(self, theta, nbar, steps, q):
+        """z where the set imposes Y: q points per T_p interval and the block ends' left limits."""
+        assert self.fine % q == 0
+        return np.concatenate([self.outputs(theta, nbar, steps)[:, :: self.fine // q], self.left_limits(theta, nbar)], axis=1)
+
 
 def violation(z, lo, hi):
     """Largest excess of z over [lo, hi], per point (<= 0 when inside)."""
@@ -93,13 +112,16 @@ def test_artifact_shape(aset, small_cfg):
 
 
 def test_points_inside_satisfy_every_constraint(aset, small_cfg):
-    """At the T_p instants they meet the imposed bounds; between them, on a fine grid, Y itself."""
+    """At the constrained points (q per T_p interval, and the acceleration's left limit at every block end,
+    old command) they meet the imposed bounds; between them, on a fine grid, Y itself."""
     sim = Simulator(small_cfg)
     pts = sample_inside(aset, 150)
     assert aset.contains(pts, tol=1e-12).all()
     steps = aset.kstar + 300
     z = sim.outputs(pts, aset.nbar, steps)
-    assert violation(z[:, :: FINE], aset.z_lo_tight, aset.z_hi_tight).max() <= 1e-9
+    q = small_cfg.sets.intersample_points
+    assert violation(z[:, :: FINE // q], aset.z_lo_tight, aset.z_hi_tight).max() <= 1e-9
+    assert violation(sim.left_limits(pts, aset.nbar), aset.z_lo_tight, aset.z_hi_tight).max() <= 1e-9  # block ends
     assert violation(z, aset.z_lo, aset.z_hi).max() <= 1e-9  # inter-sample: tightening works
     rho = pts[:, -1]
     assert np.all((rho >= aset.rho_range[0] - 1e-12) & (rho <= aset.rho_range[1] + 1e-12))
@@ -126,7 +148,7 @@ def test_points_just_outside_a_facet_violate(aset, small_cfg):
         others = np.delete(np.arange(aset.rows_after), r)
         assert np.all(aset.H[others] @ outside <= aset.h[others] + 1e-12), "not inside the other rows"
         assert aset.H[r] @ outside > aset.h[r]
-        z = sim.at_instants(outside, aset.nbar, aset.kstar + 1)
+        z = sim.at_constrained_points(outside, aset.nbar, aset.kstar + 1, small_cfg.sets.intersample_points)
         rho_out = outside[-1] < aset.rho_range[0] or outside[-1] > aset.rho_range[1]
         assert rho_out or violation(z, aset.z_lo_tight, aset.z_hi_tight)[0] > 0, f"row {r} is needlessly tight"
         checked += 1
@@ -182,7 +204,7 @@ def test_a_perturbed_set_fails_the_inside_check(aset, small_cfg):
         best = scipy.optimize.linprog(-loose.H[r], A_ub=loose.H, b_ub=loose.h, bounds=(None, None), method="highs")
         p = best.x
         assert aset.H[r] @ p > aset.h[r] + 1e-9  # the row was irredundant: loosening it grew the set
-        z = sim.at_instants(p, loose.nbar, loose.kstar + 1)
+        z = sim.at_constrained_points(p, loose.nbar, loose.kstar + 1, small_cfg.sets.intersample_points)
         rho_bad = not (aset.rho_range[0] <= p[-1] <= aset.rho_range[1])
         assert rho_bad or violation(z, aset.z_lo_tight, aset.z_hi_tight)[0] > 1e-9
 
@@ -198,6 +220,32 @@ def test_intersample_margins_are_needed_and_enough(small_cfg):
     assert violation(z, pset.z_lo, pset.z_hi).max() > 1e-6
     lo_m, hi_m = sets.intersample_margins(small_cfg)
     assert np.all(lo_m >= 0) and np.all(hi_m >= 0) and hi_m[1] < 0.1 * small_cfg.limits.velocity[1]
+
+
+def test_more_points_per_interval_shrink_the_margin(small_cfg):
+    """Halving the interval between constrained points cuts the velocity margin by more than half (it is ~ T^2)."""
+    one = dataclasses.replace(small_cfg, sets=dataclasses.replace(small_cfg.sets, intersample_points=1))
+    two = dataclasses.replace(small_cfg, sets=dataclasses.replace(small_cfg.sets, intersample_points=2))
+    m1, m2 = sets.intersample_margins(one)[1], sets.intersample_margins(two)[1]
+    assert np.all(m2 <= m1) and m2[1] < 0.5 * m1[1]
+
+
+def test_block_end_rows_are_in_the_set(small_cfg):
+    """The left-limit rows at block ends are constrained: a set built without them contains no point that breaks
+    them either (they are implied here), and with them every sampled point keeps them (test above)."""
+    with_rows = sets.admissible_set(small_cfg)
+    q = small_cfg.sets.intersample_points
+    original = sets.constraint_points
+    try:
+        sets.constraint_points = lambda cfg: (q, False)
+        without = sets.admissible_set(small_cfg)
+    finally:
+        sets.constraint_points = original
+    sim = Simulator(small_cfg)
+    pts = sample_inside(without, 100, seed=9)
+    assert violation(sim.left_limits(pts, without.nbar), with_rows.z_lo_tight, with_rows.z_hi_tight).max() <= 1e-9
+    rows = sets.register_constraint_outputs(sets.prediction_model(small_cfg), sets.offset_maps(small_cfg), small_cfg.timing.N, without.nbar, True)
+    assert len(rows) == small_cfg.timing.N * without.nbar * q + without.nbar  # q per interval, one left limit per block
 
 
 def test_save_load_round_trip_and_staleness(aset, small_cfg, tmp_path):
@@ -219,10 +267,12 @@ def test_redundancy_removal_keeps_the_set(aset, small_cfg):
     rng = np.random.default_rng(5)
     model = sets.prediction_model(small_cfg)
     lo, hi = sets.bounds_at_instants(small_cfg)
-    n0, dim = aset.nbar * aset.N, aset.dim
-    Phi = sets.register_outputs(model, aset.N, aset.nbar, n0).reshape(-1, dim)
+    dim = aset.dim
+    Phi = sets.register_constraint_outputs(model, sets.offset_maps(small_cfg), aset.N, aset.nbar, True)
+    count = len(Phi)
+    Phi = Phi.reshape(-1, dim)
     H_full = np.vstack([Phi, -Phi, aset.H])
-    h_full = np.concatenate([np.tile(hi, n0), -np.tile(lo, n0), aset.h])
+    h_full = np.concatenate([np.tile(hi, count), -np.tile(lo, count), aset.h])
     for _ in range(20):
         c = rng.normal(size=dim)
         a = scipy.optimize.linprog(-c, A_ub=aset.H, b_ub=aset.h, bounds=(None, None), method="highs")

@@ -111,6 +111,7 @@ class Sets:
     steady_state_margin: float
     intersample: str
     max_steps: int
+    intersample_points: int = 1  # with 'tightened': Y imposed at this many points per T_p interval
 
 
 @dataclass(frozen=True)
@@ -393,7 +394,7 @@ def _build(data: Mapping[str, Any]) -> Config:
     g = data["governor"]
     governor = Governor(nbar=int(g["nbar"]), Q=float(g["Q"]), R=float(g["R"]))
     st = data["sets"]
-    sets = Sets(float(st["steady_state_margin"]), str(st["intersample"]), int(st["max_steps"]))
+    sets = Sets(float(st["steady_state_margin"]), str(st["intersample"]), int(st["max_steps"]), int(st["intersample_points"]))
     span = limits.position[1] - limits.position[0]
     if not sets.steady_state_margin < span / 2:
         raise ConfigError(

@@ -125,6 +125,53 @@ def register_outputs(model: DiscreteModel, N: int, nbar: int, steps: int) -> np.
     return out
 
 
+def constraint_points(cfg: Config) -> tuple[int, bool]:
+    """(q, left_limits): Y is imposed at q points per T_p interval and, if ``left_limits``, also at the
+    acceleration's left limit at each block end (the old command's), see :func:`constrained_outputs`."""
+    if cfg.sets.intersample == "paper":
+        return 1, False
+    return cfg.sets.intersample_points, True
+
+
+def offset_maps(cfg: Config) -> tuple[np.ndarray, np.ndarray]:
+    """Gx[s], Gv[s] with z(t + s T_p / q) = Gx[s] x(t) + Gv[s] v for a command v held from t, s = 0..q (exact)."""
+    q, _ = constraint_points(cfg)
+    sys = slow_stage(cfg.plant.slow)
+    n = sys.nstates
+    G = np.array([output_map(sys, s * cfg.timing.Tp / q) for s in range(q + 1)])
+    return G[:, :, :n], G[:, :, n]
+
+
+def constrained_outputs(X: np.ndarray, E: np.ndarray, maps, block_end: bool) -> list[np.ndarray]:
+    """The output maps (over the set's variables) constrained in one T_p interval with state X theta, command E theta.
+
+    z at the q points s T_p / q, s = 0..q-1, of the interval; at a block end
+    also z at its end under this interval's command (s = q): the position
+    and velocity are continuous there, but the acceleration's left limit
+    (old command) differs from the next interval's first value (new command),
+    and only with both constrained does every sub-interval have both of its
+    end values in Y (the premise of the inter-sample margin).
+    """
+    Gx, Gv = maps
+    last = len(Gx) if block_end else len(Gx) - 1
+    return [Gx[s] @ X + Gv[s][:, None] @ E for s in range(last)]
+
+
+def register_constraint_outputs(model: DiscreteModel, maps, N: int, nbar: int, left_limits: bool) -> np.ndarray:
+    """The constrained output maps of the register's sub-steps 0..nbar N - 1 (:func:`constrained_outputs`); shape (count, p, dim)."""
+    A, B = model.A, model.B
+    n, dim = model.n, model.n + nbar + 1
+    X = np.hstack([np.eye(n), np.zeros((n, nbar + 1))])
+    out = []
+    for k in range(nbar * N):
+        E = np.zeros((1, dim))
+        E[0, -1] = 1.0
+        E[0, n + k // N] = 1.0
+        out += constrained_outputs(X, E, maps, left_limits and k % N == N - 1)
+        X = A @ X + B @ E
+    return np.array(out).reshape(-1, model.C.shape[0], dim)
+
+
 def tail_map(model: DiscreteModel, N: int, nbar: int) -> np.ndarray:
     """The map theta -> xi = (x(nbar N), rho) at the moment the register runs out."""
     A, B = model.A, model.B
@@ -144,16 +191,20 @@ def tail_map(model: DiscreteModel, N: int, nbar: int) -> np.ndarray:
 
 
 def intersample_margins(cfg: Config, samples: int = 400) -> tuple[np.ndarray, np.ndarray]:
-    """How far each output can stray beyond the chord of its T_p-instant values between them.
+    """How far each output can stray beyond the chord of its values at consecutive constrained points.
 
-    With the command constant over [t, t + T_p], z(t + s T_p) is linear in
-    (x(t), v). Over every state with z(t) and z(t + T_p) in Y (a bounded
+    The constrained points are T = T_p / q apart (:func:`constraint_points`).
+    With the command constant over [t, t + T], z(t + s T) is linear in
+    (x(t), v). Over every state with z(t) and z(t + T) in Y (a bounded
     polytope in the three variables (x, v), a superset of what the governor
     admits), the largest excess of z_i(t + s T_p) over the chord
-    (1 - s) z_i(t) + s z_i(t + T_p) is a linear program; its optimum is at a
+    (1 - s) z_i(t) + s z_i(t + T) is a linear program; its optimum is at a
     vertex, so all vertices are enumerated once and every s of a fine grid is
-    evaluated on them. Shrinking Y by these margins at the T_p instants then
-    keeps the true trajectory inside Y between them.
+    evaluated on them. Shrinking Y by these margins at the constrained points
+    then keeps the true trajectory inside Y between them: both end values of
+    every sub-interval are constrained (at a block end, the left limit too),
+    so each lies in the shrunk Y, the state at its start is in the polytope,
+    and the excursion is at most chord + margin <= the limit.
 
     Returns
     -------
@@ -161,10 +212,10 @@ def intersample_margins(cfg: Config, samples: int = 400) -> tuple[np.ndarray, np
         Margins for the lower and upper bounds of (y, dy/dt, d2y/dt2), >= 0.
     """
     sys = slow_stage(cfg.plant.slow)
-    Tp = cfg.timing.Tp
     z_lo, z_hi = cfg.limits.z_lo, cfg.limits.z_hi
+    Tp = cfg.timing.Tp / constraint_points(cfg)[0]  # the interval between constrained points
     G0, G1 = output_map(sys, 0.0), output_map(sys, Tp)
-    vertices = admissible_vertices(cfg)
+    vertices = admissible_vertices(cfg, Tp)
     taus = np.linspace(0.0, Tp, samples + 1)[1:-1]
     lo_margin = np.zeros(len(z_lo))
     hi_margin = np.zeros(len(z_hi))
@@ -185,11 +236,12 @@ def output_map(sys, tau: float) -> np.ndarray:
     return np.asarray(sys.C) @ np.hstack([Ad, Bd]) + np.hstack([np.zeros_like(np.asarray(sys.C)), np.asarray(sys.D)])
 
 
-def admissible_vertices(cfg: Config) -> np.ndarray:
-    """Vertices of {(x, v) : z(t) in Y and z(t + T_p) in Y}, v held: a bounded superset of the admitted states."""
+def admissible_vertices(cfg: Config, interval: float | None = None) -> np.ndarray:
+    """Vertices of {(x, v) : z(t) in Y and z(t + T) in Y}, v held (T: ``interval``, default T_p): a bounded
+    superset of the admitted states."""
     sys = slow_stage(cfg.plant.slow)
     z_lo, z_hi = cfg.limits.z_lo, cfg.limits.z_hi
-    G0, G1 = output_map(sys, 0.0), output_map(sys, cfg.timing.Tp)
+    G0, G1 = output_map(sys, 0.0), output_map(sys, cfg.timing.Tp if interval is None else interval)
     A_poly = np.vstack([G0, -G0, G1, -G1])
     b_poly = np.concatenate([z_hi, -z_lo, z_hi, -z_lo])
     return _vertices(A_poly, b_poly)
@@ -308,13 +360,16 @@ def admissible_set(cfg: Config, nbar: int | None = None) -> AdmissibleSet:
 
     n0 = nbar * N
     dim = model.n + nbar + 1
-    # rows of the register's sub-steps 0..n0-1, in theta
-    Phi = register_outputs(model, N, nbar, n0).reshape(-1, dim) if n0 else np.zeros((0, dim))
-    zlo_rep, zhi_rep = np.tile(lo, n0), np.tile(hi, n0)
+    maps = offset_maps(cfg)
+    _, left_limits = constraint_points(cfg)
+    # rows of the register's sub-steps 0..n0-1, in theta: z at the constrained points of each T_p interval
+    Phi = register_constraint_outputs(model, maps, N, nbar, left_limits)
+    zlo_rep, zhi_rep = np.tile(lo, len(Phi)), np.tile(hi, len(Phi))
+    Phi = Phi.reshape(-1, dim) if len(Phi) else np.zeros((0, dim))
     H_reg = np.vstack([Phi, -Phi])
     h_reg = np.concatenate([zhi_rep, -zlo_rep])
-    # the tail in xi = (x, rho): O_inf of the reference governor
-    H_xi, h_xi, k_xi = _tail_set(model, lo, hi, (rho_lo, rho_hi), cfg.sets.max_steps)
+    # the tail in xi = (x, rho): O_inf of the reference governor, at the same points of every T_p interval
+    H_xi, h_xi, k_xi = _tail_set(model, maps, lo, hi, (rho_lo, rho_hi), cfg.sets.max_steps)
     T = tail_map(model, N, nbar)
     H_all = np.vstack([H_reg, H_xi @ T])
     h_all = np.concatenate([h_reg, h_xi])
@@ -348,11 +403,15 @@ def admissible_set(cfg: Config, nbar: int | None = None) -> AdmissibleSet:
     )
 
 
-def _tail_set(model: DiscreteModel, lo: np.ndarray, hi: np.ndarray, rho_range: tuple[float, float], max_steps: int):
-    """Gilbert-Tan recursion for xi = (x, rho), xi+ = [[A, B], [0, 1]] xi, z = [C, D] xi in [lo, hi], rho in V'."""
+def _tail_set(model: DiscreteModel, maps, lo: np.ndarray, hi: np.ndarray, rho_range: tuple[float, float], max_steps: int):
+    """Gilbert-Tan recursion for xi = (x, rho), xi+ = [[A, B], [0, 1]] xi, z(s) = [Gx[s], Gv[s]] xi in [lo, hi]
+    at the q constrained points s of each T_p interval (the command is constant: no left limits), rho in V'."""
     n = model.n
+    Gx, Gv = maps
+    q = len(Gx) - 1
     A_xi = np.block([[model.A, model.B], [np.zeros((1, n)), np.ones((1, 1))]])
-    C_xi = np.hstack([model.C, model.D])
+    C_xi = np.vstack([np.hstack([Gx[s], Gv[s][:, None]]) for s in range(q)])
+    lo, hi = np.tile(lo, q), np.tile(hi, q)
     e_rho = np.zeros(n + 1)
     e_rho[-1] = 1.0
     H = [e_rho, -e_rho]

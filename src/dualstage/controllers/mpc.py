@@ -4,7 +4,7 @@ It optimises the slow-stage command sequence u_0..u_(nbar-1) (one per T_s)
 directly, over the ECG's horizon and prediction model (T_p = T_s/N):
 
     minimise    sum_l q (y(t_k+l) - r(t_k+l))^2 + sum_i q_du (u_i - u_(i-1))^2
-    subject to  z(n) in Y at every T_p instant n < nbar N          (the same Y as the ECG's set)
+    subject to  z in Y at the ECG set's constrained points of every T_p interval of the horizon
                 (x(nbar N), u_(nbar-1)) in O_inf of the reference governor   (terminal set)
                 y(t_k+l) in S_k, l = 1..nbar+1                  (the bounded tracking error)
 
@@ -57,24 +57,25 @@ class MpcModel:
 
 def mpc_model(cfg, params: Params, terminal) -> MpcModel:
     """Build the condensed prediction and rows from the prediction model, Y (tightened as the ECG's) and the terminal set."""
-    from ..sets import bounds_at_instants, normalise, prediction_model, remove_redundant
+    from ..sets import bounds_at_instants, constrained_outputs, constraint_points, normalise, offset_maps, prediction_model, remove_redundant
 
     model = prediction_model(cfg)
-    A, B, C, D = model.A, model.B, model.C, model.D
+    A, B = model.A, model.B
     n, N = model.n, cfg.timing.N
     H = params.horizon or cfg.governor.nbar
     lo, hi = bounds_at_instants(cfg)
+    maps, (_, left_limits) = offset_maps(cfg), constraint_points(cfg)
     dim = n + H
     X = np.hstack([np.eye(n), np.zeros((n, H))])  # x(sub-step) over (x0, u)
     rows, bounds, pos = [], [], []
     for step in range(H + 1):  # the last step holds u_(H-1): it only gives the position at t_k+H+1
         E = np.zeros((1, dim))
         E[0, n + min(step, H - 1)] = 1.0
-        for _ in range(N):
-            if step < H:
-                Z = C @ X + D @ E
-                rows += [Z, -Z]
-                bounds += [hi, -lo]
+        for sub in range(N):
+            if step < H:  # Y at the same points as the ECG's set (sets.constrained_outputs), block ends included
+                for Z in constrained_outputs(X, E, maps, left_limits and sub == N - 1):
+                    rows += [Z, -Z]
+                    bounds += [hi, -lo]
             X = A @ X + B @ E
         pos.append(X[0])
         if step == H - 1:  # the terminal state (x(H N), u_(H-1)) in O_inf of the reference governor

@@ -67,10 +67,11 @@ properties:
   sets:
     type: object
     additionalProperties: false
-    required: [steady_state_margin, intersample, max_steps]
+    required: [steady_state_margin, intersample, intersample_points, max_steps]
     properties:
       steady_state_margin: {$ref: "#/$defs/positive"}
       intersample: {enum: [tightened, paper]}
+      intersample_points: {type: integer, minimum: 1, maximum: 16, description: "constrained points per T_p interval (tightened)"}
       max_steps: {type: integer, minimum: 1}
   tolerances:
     type: object
