@@ -1,13 +1,16 @@
-"""Benchmark: controller time per step (both axes) and the whole run: ECG fast and reference QP paths, and the MPC.
+"""Benchmark: controller time per step (both axes), with the QP's share, for the ECG (both QP paths), the tracking ECG and the MPC.
 
     python benchmarks/bench_governor.py [--pattern results/patterns/paper_like.csv] [--repeats 3]
 
 Runs the closed loop on the pattern (default: the configured default
-pattern, generated if no file is given) with each QP path; reports the
-median and p99 of the controller's wall time per T_s step, their ratio to
-T_s, and the median wall time of the whole run (simulation included). The
-reference path is run once (it is slow). The MPC baseline uses the same
-DAQP treatment as the ECG's fast path.
+pattern, generated if no file is given). Per T_s step it measures the
+controller's wall time (as the simulator logs it) and, inside it, the time
+spent in the QP solver's calls (DAQP's update and solve, both axes; for the
+reference path, the cvxpy solve); the rest is the step's own work (index
+prediction, bounds, verification, bookkeeping). Reports the medians and p99
+over all steps of ``--repeats`` runs, the QP's share of the median step, the
+median of each step's non-QP share, and the median wall time of the whole run
+(simulation included). The reference path is run once (it is slow).
 """
 
 from __future__ import annotations
@@ -26,6 +29,47 @@ from dualstage.reference import minimal_motion_reference
 from dualstage.simulate import simulate
 
 
+class Timed:
+    """Wraps a solver object: adds the wall time of its ``methods`` to ``clock[0]``."""
+
+    def __init__(self, inner, clock, methods):
+        self._inner, self._clock = inner, clock
+        for name in methods:
+            setattr(self, name, self._timed(getattr(inner, name)))
+
+    def _timed(self, fn):
+        def call(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                self._clock[0] += time.perf_counter() - t0
+
+        return call
+
+    def __getattr__(self, name):
+        return getattr(self._inner, name)
+
+
+def instrument(ctrl):
+    """Time the QP calls of a controller; returns the list that receives each step's QP time."""
+    clock, per_step = [0.0], []
+    for qp in ctrl.qps:
+        qp.qp = Timed(qp.qp, clock, ("update", "solve"))
+    if getattr(ctrl, "reference_qps", None):
+        ctrl.reference_qps = [Timed(q, clock, ("solve",)) for q in ctrl.reference_qps]
+    step = ctrl.step
+
+    def timed_step(obs):
+        clock[0] = 0.0
+        out = step(obs)
+        per_step.append(clock[0])
+        return out
+
+    ctrl.step = timed_step
+    return per_step
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--pattern", help="pattern CSV (default: generate the configured default pattern)")
@@ -42,25 +86,36 @@ def main():
     resources.admissible_set(cfg.governor.nbar)
     resources.admissible_set(0)
     Ts = cfg.timing.Ts
-    print(f"pattern: {len(points)} points; T_s = {Ts * 1e3:.1f} ms\n")
-    print("| controller | steps | controller median [ms] | p99 [ms] | max [ms] | T_s / median | T_s / p99 | run wall time [s] | machining time [s] |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
-    cases = (("ecg (fast)", "ecg", Params(qp="fast"), args.repeats), ("ecg (reference)", "ecg", Params(qp="reference"), 1))
-    cases += (("mpc", "mpc", cfg.controllers["mpc"].params, args.repeats),)
+    print(f"pattern: {len(points)} points; T_s = {Ts * 1e3:.1f} ms; {args.repeats} runs each (reference path: 1)\n")
+    print(
+        "| controller | steps | median [ms] | p99 [ms] | p99 / median | QP median [ms] | QP share of median step "
+        "| non-QP share (median of steps) | T_s / p99 | run wall time [s] | machining time [s] |"
+    )
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    ecg = cfg.controllers["ecg"]
+    cases = [("ecg (fast)", "ecg", ecg.params, args.repeats), ("ecg (reference)", "ecg", Params(qp="reference"), 1)]
+    cases += [(name, cfg.controllers[name].kind, cfg.controllers[name].params, args.repeats) for name in ("ecg_track", "mpc")]
+    medians = {}
     for label, kind, params, repeats in cases:
-        walls, solves = [], []
+        walls, steps, qps = [], [], []
         for _ in range(repeats):
             ctrl = make(label, kind, params, cfg, resources)
+            per_step = instrument(ctrl)
             t0 = time.perf_counter()
             run = simulate(ctrl, points, reference, cfg)
             walls.append(time.perf_counter() - t0)
-            solves.append(run.steps["solve_s"])
-        s = np.concatenate(solves)
+            steps.append(run.steps["solve_s"])
+            qps.append(per_step)
+        s, q = np.concatenate(steps), np.concatenate(qps)
         med, p99 = np.median(s), np.percentile(s, 99)
+        medians[label] = med
         print(
-            f"| {label} | {len(run.steps['k'])} | {med * 1e3:.3f} | {p99 * 1e3:.3f} | {s.max() * 1e3:.2f} | "
-            f"{Ts / med:,.0f} | {Ts / p99:,.0f} | {statistics.median(walls):.2f} | {run.machined['t'][-1]:.3f} |"
+            f"| {label} | {len(run.steps['k'])} | {med * 1e3:.3f} | {p99 * 1e3:.3f} | {p99 / med:.2f} | {np.median(q) * 1e3:.3f} | "
+            f"{np.median(q) / med:.0%} | {np.median(1 - q / s):.0%} | {Ts / p99:,.0f} | {statistics.median(walls):.2f} | "
+            f"{run.machined['t'][-1]:.3f} |",
+            flush=True,
         )
+    print(f"\ntracking ECG median / paper ECG median: {medians['ecg_track'] / medians['ecg (fast)']:.2f}")
 
 
 if __name__ == "__main__":

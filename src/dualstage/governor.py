@@ -33,6 +33,7 @@ from .sets import AdmissibleSet
 
 UNBOUNDED = 1e3  # [m]: stands for "no stroke box" (positions are O(0.1 m))
 DAQP_OPTIMAL = (1, 2)  # exit flags of an optimal (2: soft constraints met) solution
+DAQP_ACTIVE_UPPER, DAQP_ACTIVE_LOWER = 1, 3  # DAQP's sense flags: active (1), at the lower bound (+2)
 
 
 @dataclass(frozen=True)
@@ -323,10 +324,13 @@ class DenseQP:
     """A QP  min 0.5 w'Hw + f'w  s.t.  lower <= A w <= upper  in DAQP, set up once.
 
     H and A are fixed; each :meth:`solve` updates only f and the bounds and
-    warm-starts from the last active set. Shared by the ECG and the MPC baseline.
+    warm-starts from the last active set: DAQP's own (the same rows), or, with
+    ``successor`` (row i's constraint one T_s later is row successor[i], -1:
+    none), the last active set carried one step on, as the plan is. Shared by
+    every planning controller (:mod:`dualstage.controllers.planning`).
     """
 
-    def __init__(self, hessian: np.ndarray, A: np.ndarray, tol: float, check_tol: float):
+    def __init__(self, hessian: np.ndarray, A: np.ndarray, tol: float, check_tol: float, successor: np.ndarray | None = None):
         self.qp = daqp.Model()
         self.A = np.ascontiguousarray(A)
         m = A.shape[0]
@@ -337,6 +341,18 @@ class DenseQP:
             raise RuntimeError(f"DAQP setup failed (exit flag {flag})")
         self.qp.settings = {"primal_tol": tol}
         self.check_tol = check_tol
+        self.successor = successor
+        self.lam = None  # the last optimum's multipliers (> 0: upper bound active, < 0: lower)
+
+    def _shifted_start(self) -> np.ndarray | None:
+        if self.successor is None or self.lam is None:
+            return None
+        active = np.flatnonzero(self.lam)
+        to = self.successor[active]
+        keep = to >= 0
+        sense = np.zeros(len(self.cold), dtype=np.int32)
+        sense[to[keep]] = np.where(self.lam[active[keep]] > 0, DAQP_ACTIVE_UPPER, DAQP_ACTIVE_LOWER)
+        return sense
 
     def solve(self, f: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray | None:
         """The optimum, or None if the solver did not find a point that meets the constraints.
@@ -347,15 +363,13 @@ class DenseQP:
         (to ``check_tol``, the acceptance tolerance of a QP answer) and, if it
         fails, solved once more from a cold start.
         """
-        upper, lower = np.minimum(upper, 1e30), np.maximum(lower, -1e30)
-        for sense in (None, self.cold):
+        for sense in (self._shifted_start(), self.cold):
             self.qp.update(f=f, bupper=upper, blower=lower, sense=sense)
-            w, _, flag, _ = self.qp.solve()
-            if flag in DAQP_OPTIMAL:
-                w = np.array(w)
-                y = self.A @ w
-                if max((y - upper).max(), (lower - y).max()) <= self.check_tol:
-                    return w
+            w, _, flag, info = self.qp.solve()
+            if flag in DAQP_OPTIMAL and excess(self.A, w, lower, upper) <= self.check_tol:
+                self.lam = info["lam"]
+                return w
+        self.lam = None
         return None
 
 
@@ -369,7 +383,7 @@ class FastQP:
     def solve(self, x: np.ndarray, r: np.ndarray, box_lo: np.ndarray, box_hi: np.ndarray) -> np.ndarray | None:
         """The optimal plan w, or None if the solver did not find one."""
         lower, upper = constraint_bounds(self.model, x, box_lo, box_hi)
-        return self.qp.solve(linear_term(self.model, r), lower, upper)
+        return self.qp.solve(linear_term(self.model, r), np.maximum(lower, -INFINITE), upper)
 
 
 class ReferenceQP:

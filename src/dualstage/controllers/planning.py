@@ -58,6 +58,40 @@ class PlanModel:
         return np.vstack([self.Aw, self.pos_w])
 
 
+def row_successors(pm: PlanModel, cfg) -> np.ndarray:
+    """For each row of the QP's constraints, the row that is the same constraint one T_s later (-1: none).
+
+    A plan applied for T_s takes (x, w) to (x', shift w) with x' = A_N x + B_N v;
+    a row a over (x', w') then reads, over (x, w), as a [[A_N, B_N c'], [0, shift]].
+    Row j is row i's successor if that image of j is row i (unit rows, same
+    bound). The stroke boxes move one instant earlier. A good successor guess
+    lets the QP start from the constraints that were active, in their new
+    places, instead of from the same row numbers (which by then mean other instants).
+    """
+    from ..sets import prediction_model
+
+    model = prediction_model(cfg)
+    n, nv = pm.Ax.shape[1], pm.Aw.shape[1]
+    A_N, B_N = np.eye(n), np.zeros((n, 1))
+    for _ in range(cfg.timing.N):
+        A_N, B_N = model.A @ A_N, model.A @ B_N + model.B
+    advance = np.block([[A_N, B_N @ pm.command[None, :]], [np.zeros((nv, n)), pm.shift]])
+    rows = np.hstack([pm.Ax, pm.Aw])
+    image = rows @ advance
+    norms = np.linalg.norm(image, axis=1)
+    ok = norms > 1e-12
+    image[ok] /= norms[ok, None]
+    match = rows @ image.T  # cosine of row i with the image of row j
+    best = np.argmax(match, axis=0)
+    same_bound = np.abs(pm.b[best] - pm.b / np.where(ok, norms, 1.0)) <= 1e-9 * np.maximum(1.0, np.abs(pm.b[best]))
+    found = ok & (match[best, np.arange(len(best))] > 1 - 1e-10) & same_bound
+    m, L = len(pm.b), pm.pos_w.shape[0]
+    successor = np.full(m + L, -1, dtype=np.int64)
+    successor[best[found]] = np.flatnonzero(found)
+    successor[m + 1 :] = np.arange(m, m + L - 1)  # y(t_k+l) is y(t_k+1 + l-1)
+    return successor
+
+
 class PlanningController(Controller):
     """A controller that re-plans w by one QP per axis per T_s (subclasses build the :class:`PlanModel`).
 
@@ -67,6 +101,7 @@ class PlanningController(Controller):
     """
 
     enforces_constraints = True
+    shifted_warm_start = True  # warm-start DAQP from the last active set carried one T_s on (row_successors)
 
     def setup(self, plan_model: PlanModel) -> None:
         from .. import governor  # solvers and compiled kernels are loaded only when a controller is built
@@ -75,7 +110,8 @@ class PlanningController(Controller):
         tol = self.cfg.tolerances
         self.plan_model = plan_model
         self.A = np.ascontiguousarray(plan_model.A)
-        self.qps = [governor.DenseQP(plan_model.hessian, self.A, tol.solver, tol.verify) for _ in range(2)]
+        successor = row_successors(plan_model, self.cfg) if self.shifted_warm_start else None
+        self.qps = [governor.DenseQP(plan_model.hessian, self.A, tol.solver, tol.verify, successor) for _ in range(2)]
         self.verify_tol = tol.verify
         rule = governor.StrokeRule.from_config(self.cfg)
         self.rule = (rule.reach, rule.half_box, rule.M)
