@@ -303,7 +303,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--pattern", required=True, metavar="FILE", help="a pattern CSV or an Excellon drill file")
     p.add_argument("--controller", required=True, help="a controller configured under 'controllers' (ecg, ...)")
     p.add_argument("--out", required=True, metavar="DIR", help="the run directory (written atomically)")
-    p.add_argument("--set-file", action="append", metavar="FILE.npz", help="admissible set artifact(s) to use (else computed)")
+    p.add_argument(
+        "--set-file",
+        action="append",
+        metavar="FILE.npz",
+        help="admissible set artifact(s) from `dualstage sets` (the workflow passes them); "
+        "without it the run recomputes the set first (1-3 s per horizon)",
+    )
     p.add_argument("--no-recording", action="store_true", help="skip the rerun recording")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None, help="progress bar (default: on a terminal)")
     _common(p)
