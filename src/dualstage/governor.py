@@ -33,6 +33,7 @@ from .sets import AdmissibleSet
 
 UNBOUNDED = 1e3  # [m]: stands for "no stroke box" (positions are O(0.1 m))
 DAQP_OPTIMAL = (1, 2)  # exit flags of an optimal (2: soft constraints met) solution
+DAQP_ACTIVE_UPPER, DAQP_ACTIVE_LOWER = 1, 3  # DAQP's sense flags: active (1), at the lower bound (+2)
 
 
 @dataclass(frozen=True)
@@ -181,6 +182,66 @@ def stroke_boxes(points, J, half, unbounded):  # pragma: no cover - compiled
     return lo, hi
 
 
+INFINITE = 1e30  # DAQP's "no bound"
+
+
+@numba.njit(cache=True)
+def prepare(first, plan, x, last, model_arrays, points, c_hat, j, reach, half, M, after):  # pragma: no cover - compiled
+    """A planning step up to its QPs (:mod:`dualstage.controllers.planning`), both axes at once.
+
+    The shifted plan, the predicted positions from it, the indexes J
+    (:func:`predict_indexes`), the desired sequence r of eq. (21) in the
+    reading ``after`` (False: c-hat at J_l; True: at J_(l+1)), the boxes
+    (:func:`stroke_boxes`), the QP's bounds and its linear term.
+
+    ``model_arrays`` = (Ax, b, pos_x, pos_w, Fx, Fr, f_last, shift). Returns
+    (shifted (2, nv), J (L + 1), r (2, L), box_lo (2, L), box_hi (2, L),
+    lower (2, m + L), upper (2, m + L), f (2, nv)).
+    """
+    Ax, b, pos_x, pos_w, Fx, Fr, f_last, shift = model_arrays
+    L = pos_x.shape[0]
+    m = b.shape[0]
+    shifted = plan.copy() if first else plan @ shift.T
+    Y = np.empty((2, L + 1))
+    Y[:, 0] = x[:, 0]
+    Y[:, 1:] = x @ pos_x.T + shifted @ pos_w.T
+    J = predict_indexes(points, j, Y, M, reach)
+    box_lo, box_hi = stroke_boxes(points, J, half, UNBOUNDED)
+    last_point = c_hat.shape[0] - 1
+    r = np.empty((2, L))
+    for ell in range(L):
+        idx = min(J[ell + 1] if after else J[ell], last_point)
+        r[0, ell], r[1, ell] = c_hat[idx, 0], c_hat[idx, 1]
+    lower = np.empty((2, m + L))
+    upper = np.empty((2, m + L))
+    f = x @ Fx.T + r @ Fr.T
+    for a in range(2):
+        upper[a, :m] = b - Ax @ x[a]
+        lower[a, :m] = -INFINITE
+        offset = pos_x @ x[a]
+        upper[a, m:] = box_hi[a] - offset
+        lower[a, m:] = box_lo[a] - offset
+        f[a] += f_last * last[a]
+    return shifted, J, r, box_lo, box_hi, lower, upper, f
+
+
+@numba.njit(cache=True)
+def excess(A, w, lower, upper):  # pragma: no cover - compiled
+    """Largest violation of lower <= A w <= upper (<= 0: met)."""
+    y = A @ w
+    return max((y - upper).max(), (lower - y).max())
+
+
+@numba.njit(cache=True)
+def finish(x, plan, pos_x, pos_w, command):  # pragma: no cover - compiled
+    """Predicted positions y(t_k..t_k+L) (2, L + 1) and the commands (2,) of the applied plan."""
+    L = pos_x.shape[0]
+    Y = np.empty((2, L + 1))
+    Y[:, 0] = x[:, 0]
+    Y[:, 1:] = x @ pos_x.T + plan @ pos_w.T
+    return Y, plan @ command
+
+
 @dataclass(frozen=True)
 class Targets:
     """What the index prediction gives a step: predicted indexes, desired sequence (21) and boxes S_k."""
@@ -263,10 +324,13 @@ class DenseQP:
     """A QP  min 0.5 w'Hw + f'w  s.t.  lower <= A w <= upper  in DAQP, set up once.
 
     H and A are fixed; each :meth:`solve` updates only f and the bounds and
-    warm-starts from the last active set. Shared by the ECG and the MPC baseline.
+    warm-starts from the last active set: DAQP's own (the same rows), or, with
+    ``successor`` (row i's constraint one T_s later is row successor[i], -1:
+    none), the last active set carried one step on, as the plan is. Shared by
+    every planning controller (:mod:`dualstage.controllers.planning`).
     """
 
-    def __init__(self, hessian: np.ndarray, A: np.ndarray, tol: float, check_tol: float):
+    def __init__(self, hessian: np.ndarray, A: np.ndarray, tol: float, check_tol: float, successor: np.ndarray | None = None):
         self.qp = daqp.Model()
         self.A = np.ascontiguousarray(A)
         m = A.shape[0]
@@ -277,6 +341,18 @@ class DenseQP:
             raise RuntimeError(f"DAQP setup failed (exit flag {flag})")
         self.qp.settings = {"primal_tol": tol}
         self.check_tol = check_tol
+        self.successor = successor
+        self.lam = None  # the last optimum's multipliers (> 0: upper bound active, < 0: lower)
+
+    def _shifted_start(self) -> np.ndarray | None:
+        if self.successor is None or self.lam is None:
+            return None
+        active = np.flatnonzero(self.lam)
+        to = self.successor[active]
+        keep = to >= 0
+        sense = np.zeros(len(self.cold), dtype=np.int32)
+        sense[to[keep]] = np.where(self.lam[active[keep]] > 0, DAQP_ACTIVE_UPPER, DAQP_ACTIVE_LOWER)
+        return sense
 
     def solve(self, f: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray | None:
         """The optimum, or None if the solver did not find a point that meets the constraints.
@@ -287,15 +363,13 @@ class DenseQP:
         (to ``check_tol``, the acceptance tolerance of a QP answer) and, if it
         fails, solved once more from a cold start.
         """
-        upper, lower = np.minimum(upper, 1e30), np.maximum(lower, -1e30)
-        for sense in (None, self.cold):
+        for sense in (self._shifted_start(), self.cold):
             self.qp.update(f=f, bupper=upper, blower=lower, sense=sense)
-            w, _, flag, _ = self.qp.solve()
-            if flag in DAQP_OPTIMAL:
-                w = np.array(w)
-                y = self.A @ w
-                if max((y - upper).max(), (lower - y).max()) <= self.check_tol:
-                    return w
+            w, _, flag, info = self.qp.solve()
+            if flag in DAQP_OPTIMAL and excess(self.A, w, lower, upper) <= self.check_tol:
+                self.lam = info["lam"]
+                return w
+        self.lam = None
         return None
 
 
@@ -309,7 +383,7 @@ class FastQP:
     def solve(self, x: np.ndarray, r: np.ndarray, box_lo: np.ndarray, box_hi: np.ndarray) -> np.ndarray | None:
         """The optimal plan w, or None if the solver did not find one."""
         lower, upper = constraint_bounds(self.model, x, box_lo, box_hi)
-        return self.qp.solve(linear_term(self.model, r), lower, upper)
+        return self.qp.solve(linear_term(self.model, r), np.maximum(lower, -INFINITE), upper)
 
 
 class ReferenceQP:
