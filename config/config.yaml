@@ -25,6 +25,11 @@ stroke:
 
 plant:
   slow:             # closed-loop slow-stage servo per axis, eq. (8); the paper gives no matrices
+    model: second_order         # or transfer_function (num, den), zeros_poles_gain (zeros, poles,
+                                # gain) or state_space (A, B, C, D), command to position, stable,
+                                # DC gain 1 (or normalize: true), relative degree >= 2; our
+                                # generalisation, see docs/your-machine.md. A slow_y key (same
+                                # form) gives the y axis its own model.
     natural_frequency_hz: 4.0   # omega_n / (2 pi) [Hz]; our choice, see README "Plant model"
     damping: 0.8                # zeta [-]; our choice, see README "Plant model"
   fast:             # fast stage per axis, eq. (9): overdamped, tracks r - y_s

@@ -102,3 +102,18 @@ def test_unreadable_config_file(tmp_path):
     bad.write_text("timing: [unclosed\n")
     with pytest.raises(ConfigError, match="not valid YAML"):
         load_config(bad)
+
+
+def test_a_file_naming_another_slow_model_replaces_the_default_one(tmp_path):
+    """plant.slow with another model does not mix with the default's natural_frequency_hz and damping."""
+    f = tmp_path / "c.yaml"
+    f.write_text("plant:\n  slow: {model: transfer_function, num: [100.0], den: [1.0, 14.0, 100.0]}\n")
+    cfg = load_config(f)
+    assert cfg.plant.slow.form == "transfer_function" and cfg.plant.slow.order == 2
+    assert cfg.plant.fast == load_config().plant.fast  # the rest of plant still merges
+    # without model, the keys are read as the default second_order's, and the mix is refused by name
+    f.write_text("plant:\n  slow: {num: [100.0], den: [1.0, 14.0, 100.0]}\n")
+    with pytest.raises(ConfigError, match=r"'plant\.slow\.num': not a key of model second_order.*set plant\.slow\.model"):
+        load_config(f)
+    # a dotted override of one default key still merges
+    assert load_config(overrides={"plant.slow.damping": 0.5}).plant.slow.natural_frequency_hz == 4.0

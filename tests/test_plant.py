@@ -89,3 +89,163 @@ def test_fast_stage_overdamped(cfg):
 def test_other_parameters():
     s = slow_stage(SlowStage(natural_frequency_hz=2.0, damping=1.2))
     np.testing.assert_allclose(dc_gain(s), [1.0, 0.0, 0.0], atol=1e-12)
+
+
+# -- any stable model, per axis (plant.slow.model, plant.slow_y) -------------------------------------
+
+W25, Z25 = 2 * np.pi * 25.0, 0.05  # a lightly damped structural mode
+W4, Z4 = 2 * np.pi * 4.0, 0.8
+# (s^2 + 2 zeta w s + w^2) of the two modes, and their product: a fourth-order unit-DC-gain servo
+DEN4 = np.polymul([1.0, 2 * Z4 * W4, W4**2], [1.0, 2 * Z25 * W25, W25**2])
+NUM4 = [float(DEN4[-1])]
+
+
+def _model(spec):
+    from dualstage.config import load_config
+
+    return load_config(overrides={"plant.slow": spec}).plant.slow
+
+
+def _same_response(a, b):
+    """Two three-output models agree: same DC gain and frequency response at a few frequencies."""
+    import control
+
+    for w in (0.3, 10.0, W25, 700.0):
+        np.testing.assert_allclose(control.evalfr(a, 1j * w), control.evalfr(b, 1j * w), rtol=1e-9, atol=1e-12)
+
+
+def test_second_order_written_as_transfer_function_is_the_same_model(cfg):
+    """The default servo as num/den, as zeros-poles-gain and as state space gives the same z = (y, y', y'')."""
+    wn, z = 2 * np.pi * cfg.plant.slow.natural_frequency_hz, cfg.plant.slow.damping
+    ref = slow_stage(cfg.plant.slow)
+    p = complex(-z * wn, wn * np.sqrt(1 - z * z))
+    for spec in (
+        {"model": "transfer_function", "num": [wn * wn], "den": [1.0, 2 * z * wn, wn * wn]},
+        {"model": "zeros_poles_gain", "zeros": [], "poles": [[p.real, p.imag]], "gain": wn * wn},
+        {"model": "state_space", "A": ref.A.tolist(), "B": ref.B[:, 0].tolist(), "C": [1.0, 0.0], "D": 0.0},
+    ):
+        _same_response(slow_stage(_model(spec)), ref)
+
+
+def test_fourth_order_outputs_are_derivatives_of_the_position():
+    """Velocity and acceleration of a 4th-order model equal s Y(s) and s^2 Y(s) of its transfer function."""
+    import control
+
+    sys = slow_stage(_model({"model": "transfer_function", "num": NUM4, "den": DEN4.tolist()}))
+    assert sys.nstates == 4 and sys.noutputs == 3
+    np.testing.assert_allclose(dc_gain(sys), [1.0, 0.0, 0.0], atol=1e-9)
+    g = control.tf(NUM4, DEN4.tolist())
+    for w in (1.0, W4, W25, 300.0):
+        s = 1j * w
+        expect = complex(control.evalfr(g, s)) * np.array([1.0, s, s * s])
+        np.testing.assert_allclose(control.evalfr(sys, s)[:, 0], expect, rtol=1e-9)
+    # a 4th-order model without zeros has relative degree 4: the acceleration has no feedthrough
+    assert sys.D[2, 0] == 0.0
+
+
+def test_rest_state_is_the_steady_state_of_any_model():
+    """At the rest state with the command held at the position, nothing moves: A x + B u = 0, y = u."""
+    from dualstage.plant import rest_state
+
+    m = _model({"model": "transfer_function", "num": NUM4, "den": DEN4.tolist()})
+    sys = slow_stage(m)
+    x = rest_state(0.07, m)
+    np.testing.assert_allclose(sys.A @ x + sys.B[:, 0] * 0.07, 0.0, atol=1e-9)
+    np.testing.assert_allclose(sys.C @ x + sys.D[:, 0] * 0.07, [0.07, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(rest_state(0.07, SlowStage(4.0, 0.8)), rest_state(0.07))
+
+
+def test_non_minimal_model_is_reduced_with_a_note(caplog):
+    """A pole-zero cancellation (s + 7) is removed: order 3 -> 2, the same transfer function, a logged note."""
+    wn = 2 * np.pi * 4.0
+    den2 = [1.0, 1.6 * wn, wn * wn]
+    with caplog.at_level("WARNING", logger="dualstage.config"):
+        m = _model({"model": "transfer_function", "num": np.polymul([wn * wn], [1.0, 7.0]).tolist(),
+                    "den": np.polymul(den2, [1.0, 7.0]).tolist()})  # fmt: skip
+    assert m.order == 2 and "not minimal" in m.notes[0] and "reduced to order 2" in caplog.text
+    _same_response(slow_stage(m), slow_stage(SlowStage(4.0, 0.8)))
+
+
+def test_normalize_scales_the_dc_gain_and_says_so(caplog):
+    with caplog.at_level("WARNING", logger="dualstage.config"):
+        m = _model({"model": "transfer_function", "num": [2 * NUM4[0]], "den": DEN4.tolist(), "normalize": True})
+    np.testing.assert_allclose(dc_gain(slow_stage(m))[0], 1.0, rtol=1e-12)
+    assert "DC gain 2 scaled to 1" in caplog.text
+
+
+def test_perturbed_general_model_scales_time():
+    """A natural-frequency error e on a general model is G(s / (1 + e)); a damping error is refused."""
+    import control
+
+    from dualstage.errors import InputError
+    from dualstage.plant import perturbed
+
+    m = _model({"model": "transfer_function", "num": NUM4, "den": DEN4.tolist()})
+    fast = slow_stage(perturbed(m, 0.1, 0.0))
+    for w in (2.0, W25):  # the same position response 10 % faster; its derivatives scale by 1.1 and 1.1^2
+        expect = control.evalfr(slow_stage(m), 1j * w)[:, 0] * np.array([1.0, 1.1, 1.21])
+        np.testing.assert_allclose(control.evalfr(fast, 1j * w * 1.1)[:, 0], expect, rtol=1e-9)
+    with pytest.raises(InputError, match="damping error"):
+        perturbed(m, 0.0, 0.1)
+
+
+def test_per_axis_models():
+    from dualstage.config import load_config
+
+    cfg = load_config(overrides={"plant.slow_y": {"natural_frequency_hz": 3.0, "damping": 0.7}})
+    assert cfg.plant.slow_axis(0) == SlowStage(4.0, 0.8) and cfg.plant.slow_axis(1) == SlowStage(3.0, 0.7)
+    assert load_config().plant.slow_axis(1) == SlowStage(4.0, 0.8)
+
+
+@pytest.mark.parametrize(
+    "spec, key, words",
+    [
+        ({"model": "transfer_function", "num": [1.0], "den": [1.0, -1.0, 1.0]}, "plant.slow", "unstable"),
+        ({"model": "transfer_function", "num": [1.0], "den": [1.0, 1.0, 0.0]}, "plant.slow", "unstable"),
+        ({"model": "transfer_function", "num": [3.0], "den": [1.0, 2.0, 1.0]}, "plant.slow", "DC gain 3"),
+        ({"model": "transfer_function", "num": [1.0, 1.0], "den": [1.0, 2.0, 1.0]}, "plant.slow", "relative degree 1"),
+        ({"model": "transfer_function", "num": [1.0, 3.0, 1.0], "den": [1.0, 2.0, 1.0]}, "plant.slow", "relative degree 0"),
+        ({"model": "transfer_function", "num": [1.0, 0, 0, 1], "den": [1.0, 2.0, 1.0]}, "plant.slow.num", "improper"),
+        ({"model": "transfer_function", "num": [0.0], "den": [1.0, 2.0, 1.0]}, "plant.slow.num", "all zero"),
+        ({"model": "transfer_function", "num": [1.0], "den": [0.0, 2.0]}, "plant.slow.den", "degree >= 1"),
+        ({"model": "transfer_function", "num": [1.0]}, "plant.slow.den", "required"),
+        ({"model": "transfer_function", "num": [1.0], "den": [1.0, 2.0, 1.0], "damping": 0.5}, "plant.slow.damping",
+         "not a key of model transfer_function"),
+        ({"model": "zeros_poles_gain", "zeros": [], "poles": [[-1.0, -2.0]], "gain": 5.0}, "plant.slow.poles.0", "im > 0"),
+        ({"model": "zeros_poles_gain", "zeros": [], "poles": [-1.0, [0.5, 2.0]], "gain": 1.0}, "plant.slow", "unstable"),
+        ({"model": "zeros_poles_gain", "zeros": [], "poles": [-1.0, -2.0], "gain": 0.0}, "plant.slow.gain", "nonzero"),
+        ({"model": "zeros_poles_gain", "zeros": [-1.0, -2.0, -3.0], "poles": [-1.0], "gain": 1.0}, "plant.slow.zeros", "improper"),
+        ({"model": "state_space", "A": [[-1.0, 0.0]], "B": [1.0], "C": [1.0], "D": 0}, "plant.slow.A", "square"),
+        ({"model": "state_space", "A": [[0, 1], [-4, -2]], "B": [1.0, 2.0, 3.0], "C": [1, 0], "D": 0}, "plant.slow.B", "2x1"),
+        ({"model": "state_space", "A": [[0, 1], [-4, -2]], "B": [0, 4], "C": [1, 0], "D": [1, 2]}, "plant.slow.D", "1x1"),
+        ({"model": "state_space", "A": [[0, 1], [-4, -2]], "B": [0, 4], "C": [[1, 0], [0]], "D": 0}, "plant.slow.C", "matrix"),
+        ({"model": "state_space", "A": [[0, 1], [-4, -2]], "B": [0, 4], "C": [0, 1], "D": 0}, "plant.slow", "relative degree 1"),
+        ({"model": "state_space", "A": [[-1, 0], [0, -2]], "B": [0, 1], "C": [1, 0], "D": 0}, "plant.slow", "constant gain"),
+        ({"model": "state_space", "A": [[0, 1], [-4, -2]], "B": [0, 4], "C": [1, 0], "D": 0, "num": [1]}, "plant.slow.num",
+         "not a key of model state_space"),
+        ({"model": "third_order"}, "plant.slow.model", "must be one of"),
+        ({"model": "transfer_function", "num": "one", "den": [1, 1]}, "plant.slow.num", "type"),
+    ],
+)  # fmt: skip
+def test_bad_models_name_the_key(spec, key, words):
+    from dualstage.config import load_config
+    from dualstage.errors import ConfigError
+
+    for where in ("plant.slow", "plant.slow_y"):
+        with pytest.raises(ConfigError) as err:
+            load_config(overrides={where: spec})
+        msg = str(err.value)
+        assert f"config key '{key.replace('plant.slow', where, 1)}'" in msg and words in msg and "\n" not in msg
+
+
+def test_bad_model_fails_fast_without_python_control():
+    """Validation is numpy only: a bad model is reported before python-control is imported."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\nfrom dualstage.config import load_config\nfrom dualstage.errors import ConfigError\n"
+        "try:\n    load_config(overrides={'plant.slow': {'model': 'transfer_function', 'num': [1], 'den': [1, -1]}})\n"
+        "except ConfigError:\n    pass\nassert 'control' not in sys.modules, 'python-control was imported'\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
+import logging
 from dataclasses import dataclass, field
 from functools import cache
 from importlib import resources
@@ -24,6 +25,8 @@ import numpy as np
 import yaml
 
 from .errors import ConfigError
+
+log = logging.getLogger(__name__)
 
 # config/config.yaml, shipped inside the package too (schema/default_config.yaml links to it)
 DEFAULT_CONFIG = Path(str(resources.files("dualstage").joinpath("schema/default_config.yaml")))
@@ -82,8 +85,36 @@ class Stroke:
 
 @dataclass(frozen=True)
 class SlowStage:
+    """The default slow stage: a closed-loop second-order servo (plant.slow.model: second_order)."""
+
     natural_frequency_hz: float
     damping: float
+
+
+Matrix = tuple[tuple[float, ...], ...]
+
+
+@dataclass(frozen=True)
+class LTIStage:
+    """Any other slow-stage model, as configured (``form``) and as its checked minimal realisation.
+
+    Command to position, y = C x + D u, stable, unit DC gain, relative degree
+    >= 2 (so D = 0); ``notes`` says what was reduced or scaled to get there.
+    """
+
+    form: str
+    A: Matrix
+    B: Matrix
+    C: Matrix
+    D: Matrix
+    notes: tuple[str, ...] = ()
+
+    @property
+    def order(self) -> int:
+        return len(self.A)
+
+
+SlowModel = SlowStage | LTIStage
 
 
 @dataclass(frozen=True)
@@ -93,8 +124,15 @@ class FastStage:
 
 @dataclass(frozen=True)
 class Plant:
-    slow: SlowStage
+    """Slow stage of the x axis (``slow``), of the y axis (``slow_y``, default: the same) and the fast stage."""
+
+    slow: SlowModel
     fast: FastStage
+    slow_y: SlowModel | None = None
+
+    def slow_axis(self, axis: int) -> SlowModel:
+        """The slow-stage model of axis 0 (x) or 1 (y)."""
+        return self.slow_y if axis == 1 and self.slow_y is not None else self.slow
 
 
 @dataclass(frozen=True)
@@ -274,11 +312,16 @@ def merge(base: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[str, An
     """Recursive merge; dotted keys in ``overrides`` are expanded first."""
     out = copy.deepcopy(dict(base))
     for key, value in expand_dotted(overrides).items():
-        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping) and not _switches_model(out[key], value):
             out[key] = merge(out[key], value)
         else:
             out[key] = value
     return out
+
+
+def _switches_model(base: Mapping[str, Any], override: Mapping[str, Any]) -> bool:
+    """A mapping naming another ``model`` (plant.slow) replaces the default one: its keys do not mix."""
+    return "model" in override and override["model"] != base.get("model")
 
 
 def read_yaml(path: str | Path) -> dict[str, Any]:
@@ -387,8 +430,9 @@ def _build(data: Mapping[str, Any]) -> Config:
         raise ConfigError(f"config key 'stroke.eps': must be < stroke.delta = {stroke.delta} (got {stroke.eps})")
     p = data["plant"]
     plant = Plant(
-        slow=SlowStage(float(p["slow"]["natural_frequency_hz"]), float(p["slow"]["damping"])),
+        slow=_slow_model(p["slow"], "plant.slow"),
         fast=FastStage(float(p["fast"]["time_constant_s"])),
+        slow_y=_slow_model(p["slow_y"], "plant.slow_y") if "slow_y" in p else None,
     )
     g = data["governor"]
     governor = Governor(nbar=int(g["nbar"]), Q=float(g["Q"]), R=float(g["R"]))
@@ -485,6 +529,20 @@ def _build(data: Mapping[str, Any]) -> Config:
         reference=reference,
         raw=_freeze(data),
     )
+
+
+def _slow_model(spec: Mapping[str, Any], key: str) -> SlowModel:
+    """The checked slow-stage model at ``key``; what was reduced or normalised is logged."""
+    from .realization import DEFAULT_FORM, realise
+
+    form = str(spec.get("model", DEFAULT_FORM))
+    r = realise(spec, key)
+    if form == DEFAULT_FORM:
+        return SlowStage(float(spec["natural_frequency_hz"]), float(spec["damping"]))
+    for note in r.notes:
+        log.warning(note)
+    matrix = lambda m: tuple(tuple(float(v) for v in row) for row in m)  # noqa: E731
+    return LTIStage(form, matrix(r.A), matrix(r.B), matrix(r.C), matrix(r.D), r.notes)
 
 
 def _selection(value: Any, names: Mapping[str, Any], key: str) -> tuple[str, ...]:

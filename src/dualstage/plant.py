@@ -1,6 +1,6 @@
 """Slow- and fast-stage models of one axis, eqs. (8)-(9), and their exact discretisation.
 
-The paper gives no matrices. The slow stage is modelled as a closed-loop
+The paper gives no matrices. The default slow stage is a closed-loop
 second-order servo with unit DC gain,
 
     G(s) = w_n^2 / (s^2 + 2 zeta w_n s + w_n^2),
@@ -8,18 +8,24 @@ second-order servo with unit DC gain,
 state x = (y, dy/dt), input the position command u, outputs
 z = (y, dy/dt, d2y/dt2). The acceleration has a direct feedthrough
 (D = [0, 0, w_n^2]): a step in the command is a step in acceleration, which is
-what makes the acceleration limit bite. The fast stage is a first-order lag
-(overdamped, no overshoot) that tracks r - y_s.
+what makes the acceleration limit bite. Any other stable model of relative
+degree >= 2 (a transfer function, zeros-poles-gain or state space, checked and
+realised by :mod:`dualstage.realization`) gets the same three outputs from its
+state-space derivatives. The fast stage is a first-order lag (overdamped, no
+overshoot) that tracks r - y_s.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import control
 import numpy as np
 
-from .config import FastStage, SlowStage
+from . import realization
+from .config import FastStage, SlowModel, SlowStage
+from .errors import InputError
 
 OUTPUTS = ("position", "velocity", "acceleration")
 
@@ -39,31 +45,53 @@ class DiscreteModel:
         return self.A.shape[0]
 
 
-def slow_stage(params: SlowStage) -> control.StateSpace:
+def slow_stage(params: SlowModel) -> control.StateSpace:
     """Continuous-time slow-stage servo of one axis, outputs (position, velocity, acceleration).
 
     Parameters
     ----------
     params
-        Natural frequency [Hz] and damping ratio of the closed-loop servo.
+        The second-order servo (natural frequency [Hz], damping ratio) or any
+        checked model (``plant.slow`` / ``plant.slow_y`` of the configuration).
 
     Returns
     -------
     control.StateSpace
-        State (y, dy/dt), one input (position command), three outputs.
+        One input (position command), three outputs z = (y, dy/dt, d2y/dt2):
+        C_z = (C, CA, CA^2), D_z = (0, 0, CAB). The second-order servo has
+        state (y, dy/dt).
     """
-    wn = 2.0 * np.pi * params.natural_frequency_hz
-    zeta = params.damping
-    A = np.array([[0.0, 1.0], [-(wn**2), -2.0 * zeta * wn]])
-    B = np.array([[0.0], [wn**2]])
-    C = np.vstack([np.eye(2), A[1]])
-    D = np.array([[0.0], [0.0], [wn**2]])
-    return control.ss(A, B, C, D, inputs=["u"], outputs=list(OUTPUTS), states=["y", "ydot"])
+    r = position_model(params)
+    C, D = realization.derivative_outputs(r)
+    states = ["y", "ydot"] if isinstance(params, SlowStage) else [f"x{i}" for i in range(r.A.shape[0])]
+    return control.ss(r.A, r.B, C, D, inputs=["u"], outputs=list(OUTPUTS), states=states)
 
 
-def perturbed(params: SlowStage, natural_frequency: float, damping: float) -> SlowStage:
-    """The servo with relative errors in its natural frequency and damping (model mismatch)."""
-    return SlowStage(params.natural_frequency_hz * (1.0 + natural_frequency), params.damping * (1.0 + damping))
+def position_model(params: SlowModel) -> realization.Realisation:
+    """The model from command to position, y = C x + D u (numpy matrices)."""
+    if isinstance(params, SlowStage):
+        return realization.second_order(params.natural_frequency_hz, params.damping)
+    return realization.Realisation(*(np.array(m, dtype=float) for m in (params.A, params.B, params.C, params.D)))
+
+
+def perturbed(params: SlowModel, natural_frequency: float, damping: float) -> SlowModel:
+    """The model with relative errors in its natural frequency and damping (model mismatch).
+
+    For the second-order servo, w_n and zeta are scaled. For any other model a
+    natural-frequency error is a time scaling, G(s / (1 + e)): every pole and
+    zero moves by the factor, the DC gain stays 1. A damping error has no
+    single meaning for it and is refused.
+    """
+    if isinstance(params, SlowStage):
+        return SlowStage(params.natural_frequency_hz * (1.0 + natural_frequency), params.damping * (1.0 + damping))
+    if damping != 0.0:
+        raise InputError(
+            f"a damping error ({damping:+g}) is defined for the second-order slow stage only (plant.slow.model: "
+            f"second_order); the {params.form} model takes natural-frequency errors only"
+        )
+    k = 1.0 + natural_frequency
+    scale = lambda m: tuple(tuple(k * v for v in row) for row in m)  # noqa: E731
+    return dataclasses.replace(params, A=scale(params.A), B=scale(params.B))
 
 
 def fast_stage(params: FastStage) -> control.StateSpace:
@@ -89,9 +117,14 @@ def dc_gain(sys: control.StateSpace) -> np.ndarray:
     return np.asarray(control.dcgain(sys), dtype=float).reshape(-1)
 
 
-def rest_state(position: float) -> np.ndarray:
-    """State of a slow-stage axis at rest at ``position`` (unit DC gain)."""
-    return np.array([position, 0.0])
+def rest_state(position: float, params: SlowModel | None = None) -> np.ndarray:
+    """State of a slow-stage axis at rest at ``position``: the steady state for the constant command ``position``.
+
+    Without ``params``, the default second-order servo's state (y, dy/dt) = (position, 0).
+    """
+    if params is None:
+        return np.array([position, 0.0])
+    return realization.rest_state(position_model(params), position)
 
 
 def as_matrices(sys: control.StateSpace) -> dict[str, list]:

@@ -14,6 +14,34 @@ $defs:
     items: {type: number}
     minItems: 2
     maxItems: 2
+  numbers: {type: array, minItems: 1, items: {type: number}}
+  matrix: {type: array, minItems: 1, items: {anyOf: [{type: number}, {$ref: "#/$defs/numbers"}]}}
+  roots:
+    type: array
+    description: "real roots as numbers, a complex pair as [re, im] with im > 0 [rad/s]"
+    items: {anyOf: [{type: number}, {type: array, items: {type: number}, minItems: 2, maxItems: 2}]}
+  slow_model:
+    type: object
+    description: >
+      A stable SISO closed loop from position command to position (eq. 8). The keys of the
+      model form (second_order: natural_frequency_hz, damping; transfer_function: num, den;
+      zeros_poles_gain: zeros, poles, gain; state_space: A, B, C, D) are checked by
+      dualstage.realization, with the stability, DC gain and relative degree.
+    additionalProperties: false
+    properties:
+      model: {enum: [second_order, transfer_function, zeros_poles_gain, state_space]}
+      normalize: {type: boolean, description: "scale the DC gain to 1 instead of refusing a model whose gain is not 1"}
+      natural_frequency_hz: {$ref: "#/$defs/positive"}
+      damping: {$ref: "#/$defs/positive"}
+      num: {$ref: "#/$defs/numbers", description: "numerator coefficients, descending powers of s"}
+      den: {$ref: "#/$defs/numbers", description: "denominator coefficients, descending powers of s"}
+      zeros: {type: array, items: {$ref: "#/$defs/roots/items"}}
+      poles: {$ref: "#/$defs/roots", minItems: 1}
+      gain: {type: number}
+      A: {$ref: "#/$defs/matrix"}
+      B: {$ref: "#/$defs/matrix"}
+      C: {$ref: "#/$defs/matrix"}
+      D: {anyOf: [{type: number}, {$ref: "#/$defs/matrix"}]}
 properties:
   timing:
     type: object
@@ -43,13 +71,8 @@ properties:
     additionalProperties: false
     required: [slow, fast]
     properties:
-      slow:
-        type: object
-        additionalProperties: false
-        required: [natural_frequency_hz, damping]
-        properties:
-          natural_frequency_hz: {$ref: "#/$defs/positive"}
-          damping: {$ref: "#/$defs/positive"}
+      slow: {$ref: "#/$defs/slow_model", description: "slow stage of the x axis (and of y, without slow_y)"}
+      slow_y: {$ref: "#/$defs/slow_model", description: "slow stage of the y axis, if it differs"}
       fast:
         type: object
         additionalProperties: false
