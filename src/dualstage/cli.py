@@ -251,6 +251,33 @@ def cmd_run(args: argparse.Namespace) -> None:
     )
 
 
+def cmd_identify(args: argparse.Namespace) -> None:
+    """Fit a slow-stage model to a measured command/position record; write a config snippet and a figure."""
+    from . import identify
+    from .io import check_writable
+
+    holdout = identify.HOLDOUT if args.holdout is None else args.holdout
+    record = identify.read_record(args.data)
+    identify.check(record, args.order, args.zeros, holdout)
+    figure = Path(args.figure) if args.figure else Path(args.out).with_suffix(".png")
+    for path in (args.out, figure):
+        check_writable(path)
+    fit = identify.fit(record, args.order, args.zeros, holdout)
+    text = identify.snippet(fit, args.data, args.axis)
+    try:
+        load_config(yaml.safe_load(text))
+    except InputError as err:
+        raise InputError(f"{args.out}: the fitted model is not a valid configuration ({err})") from None
+    with atomic_file(figure) as tmp:
+        identify.figure(record, fit, tmp)
+    with atomic_file(args.out) as tmp:
+        tmp.write_text(text)
+    print(
+        f"{args.out}: order {fit.order} with {fit.zeros.size} zeros fitted to {args.data}: NRMSE {fit.nrmse_holdout:.3%} "
+        f"held out ({fit.nrmse_fit:.3%} fitted), DC gain {fit.dc_gain:.6g}; measured against fitted in {figure}"
+    )
+
+
 # -- parser --------------------------------------------------------------------------------
 
 
@@ -339,6 +366,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, metavar="FIG.png")
     _common(p)
     p.set_defaults(func=cmd_set_figure)
+
+    p = sub.add_parser("identify", help="fit a slow-stage model to a measured response; write a config snippet")
+    p.add_argument("--data", required=True, metavar="RESPONSE.csv", help="columns t [s], command [m], position [m]; "
+                   "uniformly sampled, starting at rest; a step, a staircase or a chirp")  # fmt: skip
+    p.add_argument("--order", required=True, type=int, help="number of poles K (2..8)")
+    p.add_argument("--zeros", type=int, default=0, help="number of zeros (0..K-2; default 0)")
+    p.add_argument("--holdout", type=float, help="fraction of the record, at its end, not fitted but validated (default 0.25)")
+    p.add_argument("--axis", choices=["x", "y"], default="x", help="write plant.slow (x, default) or plant.slow_y (y)")
+    p.add_argument("--out", required=True, metavar="PLANT.yaml", help="config snippet, usable with --config")
+    p.add_argument("--figure", metavar="FIG.png", help="measured against fitted (default: --out with .png)")
+    p.set_defaults(func=cmd_identify)
     return parser
 
 

@@ -96,18 +96,24 @@ def _vector(values: Any, key: str) -> np.ndarray:
 
 
 def _from_transfer_function(num: Any, den: Any, key: str) -> tuple[np.ndarray, ...]:
-    """Controllable canonical form of num(s)/den(s), coefficients in descending powers of s."""
+    """Checked num(s)/den(s), coefficients in descending powers of s, in controllable canonical form."""
     b = np.trim_zeros(_vector(num, f"{key}.num"), "f")
     a = np.trim_zeros(_vector(den, f"{key}.den"), "f")
     if b.size == 0:
         raise ConfigError(f"config key '{key}.num': all zero (the position would not follow the command)")
     if a.size < 2:
         raise ConfigError(f"config key '{key}.den': must have degree >= 1 (got {list(den)!r})")
-    n = a.size - 1
     if b.size > a.size:
-        raise ConfigError(f"config key '{key}.num': degree {b.size - 1} > degree {n} of den (improper)")
-    b = np.concatenate([np.zeros(a.size - b.size), b]) / a[0]
+        raise ConfigError(f"config key '{key}.num': degree {b.size - 1} > degree {a.size - 1} of den (improper)")
+    return companion(b, a)
+
+
+def companion(num: np.ndarray, den: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Controllable canonical form (A, B, C, D) of a proper num(s)/den(s), descending powers, den[0] != 0."""
+    a = np.asarray(den, dtype=float)
+    b = np.concatenate([np.zeros(a.size - len(num)), num]) / a[0]
     a = a / a[0]
+    n = a.size - 1
     A = np.zeros((n, n))
     A[0] = -a[1:]
     A[1:, :-1] = np.eye(n - 1)
