@@ -117,3 +117,20 @@ def test_a_file_naming_another_slow_model_replaces_the_default_one(tmp_path):
         load_config(f)
     # a dotted override of one default key still merges
     assert load_config(overrides={"plant.slow.damping": 0.5}).plant.slow.natural_frequency_hz == 4.0
+
+
+def test_shipped_resonant_stage_example_loads():
+    """config/examples/resonant_stage.yaml: a 4th-order x axis with a 25 Hz, zeta 0.05 mode; a 6 Hz y axis."""
+    import numpy as np
+
+    from dualstage.config import SlowStage
+    from dualstage.plant import dc_gain, slow_stage
+
+    cfg = load_config(Path(__file__).resolve().parents[1] / "config" / "examples" / "resonant_stage.yaml")
+    x = slow_stage(cfg.plant.slow_axis(0))
+    assert x.nstates == 4 and cfg.plant.slow.notes == ()  # minimal, DC gain 1 as typed
+    np.testing.assert_allclose(dc_gain(x), [1.0, 0.0, 0.0], atol=1e-9)
+    poles = np.linalg.eigvals(x.A)
+    mode = poles[np.argmax(np.abs(poles))]
+    assert abs(mode) / (2 * np.pi) == pytest.approx(25.0, rel=1e-9) and -mode.real / abs(mode) == pytest.approx(0.05, rel=1e-9)
+    assert cfg.plant.slow_axis(1) == SlowStage(6.0, 0.7)
