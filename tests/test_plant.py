@@ -249,3 +249,24 @@ def test_bad_model_fails_fast_without_python_control():
         "except ConfigError:\n    pass\nassert 'control' not in sys.modules, 'python-control was imported'\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+@pytest.mark.parametrize("order", [2, 4, 6, 8])
+def test_minimality_is_decided_right_across_decades(order):
+    """Random stable models with poles from 1 to 3000 rad/s stay of full order; one cancelled pole is removed."""
+    from dualstage.realization import realise
+
+    rng = np.random.default_rng(order)
+    for _ in range(5):
+        w = np.exp(rng.uniform(np.log(1.0), np.log(3000.0), order // 2))
+        z = rng.uniform(0.02, 0.9, order // 2)
+        poles = [[float(-zi * wi), float(wi * np.sqrt(1 - zi * zi))] for wi, zi in zip(w, z)]
+        gain = float(np.prod(w**2))
+        spec = {"model": "zeros_poles_gain", "zeros": [], "poles": poles, "gain": gain}
+        r = realise(spec, "plant.slow")
+        assert r.A.shape == (order, order) and r.notes == ()
+        cancel = -float(np.exp(rng.uniform(0.0, np.log(3000.0))))
+        r = realise({**spec, "zeros": [cancel], "poles": [*poles, cancel], "gain": gain}, "plant.slow")
+        assert r.A.shape == (order, order) and "reduced to order" in r.notes[0]
+        np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(r.A)),
+                                   np.sort_complex(np.linalg.eigvals(realise(spec, "plant.slow").A)), rtol=1e-6)  # fmt: skip

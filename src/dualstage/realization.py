@@ -105,7 +105,8 @@ def _from_transfer_function(num: Any, den: Any, key: str) -> tuple[np.ndarray, .
         raise ConfigError(f"config key '{key}.den': must have degree >= 1 (got {list(den)!r})")
     if b.size > a.size:
         raise ConfigError(f"config key '{key}.num': degree {b.size - 1} > degree {a.size - 1} of den (improper)")
-    return companion(b, a)
+    A, B, C, D = companion(b, a)
+    return (*balanced(A, B, C), D)  # its coordinates mean nothing: scale them well
 
 
 def companion(num: np.ndarray, den: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -227,15 +228,28 @@ def _reachable(A: np.ndarray, B: np.ndarray) -> np.ndarray:
 
 
 def _minimal(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The controllable and observable part (the same transfer function); unchanged if already minimal."""
+    """The controllable and observable part (the same transfer function); unchanged if already minimal.
+
+    Decided on the balanced model: a companion form's coefficients span many decades (w^n), which
+    would make its Krylov directions look dependent.
+    """
     n = A.shape[0]
-    V = _reachable(A, B)
+    Ab, Bb, Cb = balanced(A, B, C)
+    V = _reachable(Ab, Bb)
     if V.shape[1] < n:
-        A, B, C = V.T @ A @ V, V.T @ B, C @ V
-    W = _reachable(A.T, C.T)
-    if W.shape[1] < A.shape[0]:
-        A, B, C = W.T @ A @ W, W.T @ B, C @ W
-    return A, B, C
+        Ab, Bb, Cb = V.T @ Ab @ V, V.T @ Bb, Cb @ V
+    W = _reachable(Ab.T, Cb.T)
+    if W.shape[1] < Ab.shape[0]:
+        Ab, Bb, Cb = W.T @ Ab @ W, W.T @ Bb, Cb @ W
+    return (A, B, C) if Ab.shape[0] == n else (Ab, Bb, Cb)
+
+
+def balanced(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The same model with the state scaled (powers of 2, exact) so that A's rows and columns are balanced."""
+    from scipy.linalg import matrix_balance  # already loaded with the configuration's patterns
+
+    Ab, (scale, _) = matrix_balance(A, permute=False, separate=True)
+    return Ab, B / scale[:, None], C * scale[None, :]
 
 
 def _relative_degree(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray) -> int:
