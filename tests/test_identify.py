@@ -190,3 +190,20 @@ def test_an_unwritable_output_is_refused_before_the_fit(tmp_path, capsys):
     blocker.write_text("")
     assert main(["identify", "--data", str(data), "--order", "2", "--out", str(blocker / "plant.yaml")]) == 2
     assert "cannot create output folder" in capsys.readouterr().err
+
+
+def test_the_shipped_example_record_gives_back_the_example_model(tmp_path):
+    """config/examples/resonant_stage_response.csv (scripts/example_record.py) fitted at order 4: the x axis back."""
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    out = tmp_path / "plant.yaml"
+    assert main(["identify", "--data", str(root / "config/examples/resonant_stage_response.csv"), "--order", "4",
+                 "--out", str(out)]) == 0  # fmt: skip
+    fitted = slow_stage(load_config(out).plant.slow)[0, 0]
+    true = slow_stage(load_config(root / "config/examples/resonant_stage.yaml").plant.slow)[0, 0]
+    t = np.arange(0.0, 1.5, DT)
+    assert identify.nrmse(control.step_response(fitted, t).outputs, control.step_response(true, t).outputs) < 0.02
+    poles = control.poles(fitted)
+    mode = poles[np.argmax(np.abs(poles))]
+    assert abs(mode) == pytest.approx(W25, rel=0.01)
