@@ -140,7 +140,7 @@ def _bad(tmp_path, name):
         words = "column 'command': constant before the held-out part"
     elif name == "still_position":
         _write(path, identify.Record("", t, good.command, np.full(t.size, 0.1)))
-        words = "column 'position': too noisy"
+        words = "column 'position': does not move"
     elif name == "uneven_t":
         _write(path, identify.Record("", t * (1 + 0.1 * t), good.command, good.position))
         words = "column 't': not uniformly sampled"

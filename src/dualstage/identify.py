@@ -159,23 +159,27 @@ def check(record: Record, order: int, zeros: int, holdout: float = HOLDOUT) -> N
             f"{UNIFORM_TOL:.1%} apart); resample the record to a uniform grid"
         )
     n_fit = int(round((1.0 - holdout) * t.size))
-    u = record.command
-    if np.ptp(u[:n_fit]) <= STILL * max(np.max(np.abs(u)), np.finfo(float).tiny):
-        which = "constant" if np.ptp(u) <= STILL * max(np.max(np.abs(u)), np.finfo(float).tiny) else "constant before the held-out part"
+    u, y = record.command, record.position
+    if _still(u[:n_fit]):
+        which = "constant" if _still(u) else "constant before the held-out part"
         raise InputError(
             f"{path}: column 'command': {which} ({u[0]:.6g}), not a response to identify from: "
             "record a step, a staircase or a chirp of the command"
         )
-    y = record.position
-    span = float(np.ptp(y))
-    noise = noise_std(y)
-    if span <= STILL * max(np.max(np.abs(y)), np.finfo(float).tiny) or noise > NOISE_MAX * span:
-        ratio = noise / span if span > 0 else np.inf
+    if _still(y):
+        raise InputError(f"{path}: column 'position': does not move ({y[0]:.6g}) although the command does")
+    span, noise = float(np.ptp(y)), noise_std(y)
+    if noise > NOISE_MAX * span:
         raise InputError(
             f"{path}: column 'position': too noisy to fit (noise std ~{noise:.3g} from second differences, "
-            f"{ratio:.1%} of its range {span:.3g}; at most {NOISE_MAX:.0%}); average repeated records or record "
-            "a larger step"
+            f"{noise / span:.1%} of its range {span:.3g}; at most {NOISE_MAX:.0%}); average repeated records or "
+            "record a larger step"
         )
+
+
+def _still(v: np.ndarray) -> bool:
+    """Whether a column does not change (its range is below STILL of its magnitude)."""
+    return bool(np.ptp(v) <= STILL * max(float(np.max(np.abs(v))), np.finfo(float).tiny))
 
 
 def noise_std(y: np.ndarray) -> float:
