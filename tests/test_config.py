@@ -102,3 +102,35 @@ def test_unreadable_config_file(tmp_path):
     bad.write_text("timing: [unclosed\n")
     with pytest.raises(ConfigError, match="not valid YAML"):
         load_config(bad)
+
+
+def test_a_file_naming_another_slow_model_replaces_the_default_one(tmp_path):
+    """plant.slow with another model does not mix with the default's natural_frequency_hz and damping."""
+    f = tmp_path / "c.yaml"
+    f.write_text("plant:\n  slow: {model: transfer_function, num: [100.0], den: [1.0, 14.0, 100.0]}\n")
+    cfg = load_config(f)
+    assert cfg.plant.slow.form == "transfer_function" and cfg.plant.slow.order == 2
+    assert cfg.plant.fast == load_config().plant.fast  # the rest of plant still merges
+    # without model, the keys are read as the default second_order's, and the mix is refused by name
+    f.write_text("plant:\n  slow: {num: [100.0], den: [1.0, 14.0, 100.0]}\n")
+    with pytest.raises(ConfigError, match=r"'plant\.slow\.num': not a key of model second_order.*set plant\.slow\.model"):
+        load_config(f)
+    # a dotted override of one default key still merges
+    assert load_config(overrides={"plant.slow.damping": 0.5}).plant.slow.natural_frequency_hz == 4.0
+
+
+def test_shipped_resonant_stage_example_loads():
+    """config/examples/resonant_stage.yaml: a 4th-order x axis with a 25 Hz, zeta 0.05 mode; a 6 Hz y axis."""
+    import numpy as np
+
+    from dualstage.config import SlowStage
+    from dualstage.plant import dc_gain, slow_stage
+
+    cfg = load_config(Path(__file__).resolve().parents[1] / "config" / "examples" / "resonant_stage.yaml")
+    x = slow_stage(cfg.plant.slow_axis(0))
+    assert x.nstates == 4 and cfg.plant.slow.notes == ()  # minimal, DC gain 1 as typed
+    np.testing.assert_allclose(dc_gain(x), [1.0, 0.0, 0.0], atol=1e-9)
+    poles = np.linalg.eigvals(x.A)
+    mode = poles[np.argmax(np.abs(poles))]
+    assert abs(mode) / (2 * np.pi) == pytest.approx(25.0, rel=1e-9) and -mode.real / abs(mode) == pytest.approx(0.05, rel=1e-9)
+    assert cfg.plant.slow_axis(1) == SlowStage(6.0, 0.7)
