@@ -114,11 +114,8 @@ def _funnel(lo, hi):  # pragma: no cover - compiled; exercised through taut_stri
                     ut -= 1
                 else:
                     break
-        if ax < x:
-            ux[ut], uy[ut] = x, qy
-            ut += 1
-        else:
-            continue  # pinned at this index by the upper point
+        ux[ut], uy[ut] = x, qy  # the apex is a vertex of an earlier index, so q always joins the chain
+        ut += 1
         # -- lower bound point (x, lo[i])
         py_ = lo[i]
         if ut > uh and (uy[uh] - ay) * (x - ax) <= (py_ - ay) * (ux[uh] - ax):
