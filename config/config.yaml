@@ -154,6 +154,14 @@ controllers:        # name -> kind (a registered controller) and its parameters;
     cutoff_hz: 0.5
     order: 2
     bisect: true    # bisection between J / (0.9 time_limit_s) and `rate`
+  freqsplit_tuned:
+    kind: freqsplit_tuned   # our strengthening: the point clock pauses while the next point is out of stroke,
+                            # and cut-off, order and rate are tuned per pattern by closed-loop runs
+    cutoffs_hz: [0.5, 1.0, 2.0]   # low-pass cut-offs tried [Hz]
+    orders: [2]                   # Butterworth orders tried
+    rates: 4                      # point rates tried, log-spaced from J / (0.9 time_limit_s) to 1/T_f
+    derates: [0.9, 0.75]          # fractions of v_max, a_max the saturation allows (the servo overshoots it)
+    pause: true                   # the pausing variant (false: the plain split, tuned)
 
 select:            # which configured patterns and controllers the workflow runs: all, or a list of names
   patterns: all

@@ -44,3 +44,24 @@ def test_bisection_finds_the_edge(cfg, resources, small_pattern, small_reference
     faster = [h for h in history if h["rate"] > best]
     assert faster and not any(h["complete"] for h in faster)  # everything faster that was tried failed
     assert min(h["rate"] for h in faster) / best <= 1.02 + 1e-9  # to the bisection's tolerance
+
+
+def test_pause_fetches_a_stranded_point(cfg, resources, small_pattern, small_reference):
+    """At the full point rate the plain split strands a point; the pausing one completes the same pattern."""
+    short = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, time_limit_s=20.0))
+    plain = simulate(make("f", "freqsplit", Params(), short, resources), small_pattern, small_reference, short)
+    paused = simulate(make("f", "freqsplit", Params(pause=True, derate=0.9), short, resources), small_pattern, small_reference, short)
+    assert len(plain.machined["j"]) < len(small_pattern) == len(paused.machined["j"])
+
+
+def test_tuned_split_picks_the_fastest_setting_within_limits(cfg, resources, small_pattern, small_reference):
+    """freqsplit_tuned runs the setting its search found fastest among those completing within every limit."""
+    spec = cfg.controllers["freqsplit_tuned"]
+    ctrl = make("t", spec.kind, spec.params, cfg, resources)
+    run = simulate(ctrl, small_pattern, small_reference, cfg)
+    history = ctrl.tuning["history"]
+    assert ctrl.tuning["completes"] and len(history) == len(spec.params.cutoffs_hz) * len(spec.params.orders) * spec.params.rates * len(spec.params.derates)
+    valid = [h for h in history if h["complete"] and h["within_limits"]]
+    assert min(h["machining_time_s"] for h in valid) == pytest.approx(run.machined["t"][-1])
+    assert len(run.machined["j"]) == len(small_pattern)
+    assert max(run.steps[f"excess_{q}_tf"].max() for q in ("pos", "vel", "acc")) <= 0

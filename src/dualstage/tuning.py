@@ -1,4 +1,4 @@
-"""The fastest setting at which a controller completes a pattern, by bisection on a rate parameter.
+"""The fastest setting at which a controller completes a pattern: by bisection on a rate parameter, or over a list.
 
 Used for the frequency-split baseline (``bisect: true``): its point rate is
 searched between the slowest rate that fits the time limit and the
@@ -52,3 +52,27 @@ def fastest_completing(spec, points, reference, cfg, resources, hi: float, rel_t
         else:
             hi = mid
     return lo, history
+
+
+def fastest_setting(cls, candidates, problem, cfg, resources):
+    """The candidate Params of controller class ``cls`` that machines ``problem`` fastest within every limit.
+
+    Each candidate is a closed-loop run of the shared simulator, cut off at
+    the best machining time found so far (it could not win); a run counts if
+    it machines every point with no excess over the limits on the T_f grid.
+    Returns (the best Params, or the one that machined most if none counts;
+    the search record: every candidate's parameters, completion, time).
+    """
+    best, best_time, record = None, cfg.simulation.time_limit_s, []
+    most = (-1, candidates[0])
+    for params in candidates:
+        short = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, time_limit_s=best_time))
+        run = simulate(cls("tuning", params, short, resources), problem.points, problem.reference, short)
+        done = len(run.machined["j"]) == len(problem.points)
+        within = all(run.steps[f"excess_{q}_tf"].max() <= 0 for q in ("pos", "vel", "acc"))
+        t = float(run.machined["t"][-1]) if len(run.machined["t"]) else None
+        record.append({**dataclasses.asdict(params), "complete": done, "within_limits": within, "machining_time_s": t})
+        if done and within and t < best_time:
+            best, best_time = params, t
+        most = max(most, (len(run.machined["j"]), params), key=lambda m: m[0])
+    return (best if best is not None else most[1]), {"completes": best is not None, "machining_time_s": best_time, "history": record}
