@@ -77,7 +77,7 @@ def test_stale_set_file_is_refused(tmp_path, cfg):
         Resources(load_config(overrides={"governor.nbar": 3}), [str(tmp_path / "s.npz")])
 
 
-BEYOND_THE_PAPER = ("ecg_track", "ecg_track_eq21_machined_by", "ecg_eq21_interval_end")
+BEYOND_THE_PAPER = ("ecg_track", "ecg_track_eq21_machined_by", "ecg_eq21_interval_end", "freqsplit_tuned")
 
 
 @pytest.mark.slow
@@ -93,6 +93,8 @@ def test_beyond_the_paper_keeps_every_limit_on_every_pattern(name, cfg, resource
     for pattern in cfg.patterns.values():
         points = make_pattern(pattern.name, pattern.family, pattern.params, cfg.reference_range)
         reference = minimal_motion_reference(points, cfg.stroke.delta - cfg.stroke.eps)
-        run = simulate(make(name, spec.kind, spec.params, cfg, resources), points, reference, cfg)
-        assert (run.steps["status"] == "optimal").all(), pattern.name
+        ctrl = make(name, spec.kind, spec.params, cfg, resources)
+        run = simulate(ctrl, points, reference, cfg)
+        if ctrl.enforces_constraints:
+            assert (run.steps["status"] == "optimal").all(), pattern.name
         check_on_fine_grid(cfg, run, points)

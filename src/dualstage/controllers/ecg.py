@@ -80,6 +80,7 @@ def ecg_plan(model) -> PlanModel:
 class ExtendedCommandGovernor(PlanningController):
     kind = "ecg"
     Params = Params
+    shifted_warm_start = False  # few constraints are active at its optimum: DAQP's own warm start needs ~1 iteration
 
     @classmethod
     def horizons(cls, cfg, params):
