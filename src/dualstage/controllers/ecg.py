@@ -76,11 +76,9 @@ def ecg_plan(model) -> PlanModel:
     return register_plan(model, model.hessian, np.zeros((nbar + 1, model.n)), Fr, np.zeros(nbar + 1))
 
 
-@register
-class ExtendedCommandGovernor(PlanningController):
-    kind = "ecg"
-    Params = Params
-    shifted_warm_start = False  # few constraints are active at its optimum: DAQP's own warm start needs ~1 iteration
+class RegisterPlanner(PlanningController):
+    """A planner over the ECG's plan w = (x-bar, rho) and P-tilde of horizon governor.nbar (the paper's ECG and
+    the tracking ECG); subclasses give the cost (:meth:`plan_for`)."""
 
     @classmethod
     def horizons(cls, cfg, params):
@@ -91,8 +89,26 @@ class ExtendedCommandGovernor(PlanningController):
 
         super().__init__(name, params, cfg, resources)
         self.model = governor.governor_model(resources.admissible_set(cfg.governor.nbar), cfg)
-        self.setup(ecg_plan(self.model))
+        self.setup(self.plan_for(self.model))
+
+    def plan_for(self, model) -> PlanModel:
+        raise NotImplementedError
+
+
+@register
+class ExtendedCommandGovernor(RegisterPlanner):
+    kind = "ecg"
+    Params = Params
+    shifted_warm_start = False  # few constraints are active at its optimum: DAQP's own warm start needs ~1 iteration
+
+    def __init__(self, name, params, cfg, resources):
+        from .. import governor
+
+        super().__init__(name, params, cfg, resources)
         self.reference_qps = [governor.ReferenceQP(self.model, cfg.tolerances) for _ in range(2)] if params.qp == "reference" else None
+
+    def plan_for(self, model) -> PlanModel:
+        return ecg_plan(model)
 
     def reset(self, problem):
         super().reset(problem)

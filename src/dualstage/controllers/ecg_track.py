@@ -25,9 +25,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .base import register
-from .ecg import check_eq21, register_plan
+from .ecg import RegisterPlanner, check_eq21, register_plan
 from .mpc import tracking_terms
-from .planning import PlanModel, PlanningController
+from .planning import PlanModel
 
 
 @dataclass(frozen=True)
@@ -65,17 +65,9 @@ def tracking_plan(model, params: Params) -> PlanModel:
 
 
 @register
-class TrackingECG(PlanningController):
+class TrackingECG(RegisterPlanner):
     kind = "ecg_track"
     Params = Params
 
-    @classmethod
-    def horizons(cls, cfg, params):
-        return (cfg.governor.nbar,)
-
-    def __init__(self, name, params, cfg, resources):
-        from .. import governor
-
-        super().__init__(name, params, cfg, resources)
-        self.model = governor.governor_model(resources.admissible_set(cfg.governor.nbar), cfg)
-        self.setup(tracking_plan(self.model, params))
+    def plan_for(self, model) -> PlanModel:
+        return tracking_plan(model, self.params)
