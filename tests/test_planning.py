@@ -68,3 +68,36 @@ def test_shifted_warm_start_needs_fewer_iterations(cfg, resources, small_pattern
         counts[shifted], times[shifted] = sum(iterations), run.machined["t"]
     np.testing.assert_allclose(times[True], times[False])
     assert counts[True] < 0.5 * counts[False]
+
+
+@pytest.mark.parametrize("name", ["ecg", "ecg_eq21_interval_end", "ecg_track", "mpc"])
+def test_compiled_step_matches_the_python_path(name, cfg, resources, small_pattern, small_reference):
+    """On every step of a run: the compiled kernel's indexes, eq. (21) in the controller's reading and boxes are
+    governor.targets' from the same predicted positions, and its shift is the register's (governor.shift)."""
+    from dualstage import governor as g
+
+    short = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, time_limit_s=40 * cfg.timing.Ts))
+    spec = cfg.controllers[name]
+    ctrl = make(name, spec.kind, spec.params, short, resources)
+    rule = g.StrokeRule.from_config(cfg)
+    prepare, checked = g.prepare, []
+
+    def checked_prepare(first, plan, x, last, arrays, points, c_hat, j, reach, half, M, after):
+        out = prepare(first, plan, x, last, arrays, points, c_hat, j, reach, half, M, after)
+        shifted, J, r, box_lo, box_hi = out[:5]
+        pm = ctrl.plan_model
+        Y = np.array([np.r_[x[a, 0], pm.pos_x @ x[a] + pm.pos_w @ shifted[a]] for a in range(2)])
+        want = g.targets(points, c_hat, j, Y, rule, after)
+        np.testing.assert_array_equal(J, want.J)
+        np.testing.assert_array_equal(r, want.r)
+        np.testing.assert_array_equal(box_lo, want.box_lo)
+        np.testing.assert_array_equal(box_hi, want.box_hi)
+        if spec.kind != "mpc" and not first:
+            np.testing.assert_allclose(shifted, np.array([g.shift(w) for w in plan]), atol=0)
+        checked.append(after)
+        return out
+
+    ctrl.g = type("Checked", (), {k: staticmethod(getattr(g, k)) for k in ("excess", "finish", "choose", "worst")})()
+    ctrl.g.prepare = checked_prepare
+    simulate(ctrl, small_pattern, small_reference, short)
+    assert len(checked) > 30 and set(checked) == {getattr(spec.params, "eq21", "machined_by") == "interval_end"}

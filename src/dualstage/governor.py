@@ -119,9 +119,12 @@ def cost(model: GovernorModel, w: np.ndarray, r: np.ndarray) -> float:
     return float(0.5 * w @ model.hessian @ w + linear_term(model, r) @ w)
 
 
-def desired_reference(c_hat: np.ndarray, J: np.ndarray) -> np.ndarray:
-    """Eq. (21): r(t_k+l) = c-hat at the first point not machined by t_k+l; shape (2, nbar + 1)."""
-    idx = np.minimum(J[:-1], len(c_hat) - 1)
+def desired_reference(c_hat: np.ndarray, J: np.ndarray, after: bool = False) -> np.ndarray:
+    """Eq. (21): r(t_k+l) = c-hat at the first point not machined by t_k+l (``after``: by t_k+l+1); shape (2, L).
+
+    The reference the compiled step (:func:`prepare`) is tested against.
+    """
+    idx = np.minimum(J[1:] if after else J[:-1], len(c_hat) - 1)
     return c_hat[idx].T
 
 
@@ -252,11 +255,14 @@ class Targets:
     box_hi: np.ndarray
 
 
-def targets(points: np.ndarray, c_hat: np.ndarray, j: int, Y: np.ndarray, rule: StrokeRule) -> Targets:
-    """Index prediction from predicted positions Y (2, L + 1), then eq. (21) and the stroke boxes."""
+def targets(points: np.ndarray, c_hat: np.ndarray, j: int, Y: np.ndarray, rule: StrokeRule, after: bool = False) -> Targets:
+    """Index prediction from predicted positions Y (2, L + 1), then eq. (21) and the stroke boxes.
+
+    The reference the compiled step (:func:`prepare`) is tested against.
+    """
     J = predict_indexes(points, j, Y, rule.M, rule.reach)
     box_lo, box_hi = stroke_boxes(points, J, rule.half_box, UNBOUNDED)
-    return Targets(J=J, r=desired_reference(c_hat, J), box_lo=box_lo, box_hi=box_hi)
+    return Targets(J=J, r=desired_reference(c_hat, J, after), box_lo=box_lo, box_hi=box_hi)
 
 
 @dataclass(frozen=True)
@@ -297,12 +303,6 @@ def worst(statuses) -> str:
 
     order = (STATUS_UNVERIFIED, STATUS_FALLBACK, STATUS_LATE, STATUS_OPTIMAL)
     return min(statuses, key=order.index)
-
-
-def warm_up() -> None:
-    """Compile the index predictor and the stroke boxes now (numba), not in the first control step."""
-    pts = np.zeros((2, 2))
-    targets(pts, pts, 0, np.zeros((2, 3)), StrokeRule(1.0, 1.0, 1))
 
 
 def constraint_bounds(model: GovernorModel, x: np.ndarray, box_lo: np.ndarray, box_hi: np.ndarray):

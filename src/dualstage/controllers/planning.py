@@ -118,8 +118,7 @@ class PlanningController(Controller):
         self.after = getattr(self.params, "eq21", EQ21_READINGS[0]) == "interval_end"
         pm = plan_model
         self.arrays = tuple(np.ascontiguousarray(a, dtype=float) for a in (pm.Ax, pm.b, pm.pos_x, pm.pos_w, pm.Fx, pm.Fr, pm.f_last, pm.shift))
-        governor.warm_up()
-        self._compile()
+        self._compile()  # prepare compiles the index predictor and the boxes it calls
 
     def _compile(self) -> None:
         """Compile the kernels for these array types now, not in the first control step."""
