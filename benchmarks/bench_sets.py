@@ -39,12 +39,15 @@ def unreduced_rows(cfg):
     model = sets.prediction_model(cfg)
     lo, hi = sets.bounds_at_instants(cfg)
     N, nbar = cfg.timing.N, cfg.governor.nbar
-    n0, dim = N * nbar, model.n + nbar + 1
-    Phi = sets.register_outputs(model, N, nbar, n0).reshape(-1, dim)
-    H_xi, h_xi, _ = sets._tail_set(model, lo, hi, cfg.reference_range, cfg.sets.max_steps)
+    dim = model.n + nbar + 1
+    maps, (_, left_limits) = sets.offset_maps(cfg), sets.constraint_points(cfg)
+    Phi = sets.register_constraint_outputs(model, maps, N, nbar, left_limits)
+    count = len(Phi)
+    Phi = Phi.reshape(-1, dim)
+    H_xi, h_xi, _ = sets._tail_set(model, maps, lo, hi, cfg.reference_range, cfg.sets.max_steps)
     T = sets.tail_map(model, N, nbar)
     H = np.vstack([Phi, -Phi, H_xi @ T])
-    h = np.concatenate([np.tile(hi, n0), -np.tile(lo, n0), h_xi])
+    h = np.concatenate([np.tile(hi, count), -np.tile(lo, count), h_xi])
     return sets.normalise(H, h)
 
 
