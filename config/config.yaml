@@ -51,6 +51,10 @@ tolerances:         # chosen together; see README "Tolerances" (solver << accept
 simulation:
   time_limit_s: 120.0         # stop and report incomplete after this simulated time [s]
   initial_state: rest_at_first_reference   # at rest at c_hat_1 = c_1; Sec. IV-B
+  machining: greedy           # 'planned': each T_s interval machines exactly the points the controller
+                              # planned for it (the paper's design, Sec. IV-A.2), a planned point out of
+                              # reach counts as a stroke violation; 'greedy': the next point whenever it
+                              # is within delta (a position-triggered fast stage); docs/yardstick.md
   mismatch:                   # the simulated plant against the prediction model (0: identical)
     natural_frequency: 0.0    # relative error of the true omega_n (0.1: 10 % higher)
     damping: 0.0              # relative error of the true zeta

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
+import pytest
 import scipy.linalg
 
 from dualstage.controllers.base import Controller, Decision
 from dualstage.plant import slow_stage
-from dualstage.simulate import TickModel, machine, simulate
+from dualstage.simulate import GREEDY, TickModel, machine, simulate
 
 
 def exact_step(cfg, dt):
@@ -30,17 +33,30 @@ def test_tick_model_is_exact(cfg):
     np.testing.assert_allclose(tick.instants(X, v)[2], X @ A.T + v[:, None] * B, atol=1e-12)
 
 
-def test_machining_rule():
+def test_greedy_machining_rule():
     """At most one point per tick, in order, only within delta on both axes."""
     pos = np.column_stack([np.linspace(0.0, 0.01, 11), np.zeros(11)])  # 10 ticks
     points = np.array([[0.0, 0.0], [0.0, 0.0], [0.05, 0.0], [0.0, 0.03]])
     yf = np.zeros(2)
-    j, ticks, strokes, fast_max, _ = machine(pos, points, 0, 0.045, yf, 0.0)
+    j, ticks, strokes, fast_max, _, violations, clipped = machine(pos, points, 0, 0.045, yf, 0.0, GREEDY)
     assert j == 4 and list(ticks) == [1, 2, 6, 7]  # point 2 (x = 0.05) enters the stroke at tick 6 (x = 0.006; at 0.005 it is a rounding error short)
-    assert np.all(strokes <= 0.045)
-    assert fast_max <= 0.045 + 1e-15  # the fast stage never leaves its stroke
-    j, ticks, _, _, _ = machine(pos, points, 3, 0.029, np.zeros(2), 0.0)
+    assert violations == 0
+    assert clipped == 1  # point 2 is machined on the tick it enters the stroke: its command, from tick 5, was clipped
+    j, ticks, *_ = machine(pos, points, 3, 0.029, np.zeros(2), 0.0, GREEDY)
     assert j == 3 and len(ticks) == 0  # y = 0.03 is outside a stroke of 0.029
+
+
+def test_planned_machining_rule():
+    """Exactly the planned count, one per tick from tick 1, out of reach or not: those are violations."""
+    pos = np.column_stack([np.linspace(0.0, 0.01, 11), np.zeros(11)])
+    points = np.array([[0.0, 0.0], [0.0, 0.0], [0.05, 0.0], [0.0, 0.03]])
+    j, ticks, strokes, _, tool_error, violations, clipped = machine(pos, points, 0, 0.045, np.zeros(2), 0.0, 3)
+    assert j == 3 and list(ticks) == [1, 2, 3]  # point 2 is machined at tick 3 (x = 0.003), 0.047 away
+    assert violations == 1 and clipped == 1
+    assert np.isclose(strokes[2, 0], 0.047)
+    assert np.isclose(tool_error, 0.002)  # the fast stage, clipped at 0.045 from x = 0.002, misses it
+    j, ticks, *_ = machine(pos, points, 0, 0.045, np.zeros(2), 0.0, 0)
+    assert j == 0 and len(ticks) == 0  # nothing planned: nothing machined, even in reach
 
 
 class Replay(Controller):
@@ -99,8 +115,6 @@ def check_on_fine_grid(cfg, run, pattern):
 
 def test_time_limit_reports_incomplete(cfg, small_pattern, small_reference):
     """A controller that never moves machines what is in reach and stops at the time limit."""
-    import dataclasses
-
     short = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, time_limit_s=1.0))
     run = simulate(Replay([small_reference[0]]), small_pattern, small_reference, short)
     assert len(run.steps["k"]) == int(1.0 / cfg.timing.Ts) + 1
@@ -109,8 +123,79 @@ def test_time_limit_reports_incomplete(cfg, small_pattern, small_reference):
 
 def test_ecg_run_summary(ecg_run, small_pattern, cfg):
     assert len(ecg_run.machined["j"]) == len(small_pattern)
-    assert ecg_run.steps["fast_max"].max() <= cfg.stroke.delta + 1e-15
-    assert ecg_run.steps["stroke_max"].max() <= cfg.stroke.delta
+    assert ecg_run.machining == "greedy"
     assert ecg_run.steps["tool_error"].max() < 1e-4  # fast stage settles within a tick
     assert ecg_run.steps["excess_vel_tp"].max() <= 0 and ecg_run.steps["excess_acc_tp"].max() <= 0
     assert np.all(np.diff(ecg_run.machined["t"]) > 0)
+
+
+class Recorder(Controller):
+    """Wraps a controller and keeps its decisions (what it planned and predicted at every step)."""
+
+    kind = "recorder-test"
+    Params = Replay.Params
+
+    def __init__(self, inner):
+        self.inner, self.decisions = inner, []
+
+    def reset(self, problem):
+        self.inner.reset(problem)
+
+    def step(self, obs):
+        self.decisions.append(self.inner.step(obs))
+        return self.decisions[-1]
+
+
+@pytest.fixture(scope="module")
+def planned_cfg(cfg):
+    return dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, machining="planned"))
+
+
+@pytest.fixture(scope="module", params=["ecg", "mpc"])
+def planned_run(request, planned_cfg, resources, small_pattern, small_reference):
+    from dualstage.controllers import make
+
+    spec = planned_cfg.controllers[request.param]
+    rec = Recorder(make(request.param, spec.kind, spec.params, planned_cfg, resources))
+    return simulate(rec, small_pattern, small_reference, planned_cfg), rec.decisions
+
+
+def test_planned_machining_keeps_the_controllers_guarantee(planned_cfg, planned_run, small_pattern):
+    """In planned mode nothing holds by construction: each interval machines what the controller planned,
+    wherever the slow stage is. What the controller guarantees is then checked: every planned point within
+    delta of the predicted and of the true slow-stage position at both ends of its interval, within delta of
+    the true position (independent re-simulation on the T_f grid) at its tick, and the clip never engaged."""
+    run, decisions = planned_run
+    delta = planned_cfg.stroke.delta
+    assert run.machining == "planned"
+    check_on_fine_grid(planned_cfg, run, small_pattern)
+    assert run.steps["violations"].sum() == 0 and run.steps["clipped"].sum() == 0
+    j = np.r_[run.steps["j"], len(small_pattern)]
+    true_pos = np.column_stack([run.steps["yx"], run.steps["yy"]])
+    planned_total = 0
+    for k, d in enumerate(decisions):
+        assert d.planned[0] == j[k]
+        lo, hi = d.planned[0], min(d.planned[1], d.planned[0] + planned_cfg.timing.M)
+        assert j[k + 1] - j[k] == hi - lo  # exactly what was planned
+        planned_total += hi - lo
+        pts = small_pattern[lo:hi]
+        for end in (0, 1):
+            assert np.all(np.abs(pts - d.predicted[:, end]) <= delta)
+        if k + 1 < len(true_pos):
+            for end in (k, k + 1):
+                assert np.all(np.abs(pts - true_pos[end]) <= delta)
+    assert planned_total == len(small_pattern)
+
+
+def test_planned_violations_are_counted_not_deferred(planned_cfg, small_pattern, small_reference):
+    """A controller that plans points it never goes near: they are machined on schedule and counted."""
+
+    class Liar(Replay):
+        def step(self, obs):
+            return Decision(command=small_reference[0], status="optimal", planned=np.array([obs.j, obs.j + 5]))
+
+    run = simulate(Liar([small_reference[0]]), small_pattern, small_reference, planned_cfg)
+    far = np.abs(small_pattern - small_reference[0]).max(axis=1) > planned_cfg.stroke.delta
+    assert len(run.machined["j"]) == len(small_pattern)  # five a step, whatever the reach
+    assert run.steps["violations"].sum() == far.sum() > 0
+    assert run.steps["clipped"].sum() == far.sum()

@@ -245,7 +245,9 @@ def cmd_run(args: argparse.Namespace) -> None:
     m = run.metrics
     print(
         f"{args.out}: {spec.name} machined {m['n_machined']}/{run.info['n_points']} points in {m['machining_time_s']:.3f} s "
-        f"(lower bound {m['lower_bound_s']:.3f} s, ratio {m['time_over_bound']:.3f}); max |v| {m['max_velocity_tf']:.4g} m/s, "
+        f"(lower bound {m['lower_bound_s']:.3f} s, ratio {m['time_over_bound']:.3f}; stops bound {m['lower_bound_stops_s']:.3f} s); "
+        f"{m['machining']} machining, stroke violations {m['stroke_violations']}, clip engaged on {m['clip_engaged_ticks']} ticks; "
+        f"max |v| {m['max_velocity_tf']:.4g} m/s, "
         f"max |a| {m['max_acceleration_tf']:.4g} m/s^2 on the T_f grid; fallbacks {m['fallbacks']}; "
         f"controller median {m['controller_time_median_s'] * 1e3:.3f} ms; wall {wall:.2f} s"
     )

@@ -142,6 +142,7 @@ class Noise:
 class Simulation:
     time_limit_s: float
     initial_state: str
+    machining: str = "greedy"  # 'greedy' or 'planned' (dualstage.simulate)
     mismatch: Mismatch = Mismatch()
     noise: Noise = Noise()
 
@@ -421,6 +422,7 @@ def _build(data: Mapping[str, Any]) -> Config:
     simulation = Simulation(
         float(sim["time_limit_s"]),
         str(sim["initial_state"]),
+        str(sim["machining"]),
         Mismatch(float(sim["mismatch"]["natural_frequency"]), float(sim["mismatch"]["damping"])),
         Noise(float(sim["noise"]["position"]), float(sim["noise"]["velocity"]), int(sim["noise"]["seed"])),
     )

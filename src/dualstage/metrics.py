@@ -1,15 +1,49 @@
-"""Metrics of a run and the lower bound on machining time, from the run's tables.
+"""Metrics of a run and two lower bounds on its machining time, from the run's tables.
 
-Lower bound (any admissible trajectory needs at least this long): the larger of
+Both bounds hold for any trajectory of the slow stage that meets the limits
+(10b)-(10c) at all times, starts at rest at y_0 and machines the points in
+order, each within the full stroke delta of the slow stage at its tick, one
+point per T_f tick, the first at t = T_f (the simulator machines on ticks
+1..M of each interval). Let v_up = v_max, v_dn = |v_min|, a_up = a_max,
+a_dn = |a_min|.
 
-(a) max over the axes of T_i / v_max, with T_i the least travel of any
-    sequence y_0, y_1..y_J with y_0 the slow stage's initial position and
-    |y_j - c_j| <= delta (the full stroke, eps = 0), the end free
-    (:func:`dualstage.reference.least_travel`, exact, O(J));
-(b) (J - 1) T_f: at most one point per machining tick.
+``lower_bound_s`` (travel and rate), the larger of
 
-It ignores acceleration and servo lag, so on patterns with many reversals
-it is loose.
+(a) max over the axes of U_i / v_up + D_i / v_dn, with U_i and D_i the upward
+    and downward travel of the least-travel sequence y_0, y_1..y_J,
+    |y_j - c_j| <= delta, end free (:func:`dualstage.reference.least_travel`).
+    Any admissible trajectory travels at least U_i up and D_i down (see the
+    forced levels below), and moving up and moving down take disjoint times;
+(b) J T_f: at most one point per tick, the first at T_f.
+
+``lower_bound_stops_s`` (travel, stops and rate), the larger of (b) and, per
+axis, the sum over the forced legs of their least duration:
+
+    rest to rest over d:  T_rr(d) = sqrt(2 d (1/a_1 + 1/a_2))  if d <= v^2/2 (1/a_1 + 1/a_2)
+                                    d / v + v/2 (1/a_1 + 1/a_2)  otherwise
+    from rest, end free:  T_fr(d) = sqrt(2 d / a_1)  if d <= v^2 / (2 a_1),  d / v + v / (2 a_1)  otherwise
+
+(v, a_1, a_2 the speed limit, accelerating and braking limit in the leg's
+direction: up v_up, a_up, a_dn; down v_dn, a_dn, a_up); every leg but the
+last is rest to rest, the last free at its end.
+
+Proof. The least-travel sequence moves only when forced, to the nearest edge
+of the tube, so the last value of each of its monotone runs is a forced
+level: a run up ending at j_i has p_i = c_(j_i) - delta and every admissible
+trajectory has y(t_(j_i)) >= p_i; a run down, p_i = c_(j_i) + delta and
+y(t_(j_i)) <= p_i. The levels alternate (p_1 > p_0 = y_0 < ... if the first run
+is up) at increasing times tau_i = t_(j_i). Let s_0 = 0 and, for an up level,
+s_i = an argmax of y over [s_(i-1), tau_(i+1)] (argmin for a down level). By
+induction s_(i-1) <= tau_i, so y(s_i) >= y(tau_i) >= p_i, while
+y(s_(i-1)) <= p_(i-1) < p_i and y(tau_(i+1)) <= p_(i+1) < p_i: the extremum
+is interior, dy/dt(s_i) = 0 and s_(i-1) < s_i. So between s_(i-1) and s_i the
+trajectory goes from rest to rest (the start is at rest) across at least
+d_i = |p_i - p_(i-1)|, which under the limits takes at least T_rr(d_i)
+(bang-coast-bang is time optimal for a double integrator with bounded speed);
+the last level is reached at tau_I, at least T_fr(d_I) after the rest at
+s_(I-1). Summing the disjoint legs, t_J >= tau_I >= sum. The bound is tight
+for a double integrator (a bang-coast profile on a straight sweep achieves
+it); it ignores the servo's lag, which is why the offline plan stays above it.
 """
 
 from __future__ import annotations
@@ -21,16 +55,60 @@ import numpy as np
 from .reference import least_travel
 
 
-def lower_bound(points: np.ndarray, start: np.ndarray, delta: float, v_max: float, Tf: float) -> dict[str, float]:
-    """The machining-time lower bound and its two parts [s]; ``start`` is the initial position of each axis."""
-    travel = [least_travel(points[:, a], start[a], delta)[0] for a in range(points.shape[1])]
-    by_travel = max(travel) / v_max
-    by_rate = (len(points) - 1) * Tf
+def forced_legs(c: np.ndarray, start: float, delta: float) -> np.ndarray:
+    """Signed lengths of the forced legs of one axis (the monotone runs of the least-travel sequence)."""
+    _, seq = least_travel(c, start, delta)
+    steps = np.diff(np.r_[start, seq])
+    steps = steps[steps != 0.0]
+    if len(steps) == 0:
+        return steps
+    run = np.r_[0, np.cumsum(np.sign(steps[1:]) != np.sign(steps[:-1]))]  # run index of every move
+    return np.bincount(run, weights=steps)
+
+
+def leg_time(d: np.ndarray, v: float, a_1: float, a_2: float | None) -> np.ndarray:
+    """Least time to move d >= 0 from rest: to rest (braking at a_2), or free at the end (a_2 None)."""
+    k = 1.0 / a_1 + (1.0 / a_2 if a_2 is not None else 0.0)
+    return np.where(d <= 0.5 * v * v * k, np.sqrt(2.0 * d * k), d / v + 0.5 * v * k)
+
+
+def stops_time(legs: np.ndarray, velocity, acceleration) -> float:
+    """The stops bound of one axis from its signed forced legs (module docstring)."""
+    if len(legs) == 0:
+        return 0.0
+    up = legs > 0
+    v = np.where(up, velocity[1], -velocity[0])
+    a_1 = np.where(up, acceleration[1], -acceleration[0])
+    a_2 = np.where(up, -acceleration[0], acceleration[1])
+    d = np.abs(legs)
+    rest_to_rest = leg_time(d[:-1], v[:-1], a_1[:-1], a_2[:-1]).sum()
+    return float(rest_to_rest + leg_time(d[-1:], v[-1], a_1[-1], None)[0])
+
+
+def lower_bound(points: np.ndarray, start: np.ndarray, delta: float, velocity, acceleration, Tf: float) -> dict[str, float]:
+    """Both machining-time lower bounds and their parts [s].
+
+    Parameters
+    ----------
+    start
+        The initial position of each axis (at rest).
+    velocity, acceleration
+        The limits (lo, hi) of eqs. (10b), (10c); lo < 0 < hi.
+    """
+    by_rate = len(points) * Tf
+    travel, by_travel, by_stops = {}, 0.0, 0.0
+    for a, axis in enumerate("xy"[: points.shape[1]]):
+        legs = forced_legs(points[:, a], start[a], delta)
+        up, down = legs[legs > 0].sum(), -legs[legs < 0].sum()
+        travel[axis] = float(up + down)
+        by_travel = max(by_travel, up / velocity[1] - down / velocity[0])
+        by_stops = max(by_stops, stops_time(legs, velocity, acceleration))
     return {
         "lower_bound_s": max(by_travel, by_rate),
-        "lower_bound_travel_s": by_travel,
+        "lower_bound_travel_s": float(by_travel),
         "lower_bound_rate_s": by_rate,
-        "least_travel_m": {"x": travel[0], "y": travel[1]},
+        "lower_bound_stops_s": max(by_stops, by_rate),
+        "least_travel_m": travel,
     }
 
 
@@ -40,6 +118,7 @@ def run_metrics(
     points: np.ndarray,
     x0: np.ndarray,
     cfg,
+    machining: str = "greedy",
 ) -> dict[str, Any]:
     """Everything run.json reports under ``metrics``.
 
@@ -55,19 +134,20 @@ def run_metrics(
     status = np.asarray(steps["status"]).astype(str)
     solve = np.asarray(steps["solve_s"], dtype=float)
     n_machined = len(machined["j"])
-    v_max = min(abs(cfg.limits.velocity[0]), cfg.limits.velocity[1])
-    bound = lower_bound(points, x0[:, 0], cfg.stroke.delta, v_max, cfg.timing.Tf)
+    bound = lower_bound(points, x0[:, 0], cfg.stroke.delta, cfg.limits.velocity, cfg.limits.acceleration, cfg.timing.Tf)
     t_last = float(machined["t"][-1]) if n_machined else float("nan")
     excess = {
         grid: {q: float(np.max(steps[f"excess_{q}_{grid}"])) for q in ("pos", "vel", "acc")} for grid in ("tf", "tp")
     }
     statuses, counts = np.unique(status, return_counts=True)
     return {
+        "machining": machining,  # the rule applied (dualstage.simulate)
         "machining_time_s": t_last,
         "complete": bool(n_machined == len(points)),
         "n_machined": n_machined,
         **bound,
         "time_over_bound": t_last / bound["lower_bound_s"] if n_machined == len(points) else float("nan"),
+        "time_over_stops_bound": t_last / bound["lower_bound_stops_s"] if n_machined == len(points) else float("nan"),
         "max_velocity_tf": float(np.max(steps["vel_max_tf"])),
         "max_acceleration_tf": float(np.max(steps["acc_max_tf"])),
         "max_velocity_tp": float(np.max(steps["vel_max_tp"])),
@@ -77,6 +157,8 @@ def run_metrics(
         "max_stroke_m": float(np.max(steps["stroke_max"])),  # |c_j - y_s| at the machining ticks
         "max_fast_stage_m": float(np.max(steps["fast_max"])),  # |y_f| on the T_f grid
         "max_tool_error_m": float(np.max(steps["tool_error"])),  # |y_s + y_f - c_j| at the machining ticks
+        "stroke_violations": int(np.sum(steps["violations"])),  # planned points machined out of reach
+        "clip_engaged_ticks": int(np.sum(steps["clipped"])),  # machining ticks with the fast-stage command clipped
         "fallbacks": int(np.sum(np.char.startswith(status, "fallback"))),
         "statuses": {str(s): int(c) for s, c in zip(statuses, counts)},
         "controller_time_median_s": float(np.median(solve)),

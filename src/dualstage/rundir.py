@@ -122,7 +122,7 @@ def assemble(result, points: np.ndarray, reference: np.ndarray, x0: np.ndarray, 
         "plant": as_matrices(slow_stage(cfg.plant.slow)),
         "simulated_plant": as_matrices(slow_stage(perturbed(cfg.plant.slow, cfg.simulation.mismatch.natural_frequency, cfg.simulation.mismatch.damping))),
         "x0": {"x": x0[0].tolist(), "y": x0[1].tolist()},
-        "metrics": run_metrics(result.steps, result.machined, points, x0, cfg),
+        "metrics": run_metrics(result.steps, result.machined, points, x0, cfg, result.machining),
         "config": cfg.to_dict(),
     }
     steps = pd.DataFrame(result.steps)

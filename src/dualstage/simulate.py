@@ -32,13 +32,14 @@ class RunResult:
     steps: dict[str, np.ndarray]  # one row per T_s step
     machined: dict[str, np.ndarray]  # one row per machined point: j, t
     samples: dict[str, np.ndarray]  # slow-stage outputs at the T_p instants
+    machining: str = "greedy"  # the machining rule applied (greedy, planned, or both)
 
 
 OUTPUTS = ("pos", "vel", "acc")
 EXTRA_COLUMNS = (
     "vel_max_tf", "acc_max_tf", "vel_max_tp", "acc_max_tp",
     *(f"excess_{q}_{grid}" for grid in ("tf", "tp") for q in OUTPUTS),
-    "fast_max", "tool_error", "stroke_max", "path_x", "path_y",
+    "fast_max", "tool_error", "stroke_max", "path_x", "path_y", "violations", "clipped",
 )  # fmt: skip
 
 
@@ -87,14 +88,22 @@ class TickModel:
         return states @ self.C.T + v[:, None] * self.D
 
 
+GREEDY = -1  # ``planned`` count of :func:`machine` that asks for greedy machining
+
+
 @numba.njit(cache=True)
-def machine(pos, points, j, delta, yf, lag):  # pragma: no cover - compiled
+def machine(pos, points, j, delta, yf, lag, planned):  # pragma: no cover - compiled
     """Machine points over one step's ticks 1..M; update the fast stage; return what happened.
 
     pos: slow-stage positions at ticks 0..M, shape (M + 1, 2). yf: fast-stage
-    positions (2,), updated in place. lag = exp(-T_f / tau).
+    positions (2,), updated in place. lag = exp(-T_f / tau). planned: GREEDY
+    (machine the next point whenever it is within delta on both axes), or the
+    number of points the controller planned for this interval (machine exactly
+    those, one per tick from tick 1, wherever the slow stage is; one not within
+    delta is a stroke violation).
     Returns (j, ticks of the machined points, their |c_j - y_s| per axis (count, 2),
-    max |y_f|, max tool error |y_s + y_f - c_j|).
+    max |y_f|, max tool error |y_s + y_f - c_j|, stroke violations, machining ticks whose
+    fast-stage command was clipped to the stroke).
     """
     M = pos.shape[0] - 1
     total = points.shape[0]
@@ -103,23 +112,32 @@ def machine(pos, points, j, delta, yf, lag):  # pragma: no cover - compiled
     count = 0
     max_fast = 0.0
     max_error = 0.0
+    violations = 0
+    clipped_ticks = 0
     for m in range(1, M + 1):
         target = points[min(j, total - 1)]
+        clipped = False
         for a in range(2):  # command held over the tick, towards the next point, within the stroke
-            u = min(max(target[a] - pos[m - 1, a], -delta), delta)
+            want = target[a] - pos[m - 1, a]
+            u = min(max(want, -delta), delta)
+            clipped = clipped or u != want
             yf[a] = lag * yf[a] + (1.0 - lag) * u
             max_fast = max(max_fast, abs(yf[a]))
         if j < total:
             ex = abs(points[j, 0] - pos[m, 0])
             ey = abs(points[j, 1] - pos[m, 1])
-            if ex <= delta and ey <= delta:
+            within = ex <= delta and ey <= delta
+            if (planned == GREEDY and within) or count < planned:
+                violations += not within
+                clipped_ticks += clipped
                 err = max(abs(pos[m, 0] + yf[0] - points[j, 0]), abs(pos[m, 1] + yf[1] - points[j, 1]))
                 max_error = max(max_error, err)
                 strokes[count, 0], strokes[count, 1] = ex, ey
                 ticks[count] = m
                 count += 1
                 j += 1
-    return j, ticks[:count].copy(), strokes[:count].copy(), max_fast, max_error  # copies: a view would keep the (M, 2) buffer alive
+    # copies: a view would keep the (M, 2) buffer alive
+    return j, ticks[:count].copy(), strokes[:count].copy(), max_fast, max_error, violations, clipped_ticks
 
 
 def simulate(controller: Controller, points: np.ndarray, reference: np.ndarray, cfg: Config, progress: bool = False) -> RunResult:
@@ -158,6 +176,8 @@ def simulate(controller: Controller, points: np.ndarray, reference: np.ndarray, 
     yf = np.zeros(2)
     j = 0
     z_lo, z_hi = cfg.limits.z_lo, cfg.limits.z_hi
+    planned_mode = cfg.simulation.machining == "planned"
+    used = set()
     bar = _progress(total, progress)
     for k in range(max_steps):
         t = k * Ts
@@ -172,7 +192,10 @@ def simulate(controller: Controller, points: np.ndarray, reference: np.ndarray, 
         zp = tick.outputs(tick.instants(X, v), v)  # (N + 1, 2, 3)
         pos = np.ascontiguousarray(states[:, :, 0])
         j_before = j
-        j, ticks, strokes, fast_max, tool_error = machine(pos, points, j, delta, yf, lag)
+        plans = planned_mode and decision.planned is not None
+        planned = min(max(int(decision.planned[1]) - j, 0), M) if plans else GREEDY
+        used.add("planned" if plans else "greedy")
+        j, ticks, strokes, fast_max, tool_error, violations, clipped = machine(pos, points, j, delta, yf, lag, planned)
         machined_j.extend(range(j_before, j))
         machined_t.extend(((k * M + ticks) * Tf).tolist())
         machined_e.append(strokes)
@@ -191,6 +214,8 @@ def simulate(controller: Controller, points: np.ndarray, reference: np.ndarray, 
             ("stroke_max", strokes.max() if len(strokes) else 0.0),
             ("path_x", np.abs(np.diff(pos[:, 0])).sum()),
             ("path_y", np.abs(np.diff(pos[:, 1])).sum()),
+            ("violations", violations),
+            ("clipped", clipped),
         ):
             extra[name].append(value)
         samples.append(np.concatenate([(t + np.arange(N) * cfg.timing.Tp)[:, None], zp[:N].reshape(N, 6)], axis=1))
@@ -218,6 +243,7 @@ def simulate(controller: Controller, points: np.ndarray, reference: np.ndarray, 
             "ey": strokes_all[:, 1],
         },
         samples={name: sample_arr[:, i] for i, name in enumerate(sample_cols)},
+        machining="+".join(sorted(used)),
     )
 
 

@@ -56,6 +56,7 @@ class Decision:
     command: np.ndarray  # slow-stage position command of both axes, held on [t_k, t_k+1)
     status: str
     predicted: np.ndarray | None = None  # predicted positions at t_k, t_k+1, ... shape (2, L)
+    planned: np.ndarray | None = None  # predicted machined counts j(k|k), j(k+1|k), ...: the points planned per T_s interval
 
 
 class Controller(abc.ABC):

@@ -81,7 +81,7 @@ class ExtendedCommandGovernor(Controller):
         self.plan = plan
         command = plan[:, 0] + plan[:, -1]
         predicted = np.array([g.predicted_positions(model, obs.x[a], plan[a]) for a in range(2)])
-        return Decision(command=command, status=g.worst(statuses), predicted=predicted)
+        return Decision(command=command, status=g.worst(statuses), predicted=predicted, planned=tg.J)
 
     def _solve(self, axis, x, r, box_lo, box_hi):
         """(plan or None, whether it missed its deadline); injected faults act here."""

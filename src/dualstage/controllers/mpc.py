@@ -148,4 +148,4 @@ class BoundedTrackingErrorMPC(Controller):
         self.plan = plan
         self.last = plan[:, 0].copy()
         predicted = np.array([self._positions(obs.x[a], plan[a]) for a in range(2)])
-        return Decision(command=plan[:, 0].copy(), status=g.worst(statuses), predicted=predicted)
+        return Decision(command=plan[:, 0].copy(), status=g.worst(statuses), predicted=predicted, planned=tg.J)

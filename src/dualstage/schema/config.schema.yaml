@@ -84,10 +84,11 @@ properties:
   simulation:
     type: object
     additionalProperties: false
-    required: [time_limit_s, initial_state, mismatch, noise]
+    required: [time_limit_s, initial_state, machining, mismatch, noise]
     properties:
       time_limit_s: {$ref: "#/$defs/positive"}
       initial_state: {enum: [rest_at_first_reference]}
+      machining: {enum: [greedy, planned], description: "which points each T_s interval machines (dualstage.simulate)"}
       mismatch:
         type: object
         additionalProperties: false
