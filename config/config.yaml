@@ -131,6 +131,12 @@ controllers:        # name -> kind (a registered controller) and its parameters;
     horizon: 0      # T_s steps optimised; 0 = governor.nbar, the ECG's horizon
     tracking_weight: 1.0    # q on (y - r)^2 at the T_s instants [1/m^2]; our tuning
     rate_weight: 0.01       # q_du on (u_i - u_(i-1))^2 [1/m^2]; our tuning
+  offline:
+    kind: offline   # the whole pattern known in advance: one LP per axis over all of it; docs/yardstick.md
+    max_rounds: 5000  # give up growing (or compressing) the schedule after this many LP solves; our choice
+    compress: true  # remove and merge intervals while the LP stays feasible
+    window: 8       # a merge is tested on an LP over this many T_s either side (exact splice); our
+                    # choice, about the servo's settling time (0.3 s at 4 Hz, zeta 0.8)
   freqsplit:
     kind: freqsplit # frequency separation, the paper's ref. [9]; see README "Baselines"
     rate: 0         # point rate [points/s]; 0 = 1/T_f, the full machining rate

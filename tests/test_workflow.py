@@ -66,7 +66,7 @@ def test_outputs(project):
     import pandas as pd
 
     comparison = pd.read_csv(project / "results" / "tables" / "comparison.csv")
-    controllers = {"ecg", "mpc", "freqsplit", "freqsplit_fastest", "next_point", "hold"}
+    controllers = {"ecg", "mpc", "offline", "freqsplit", "freqsplit_fastest", "next_point", "hold"}
     assert set(comparison.controller) == controllers
     assert len(comparison) == len(controllers) * len(TINY["patterns"])
     ecg = comparison[comparison.controller == "ecg"]

@@ -1,0 +1,364 @@
+"""The offline planner: the whole pattern known in advance, one slow-stage command sequence that machines it.
+
+An achievable reference for the online controllers, not a controller a
+machine could run point by point: :meth:`OfflinePlanner.reset` plans the
+whole run, :meth:`OfflinePlanner.step` replays it.
+
+A *schedule* assigns the points, in order, to T_s intervals (at most M an
+interval): interval k machines points [J_k, J_(k+1)). For a fixed schedule,
+whether slow-stage commands u_0..u_(K-1) (one per T_s, both axes apart)
+exist that machine it is a linear program over the whole pattern, per axis:
+
+    x(i+1) = A x(i) + B u_(floor(i/N))            the T_p prediction model (12)
+    z(i; u_k) in Y_t  for i = kN..(k+1)N           every T_p instant of interval k, with its own command,
+                                                  including the left limit at t_(k+1); Y_t is Y shrunk as
+                                                  the admissible set's (sets.bounds_at_instants), so the
+                                                  chord argument covers every T_p sub-interval
+    max_j c_j - h <= y(i) <= min_j c_j + h         the stroke box of interval k at its N+1 instants
+    (x(KN), u_(K-1)) in O_inf                      holding the last command forever is admissible
+
+with h = delta - stroke_box_margin - a T_p^2 / 8: a C^2 function strays at
+most a T_p^2 / 8 from the chord between two instants T_p apart (a = the
+largest |acceleration| Y allows), so every point of the interval lies within
+delta - margin of the slow stage at every tick of it, wherever it is
+machined. The box constraints are made elastic (one slack per interval and
+axis, L1 cost), so the LP always has a solution and tells where the schedule
+is too fast.
+
+The schedule is found in two phases (a heuristic over the integer
+assignment; each test is the convex program above):
+
+1. *grow*: start from an optimistic schedule (each point at the least time
+   its travel and the point rate allow, intervals cut at M points or when
+   the points would not fit one stroke box); while some interval needs slack,
+   split every such interval in two (one empty interval before it if it has
+   one point) and solve again;
+2. *compress*: remove empty intervals and merge neighbours (at most M points,
+   fitting one box) while the LP stays feasible, testing candidates in
+   batches and halving a batch that fails.
+
+Complexity: the LP has about K (2 + nN) variables and K N (4 p + 4) rows
+(p = 3 outputs, n = 2 states), banded; each round solves it for both axes
+(HiGHS). The number of rounds grows slowly with the pattern (the split is
+done everywhere at once, compression in batches); benchmarks/bench_offline.py
+measures 1e3 to 1e5 points.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .base import STATUS_OPTIMAL, Controller, Decision, Observation, Problem, register
+
+STATUS_HOLDING = "holding"  # after the plan: its last command, held
+
+
+@dataclass(frozen=True)
+class Params:
+    max_rounds: int = 5000  # give up growing (or compressing) the schedule after this many LP rounds
+    compress: bool = True  # phase 2 (remove and merge intervals while feasible)
+    window: int = 8  # a merge is tested on a window of this many T_s intervals either side
+
+    def __post_init__(self):
+        if not (isinstance(self.max_rounds, int) and self.max_rounds >= 1):
+            raise ValueError(f"max_rounds: must be an integer >= 1 (got {self.max_rounds!r})")
+        if not (isinstance(self.window, int) and self.window >= 0):
+            raise ValueError(f"window: must be an integer >= 0 (got {self.window!r})")
+        if not isinstance(self.compress, bool):
+            raise ValueError(f"compress: must be true or false (got {self.compress!r})")
+
+
+@dataclass
+class Plan:
+    """A feasible schedule and its commands."""
+
+    J: np.ndarray  # interval k machines points J[k]..J[k+1]-1; shape (K + 1,)
+    u: np.ndarray  # commands, shape (2, K)
+    x: np.ndarray  # states at the interval boundaries t_0..t_K, shape (2, K + 1, n)
+    rounds: dict  # LP solves (both axes) of each phase
+
+    @property
+    def y(self) -> np.ndarray:
+        """Positions at the interval boundaries, shape (2, K + 1)."""
+        return self.x[:, :, 0]
+
+
+class AxisLP:
+    """The LP of one axis for any schedule of K intervals (rows built vectorised, sparse)."""
+
+    def __init__(self, cfg, terminal):
+        from ..sets import bounds_at_instants, prediction_model
+
+        m = prediction_model(cfg)
+        self.A, self.B, self.C, self.D = m.A, m.B[:, 0], m.C, m.D[:, 0]
+        self.n, self.N = m.n, cfg.timing.N
+        lo, hi = bounds_at_instants(cfg)
+        tol = cfg.tolerances.verify  # an LP vertex sits on its bounds: keep it off Y by the acceptance tolerance
+        self.z_lo, self.z_hi = lo + tol, hi - tol
+        self.T_H, self.T_h = terminal.H, terminal.h - tol
+        self.lp_tol = cfg.tolerances.solver
+
+    def _state_rows(self, inst, G, K):
+        """Coefficients of G x(inst) over the state variables: (rows as (r, col, val)), constant part zero unless inst = 0."""
+        p = G.shape[0]
+        rows, cols, vals = [], [], []
+        live = inst > 0
+        for r in range(p):
+            for c in range(self.n):
+                rows.append(np.nonzero(live)[0] * p + r)
+                cols.append(K + (inst[live] - 1) * self.n + c)
+                vals.append(np.full(live.sum(), G[r, c]))
+        return np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
+
+    def solve(self, x0: np.ndarray, J: np.ndarray, box_lo: np.ndarray, box_hi: np.ndarray, x_end: np.ndarray | None = None):
+        """(commands u (K,), states at the boundaries (K + 1, n), slack per interval (K,)) or None on failure.
+
+        The run ends in the terminal set, or, given ``x_end``, exactly in that state (a window of a plan).
+        """
+        import scipy.optimize
+        import scipy.sparse as sp
+
+        K, N, n = len(J) - 1, self.N, self.n
+        nx = K * N * n
+        nvar = K + nx + K
+        # dynamics: x(i+1) - A x(i) - B u_k = 0, i = 0..KN-1
+        i = np.arange(K * N)
+        k_of = i // N
+        er, ec, ev = [], [], []
+        for r in range(n):
+            er.append(i * n + r), ec.append(K + i * n + r), ev.append(np.ones(len(i)))
+            er.append(i * n + r), ec.append(k_of), ev.append(np.full(len(i), -self.B[r]))
+            for c in range(n):
+                live = i > 0
+                er.append(i[live] * n + r), ec.append(K + (i[live] - 1) * n + c), ev.append(np.full(live.sum(), -self.A[r, c]))
+        A_eq = sp.csr_matrix((np.concatenate(ev), (np.concatenate(er), np.concatenate(ec))), shape=(K * N * n, nvar))
+        b_eq = np.zeros(K * N * n)
+        b_eq[:n] = self.A @ x0
+        # outputs at every instant of every interval, with that interval's command (N + 1 per interval)
+        kk = np.repeat(np.arange(K), N + 1)
+        inst = kk * N + np.tile(np.arange(N + 1), K)
+        p = self.C.shape[0]
+        r_, c_, v_ = self._state_rows(inst, self.C, K)
+        rows = np.concatenate([r_, np.arange(len(inst) * p)])
+        cols = np.concatenate([c_, np.repeat(kk, p)])
+        vals = np.concatenate([v_, np.tile(self.D, len(inst))])
+        Z = sp.csr_matrix((vals, (rows, cols)), shape=(len(inst) * p, nvar))
+        z_const = np.where(np.repeat(inst == 0, p), np.tile(self.C @ x0, len(inst)), 0.0)
+        z_hi = np.tile(self.z_hi, len(inst)) - z_const
+        z_lo = np.tile(self.z_lo, len(inst)) - z_const
+        # stroke boxes, elastic: y(i) - s_k <= hi_k, -y(i) - s_k <= -lo_k over the instants of boxed intervals
+        boxed = np.repeat(J[1:] > J[:-1], N + 1)
+        bi, bk = inst[boxed], kk[boxed]
+        r_, c_, v_ = self._state_rows(bi, self.C[:1], K)
+        Y = sp.csr_matrix((v_, (r_, c_)), shape=(len(bi), nvar))
+        S = sp.csr_matrix((np.ones(len(bi)), (np.arange(len(bi)), K + nx + bk)), shape=(len(bi), nvar))
+        y_const = np.where(bi == 0, x0[0], 0.0)
+        last = slice(K + (K * N - 1) * n, K + K * N * n)  # x(KN)
+        if x_end is None:  # terminal set on (x(KN), u_(K-1))
+            T = sp.lil_matrix((len(self.T_h), nvar))
+            T[:, last] = self.T_H[:, :n]
+            T[:, K - 1] = self.T_H[:, n : n + 1]
+            end_ub, end_b = T.tocsr(), self.T_h
+        else:
+            E = sp.lil_matrix((n, nvar))
+            E[:, last] = np.eye(n)
+            A_eq = sp.vstack([A_eq, E.tocsr()], format="csr")
+            b_eq = np.r_[b_eq, x_end]
+            end_ub, end_b = sp.csr_matrix((0, nvar)), np.zeros(0)
+        A_ub = sp.vstack([Z, -Z, Y - S, -Y - S, end_ub], format="csr")
+        b_ub = np.concatenate([z_hi, -z_lo, box_hi[bk] - y_const, -(box_lo[bk] - y_const), end_b])
+        c = np.r_[np.zeros(K + nx), np.ones(K)]
+        bounds = [(None, None)] * (K + nx) + [(0, None)] * K
+        res = scipy.optimize.linprog(
+            c, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=b_eq, bounds=bounds, method="highs",
+            options={"primal_feasibility_tolerance": self.lp_tol, "dual_feasibility_tolerance": self.lp_tol},
+        )  # fmt: skip
+        if res.status != 0:
+            return None
+        xs = res.x[K : K + nx].reshape(K * N, n)
+        return res.x[:K], np.vstack([x0, xs[N - 1 :: N]]), res.x[K + nx :]
+
+
+def stroke_boxes(points: np.ndarray, J: np.ndarray, half: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per interval and axis: max c - half, min c + half over its points (an empty interval: unbounded)."""
+    K = len(J) - 1
+    lo, hi = np.full((K, 2), -np.inf), np.full((K, 2), np.inf)
+    full = J[1:] > J[:-1]
+    starts = J[:-1][full] - J[0]  # the next non-empty interval starts where this one ends
+    if len(starts):
+        seg = points[J[0] : J[-1]]
+        lo[full] = np.maximum.reduceat(seg, starts, axis=0) - half
+        hi[full] = np.minimum.reduceat(seg, starts, axis=0) + half
+    return lo, hi
+
+
+def optimistic_schedule(points: np.ndarray, x0: np.ndarray, cfg, span: float) -> np.ndarray:
+    """Each point at the least time its own axis travel (least travel, per direction) and the rate allow."""
+    from ..reference import least_travel
+
+    v_lo, v_hi = cfg.limits.velocity
+    t = (np.arange(len(points)) + 1) * cfg.timing.Tf
+    for a in range(2):
+        steps = np.diff(np.r_[x0[a, 0], least_travel(points[:, a], x0[a, 0], cfg.stroke.delta)[1]])
+        t = np.maximum(t, np.cumsum(np.where(steps > 0, steps / v_hi, -steps / v_lo)))
+    return cut(points, np.floor(t / cfg.timing.Ts).astype(np.int64), cfg.timing.M, span)
+
+
+def cut(points: np.ndarray, want: np.ndarray, M: int, span: float) -> np.ndarray:
+    """Boundaries J of intervals: point j no earlier than interval want[j], at most M a box no wider than span."""
+    J = [0]
+    k, lo, hi = 0, None, None
+    for j, (w, c) in enumerate(zip(want.tolist(), points.tolist())):
+        nlo = c if lo is None else [min(a, b) for a, b in zip(lo, c)]
+        nhi = c if hi is None else [max(a, b) for a, b in zip(hi, c)]
+        if w > k or j - J[-1] >= M or max(b - a for a, b in zip(nlo, nhi)) > span:
+            J.extend([j] * (max(w, k + 1) - k))
+            k = max(w, k + 1)
+            nlo, nhi = c, c
+        lo, hi = nlo, nhi
+    J.append(len(points))
+    return np.asarray(J, dtype=np.int64)
+
+
+class Planner:
+    """Grow then compress a schedule of the whole pattern (module docstring)."""
+
+    def __init__(self, cfg, terminal, params: Params):
+        self.cfg, self.params = cfg, params
+        self.lp = AxisLP(cfg, terminal)
+        a = max(-cfg.limits.acceleration[0], cfg.limits.acceleration[1])
+        self.half = cfg.stroke.delta - cfg.tolerances.stroke_box_margin - a * cfg.timing.Tp**2 / 8
+        self.span = 2 * self.half - cfg.stroke.eps  # a box keeps eps of room, as the reference does (eq. 20)
+        self.slack_tol = cfg.tolerances.accept
+
+    def _solve(self, points, x0, J, x_end=None):
+        """Both axes' LPs for schedule J from states x0 (2, n): (u, x, slack per interval, worst axis)."""
+        lo, hi = stroke_boxes(points, J, self.half)
+        out = [self.lp.solve(x0[a], J, lo[:, a], hi[:, a], None if x_end is None else x_end[a]) for a in range(2)]
+        if any(o is None for o in out):
+            return None
+        return np.array([o[0] for o in out]), np.array([o[1] for o in out]), np.max([o[2] for o in out], axis=0)
+
+    def plan(self, points: np.ndarray, x0: np.ndarray) -> Plan:
+        J = optimistic_schedule(points, x0, self.cfg, self.span)
+        rounds = {"grow": 0, "compress": 0, "final": 0}
+        while True:
+            rounds["grow"] += 1
+            out = self._solve(points, x0, J)
+            if out is None:  # the elastic LP always has a solution (holding still is one): a solver failure
+                raise RuntimeError("offline planner: HiGHS did not solve the elastic LP")
+            u, x, slack = out
+            bad = np.nonzero(slack > self.slack_tol)[0]
+            if len(bad) == 0:
+                break
+            if rounds["grow"] >= self.params.max_rounds:
+                raise RuntimeError(f"offline planner: no feasible schedule after {rounds['grow']} rounds (offline.max_rounds)")
+            J = split(J, bad)
+        plan = Plan(J, u, x, rounds)
+        if self.params.compress:
+            self._compress(points, plan)
+            rounds["final"] += 1  # the spliced plan, solved again as a whole (a second check of every splice)
+            out = self._solve(points, x0, plan.J)
+            if out is None or out[2].max() > self.slack_tol:
+                raise RuntimeError("offline planner: the compressed schedule does not solve as a whole")
+            plan.u, plan.x = out[0], out[1]
+        return plan
+
+    def _compress(self, points, plan: Plan) -> None:
+        """Merge neighbouring intervals (an empty one into its neighbour: removing it) while feasible.
+
+        Merges are tested on a window of ``window`` intervals either side of
+        them: the LP from the plan's state at the window's start must reach
+        the plan's state at its end exactly (or the terminal set, at the end
+        of the run). The dynamics are time invariant, so the rest of the plan,
+        shifted earlier, stays feasible: the splice is feasible as a whole.
+        Each pass goes left to right, trying all the merges among the next
+        ``window`` intervals at once and halving them until feasible; passes
+        repeat until one merges nothing (or ``max_rounds`` LP solves).
+        """
+        M, span, w = self.cfg.timing.M, self.span, self.params.window
+        merged = True
+        while merged:
+            merged, k = False, 0
+            while k < len(plan.J) - 2:
+                batch = []  # non-overlapping merges among the next w intervals
+                c = k
+                while c < min(k + w, len(plan.J) - 2):
+                    if mergeable(points, plan.J, c, M, span):
+                        batch.append(c)
+                        c += 2
+                    else:
+                        c += 1
+                while batch:  # as many of them as stay feasible, halving
+                    if plan.rounds["compress"] >= self.params.max_rounds:
+                        return
+                    if self._splice(points, plan, batch, w):
+                        merged = True
+                        break
+                    batch = batch[: len(batch) // 2]
+                k = c if batch else k + 1
+
+    def _splice(self, points, plan: Plan, batch: list[int], w: int) -> bool:
+        """Merge intervals k, k + 1 for every k of ``batch`` if a window LP around them is feasible."""
+        K = len(plan.J) - 1
+        a, b = max(0, batch[0] - w), min(K, batch[-1] + w + 2)
+        Jw = np.delete(plan.J[a : b + 1], np.asarray(batch) + 1 - a)
+        plan.rounds["compress"] += 1
+        out = self._solve(points, plan.x[:, a], Jw, None if b == K else plan.x[:, b])
+        if out is None or out[2].max() > self.slack_tol:
+            return False
+        plan.J = np.delete(plan.J, np.asarray(batch) + 1)
+        plan.u = np.concatenate([plan.u[:, :a], out[0], plan.u[:, b:]], axis=1)
+        plan.x = np.concatenate([plan.x[:, :a], out[1], plan.x[:, b + 1 :]], axis=1)
+        return True
+
+
+def mergeable(points, J, k, M, span) -> bool:
+    """Whether intervals k and k + 1 could be one: at most M points that fit one stroke box."""
+    if J[k + 2] - J[k] > M:
+        return False
+    seg = points[J[k] : J[k + 2]]
+    return len(seg) == 0 or bool(np.all(np.ptp(seg, axis=0) <= span))
+
+
+def split(J: np.ndarray, bad: np.ndarray) -> np.ndarray:
+    """Split each interval in ``bad`` in two halves; one with a single point gets an empty interval on each side.
+
+    (Neighbouring boxes share the instant between them: an empty interval is
+    the only way to give the slow stage time between two that do not overlap.)
+    """
+    lone = J[bad + 1] - J[bad] == 1
+    at = np.r_[bad[~lone] + 1, bad[lone], bad[lone] + 1]
+    new = np.r_[(J[bad[~lone]] + J[bad[~lone] + 1]) // 2, J[bad[lone]], J[bad[lone] + 1]]
+    order = np.argsort(at, kind="stable")
+    return np.insert(J, at[order], new[order])
+
+
+@register
+class OfflinePlanner(Controller):
+    kind = "offline"
+    Params = Params
+    enforces_constraints = True
+
+    @classmethod
+    def horizons(cls, cfg, params):
+        return (0,)  # the terminal set: the reference governor's
+
+    def __init__(self, name, params, cfg, resources):
+        super().__init__(name, params, cfg, resources)
+        self.planner = Planner(cfg, resources.admissible_set(0), params)
+
+    def reset(self, problem: Problem) -> None:
+        self.result = self.planner.plan(np.ascontiguousarray(problem.points, dtype=float), problem.x0)
+
+    def step(self, obs: Observation) -> Decision:
+        p = self.result
+        K = p.u.shape[1]
+        k = min(obs.k, K - 1)
+        status = STATUS_OPTIMAL if obs.k < K else STATUS_HOLDING
+        until = p.J[min(obs.k + 1, K)]
+        planned = np.array([obs.j, max(obs.j, until)])
+        ends = p.y[:, [min(obs.k, K), min(obs.k + 1, K)]]
+        return Decision(command=p.u[:, k].copy(), status=status, predicted=ends, planned=planned)

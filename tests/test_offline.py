@@ -1,0 +1,92 @@
+"""The offline planner: a schedule of the whole pattern and its commands, checked independently."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from dualstage.controllers import make
+from dualstage.controllers.base import Problem
+from dualstage.controllers.offline import Params, Planner, split, stroke_boxes
+from dualstage.metrics import lower_bound
+from dualstage.simulate import TickModel, initial_state, simulate
+from test_simulate import check_on_fine_grid
+
+
+@pytest.fixture(scope="module")
+def planned_cfg(cfg):
+    return dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, machining="planned"))
+
+
+@pytest.fixture(scope="module")
+def offline(planned_cfg, resources, small_pattern, small_reference):
+    spec = planned_cfg.controllers["offline"]
+    ctrl = make("offline", spec.kind, spec.params, planned_cfg, resources)
+    run = simulate(ctrl, small_pattern, small_reference, planned_cfg)
+    return ctrl, run
+
+
+def test_split_and_boxes():
+    J = np.array([0, 4, 5, 9])
+    np.testing.assert_array_equal(split(J, np.array([0, 1])), [0, 2, 4, 4, 5, 5, 9])  # halves; the lone point 4 gets empties around it
+    pts = np.array([[0.0, 1.0], [0.2, 0.5], [0.1, 0.7], [0.3, 0.3]])
+    lo, hi = stroke_boxes(pts, np.array([1, 3, 3, 4]), 0.5)  # a window starting at point 1, an empty interval
+    np.testing.assert_allclose(lo, [[-0.3, 0.2], [-np.inf, -np.inf], [-0.2, -0.2]])
+    np.testing.assert_allclose(hi, [[0.6, 1.0], [np.inf, np.inf], [0.8, 0.8]])
+
+
+def test_plan_machines_everything_within_the_limits(planned_cfg, offline, small_pattern):
+    """Planned machining of the plan: every point, in its interval, on the T_f grid within Y, no violation, no clip."""
+    _, run = offline
+    assert run.machining == "planned"
+    check_on_fine_grid(planned_cfg, run, small_pattern)
+    assert run.steps["violations"].sum() == 0 and run.steps["clipped"].sum() == 0
+
+
+def test_plan_checked_by_exact_resimulation(planned_cfg, offline, small_pattern):
+    """The LP's answer against a second model: the exact T_f response of its commands. The predicted boundary
+    states match, and every point of an interval is within the stroke box of the slow stage at *every* tick of
+    its interval (what the inter-sample bound a T_p^2/8 promises), not only where it is machined."""
+    ctrl, _ = offline
+    plan = ctrl.result
+    tick = TickModel(planned_cfg)
+    X = plan.x[:, 0].copy()
+    worst = 0.0
+    for k in range(plan.u.shape[1]):
+        states = tick.ticks(X, plan.u[:, k])
+        pts = small_pattern[plan.J[k] : plan.J[k + 1]]
+        if len(pts):
+            gap = np.abs(pts[:, None, :] - states[None, :, :, 0]).max()
+            worst = max(worst, gap)
+        X = states[-1]
+        np.testing.assert_allclose(X, plan.x[:, k + 1], atol=1e-9)
+    assert worst <= planned_cfg.stroke.delta - planned_cfg.tolerances.stroke_box_margin
+
+
+def test_plan_is_bounded_below_and_compression_helps(planned_cfg, resources, offline, small_pattern, small_reference):
+    ctrl, run = offline
+    cfg = planned_cfg
+    b = lower_bound(small_pattern, small_pattern[0], cfg.stroke.delta, cfg.limits.velocity, cfg.limits.acceleration, cfg.timing.Tf)
+    t = run.machined["t"][-1]
+    assert b["lower_bound_stops_s"] <= t
+    grown = Planner(cfg, resources.admissible_set(0), Params(compress=False)).plan(small_pattern, initial_state(small_reference))
+    assert ctrl.result.u.shape[1] < 0.9 * grown.u.shape[1]  # compression removes at least a tenth of the intervals
+    assert ctrl.result.rounds["final"] == 1
+
+
+def test_offline_beats_the_online_controllers(planned_cfg, resources, offline, small_pattern, small_reference):
+    """On the small pattern the plan is faster than the ECG and the MPC (planned machining)."""
+    _, run = offline
+    for name in ("ecg", "mpc"):
+        spec = planned_cfg.controllers[name]
+        other = simulate(make(name, spec.kind, spec.params, planned_cfg, resources), small_pattern, small_reference, planned_cfg)
+        assert run.machined["t"][-1] < other.machined["t"][-1]
+
+
+def test_bad_params():
+    with pytest.raises(ValueError, match="max_rounds"):
+        Params(max_rounds=0)
+    with pytest.raises(ValueError, match="window"):
+        Params(window=-1)
