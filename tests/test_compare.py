@@ -16,9 +16,19 @@ def test_table_figure_and_notes(tmp_path, cfg, ecg_run, small_pattern, small_ref
         {**run.info, "controller": "zz", "metrics": {**run.metrics, "complete": False, "n_machined": 10}},
         run.steps, run.machined.iloc[:10], run.samples, run.pattern, run.reference,
     )
+    planner = rundir.Run(
+        {**run.info, "controller": "offline", "controller_kind": "offline", "metrics": {**run.metrics, "machining_time_s": run.metrics["machining_time_s"] / 2}},
+        run.steps, run.machined, run.samples, run.pattern, run.reference,
+    )
     table = compare.table([stuck, run])
     assert list(table.controller) == ["ecg", "zz"] and len(table) == 2
     assert table.loc[1, "note"] == "stuck after point 10"
+    assert table.offline_s.isna().all()  # no offline run of this pattern: no gap
+    gaps = compare.table([stuck, run, planner]).set_index("controller")
+    assert gaps.loc["ecg", "time_over_offline"] == 2.0 and gaps.loc["offline", "time_over_offline"] == 1.0
+    assert np.isnan(gaps.loc["zz", "time_over_offline"])  # incomplete: no gap
+    m = run.metrics
+    assert gaps.loc["ecg", "time_over_stops_bound"] == m["machining_time_s"] / m["lower_bound_stops_s"] <= gaps.loc["ecg", "time_over_bound"]
     md = compare.markdown(table)
     assert md.count("\n") == 3 and "machining time [s]" in md
     written = compare.write_table(table, tmp_path)

@@ -13,7 +13,13 @@ COLUMNS = {
     "controller": "controller",
     "machining_time_s": "machining time [s]",
     "lower_bound_s": "lower bound [s]",
+    "lower_bound_stops_s": "stops bound [s]",
+    "offline_s": "offline plan [s]",
     "time_over_bound": "time / bound",
+    "time_over_stops_bound": "time / stops bound",
+    "time_over_offline": "time / offline",
+    "machining": "machining",
+    "stroke_violations": "stroke violations",
     "complete": "complete",
     "n_machined": "machined",
     "velocity_excess_tf": "max velocity excess on T_f [m/s]",
@@ -36,7 +42,13 @@ def row(run) -> dict:
         "controller": info["controller"],
         "machining_time_s": m["machining_time_s"],
         "lower_bound_s": m["lower_bound_s"],
+        "lower_bound_stops_s": m["lower_bound_stops_s"],
+        "offline_s": float("nan"),  # filled in by :func:`table` from the pattern's offline run
         "time_over_bound": m["time_over_bound"],
+        "time_over_stops_bound": m["time_over_stops_bound"],
+        "time_over_offline": float("nan"),
+        "machining": m["machining"],
+        "stroke_violations": m["stroke_violations"],
         "complete": m["complete"],
         "n_machined": f"{m['n_machined']}/{info['n_points']}",
         "velocity_excess_tf": max(m["max_excess_tf"]["vel"], 0.0),
@@ -66,8 +78,12 @@ def note(info) -> str:
 
 
 def table(runs) -> pd.DataFrame:
-    """All rows, sorted by pattern then controller."""
-    return pd.DataFrame([row(r) for r in runs], columns=list(COLUMNS)).sort_values(["pattern", "controller"], ignore_index=True)
+    """All rows, sorted by pattern then controller, with each row's time over its pattern's offline plan."""
+    df = pd.DataFrame([row(r) for r in runs], columns=list(COLUMNS))
+    offline = {r.info["pattern_name"]: r.metrics["machining_time_s"] for r in runs if r.info.get("controller_kind") == "offline" and r.metrics["complete"]}
+    df["offline_s"] = df.pattern.map(offline).astype(float)
+    df["time_over_offline"] = (df.machining_time_s / df.offline_s).where(df.complete)
+    return df.sort_values(["pattern", "controller"], ignore_index=True)
 
 
 def markdown(df: pd.DataFrame) -> str:
