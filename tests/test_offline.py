@@ -74,6 +74,9 @@ def test_plan_is_bounded_below_and_compression_helps(planned_cfg, resources, off
     grown = Planner(cfg, resources.admissible_set(0), Params(compress=False)).plan(small_pattern, initial_state(small_reference))
     assert ctrl.result.u.shape[1] < 0.9 * grown.u.shape[1]  # compression removes at least a tenth of the intervals
     assert ctrl.result.rounds["final"] == 1
+    plan = ctrl.result
+    ctrl.reset(Problem(points=small_pattern, reference=small_reference, x0=initial_state(small_reference)))
+    assert ctrl.result is plan  # the same problem again: not planned again
 
 
 def test_offline_beats_the_online_controllers(planned_cfg, resources, offline, small_pattern, small_reference):

@@ -78,6 +78,8 @@ class Plan:
     u: np.ndarray  # commands, shape (2, K)
     x: np.ndarray  # states at the interval boundaries t_0..t_K, shape (2, K + 1, n)
     rounds: dict  # LP solves (both axes) of each phase
+    seconds: dict = None  # wall time of each phase
+    grown: int = 0  # intervals after growing, before compressing
 
     @property
     def y(self) -> np.ndarray:
@@ -242,6 +244,9 @@ class Planner:
         return np.array([o[0] for o in out]), np.array([o[1] for o in out]), np.max([o[2] for o in out], axis=0)
 
     def plan(self, points: np.ndarray, x0: np.ndarray) -> Plan:
+        import time
+
+        t0 = time.perf_counter()
         J = optimistic_schedule(points, x0, self.cfg, self.span)
         rounds = {"grow": 0, "compress": 0, "final": 0}
         while True:
@@ -256,14 +261,17 @@ class Planner:
             if rounds["grow"] >= self.params.max_rounds:
                 raise RuntimeError(f"offline planner: no feasible schedule after {rounds['grow']} rounds (offline.max_rounds)")
             J = split(J, bad)
-        plan = Plan(J, u, x, rounds)
+        plan = Plan(J, u, x, rounds, {"grow": time.perf_counter() - t0}, len(J) - 1)
         if self.params.compress:
+            t0 = time.perf_counter()
             self._compress(points, plan)
+            t1 = time.perf_counter()
             rounds["final"] += 1  # the spliced plan, solved again as a whole (a second check of every splice)
             out = self._solve(points, x0, plan.J)
             if out is None or out[2].max() > self.slack_tol:
                 raise RuntimeError("offline planner: the compressed schedule does not solve as a whole")
             plan.u, plan.x = out[0], out[1]
+            plan.seconds.update(compress=t1 - t0, final=time.perf_counter() - t1)
         return plan
 
     def _compress(self, points, plan: Plan) -> None:
@@ -351,7 +359,10 @@ class OfflinePlanner(Controller):
         self.planner = Planner(cfg, resources.admissible_set(0), params)
 
     def reset(self, problem: Problem) -> None:
-        self.result = self.planner.plan(np.ascontiguousarray(problem.points, dtype=float), problem.x0)
+        key = (np.asarray(problem.points, dtype=float).tobytes(), np.asarray(problem.x0, dtype=float).tobytes())
+        if getattr(self, "_planned_for", None) != key:  # the same problem again (another machining rule): same plan
+            self.result = self.planner.plan(np.ascontiguousarray(problem.points, dtype=float), problem.x0)
+            self._planned_for = key
 
     def step(self, obs: Observation) -> Decision:
         p = self.result
