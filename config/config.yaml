@@ -59,6 +59,10 @@ tolerances:         # chosen together; see README "Tolerances" (solver << accept
 simulation:
   time_limit_s: 120.0         # stop and report incomplete after this simulated time [s]
   initial_state: rest_at_first_reference   # at rest at c_hat_1 = c_1; Sec. IV-B
+  machining: greedy           # 'planned': each T_s interval machines exactly the points the controller
+                              # planned for it (the paper's design, Sec. IV-A.2), a planned point out of
+                              # reach counts as a stroke violation; 'greedy': the next point whenever it
+                              # is within delta (a position-triggered fast stage); docs/yardstick.md
   mismatch:                   # the simulated plant against the prediction model (0: identical)
     natural_frequency: 0.0    # relative error of the true omega_n (0.1: 10 % higher)
     damping: 0.0              # relative error of the true zeta
@@ -148,6 +152,12 @@ controllers:        # name -> kind (a registered controller) and its parameters;
   ecg_track_eq21_machined_by:
     kind: ecg_track # the same, eq. (21) read as the formula (the paper ECG's default)
     eq21: machined_by
+  offline:
+    kind: offline   # the whole pattern known in advance: one LP per axis over all of it; docs/yardstick.md
+    max_rounds: 5000  # give up growing (or compressing) the schedule after this many LP solves; our choice
+    compress: true  # remove and merge intervals while the LP stays feasible
+    window: 8       # a merge is tested on an LP over this many T_s either side (exact splice); our
+                    # choice, about the servo's settling time (0.3 s at 4 Hz, zeta 0.8)
   freqsplit:
     kind: freqsplit # frequency separation, the paper's ref. [9]; see README "Baselines"
     rate: 0         # point rate [points/s]; 0 = 1/T_f, the full machining rate

@@ -21,7 +21,6 @@ reports the split).
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -159,4 +158,4 @@ class PlanningController(Controller):
         self.plan = plan
         predicted, command = g.finish(x, plan, self.arrays[2], self.arrays[3], self.command_vec)
         self.last = command
-        return Decision(command=command, status=g.worst(statuses), predicted=predicted)
+        return Decision(command=command, status=g.worst(statuses), predicted=predicted, planned=J)
