@@ -22,7 +22,8 @@ def case(tmp_path, name):
     csv = tmp_path / "p.csv"
     csv.write_text(GOOD)
     files = {
-        "csv-missing-column": ("x,z\n0.1,0.1\n", "p.csv: line 1: missing column 'y' (header must name columns x and y)"),
+        "csv-missing-column": ("x,z\n0.1,0.1\n", "p.csv: line 1: missing column 'y' (found header 'x,z'; the header must name columns x and y"),
+        "csv-semicolons": ("X;Y\n0.1;0.1\n", "p.csv: line 1: missing column 'x' (found header 'X;Y'; the header must name columns x and y, separated by commas)"),
         "csv-not-a-number": ("x,y\n0.1,0.1\n0.1,abc\n", "p.csv: line 3: column y is not a number ('abc'; must be a number of metres)"),
         "csv-nan": ("x,y\nnan,0.1\n", "p.csv: line 2: column x is nan (must be a finite number of metres)"),
         "csv-inf": ("x,y\n0.1,-inf\n", "p.csv: line 2: column y is -inf (must be a finite number of metres)"),
@@ -34,7 +35,10 @@ def case(tmp_path, name):
         csv.write_text(content)
         return ["--pattern", str(csv)], match
     drills = {
-        "drill-malformed": ("hello world\n", "b.drl: not a readable Excellon drill file (line 1"),
+        "drill-malformed": ("hello world\n", "b.drl: line 1: unknown or malformed command 'hello world'"),
+        "drill-no-end-code": ("M48\nMETRIC\nT1C0.5\n%\nT1\nX1.0Y1.0\n", "b.drl: line 6: the file ends after 'X1.0Y1.0' without the end-of-program code M30"),
+        "drill-cut-mid-number": ("M48\nMETRIC\nT1C0.5\n%\nT1\nX1.0Y1.0\nX2.0Y-0", "b.drl: line 7: coordinate 'X2.0Y-0' is cut mid-number"),
+        "drill-unknown-command": ("M48\nMETRIC\nT1C0.5\n%\nT1\nX1.0Y1.0\nQ7\nM30\n", "b.drl: line 7: unknown or malformed command 'Q7'"),
         "drill-unknown-units": ("M48\nT1C0.5\n%\nT1\nX1.0Y1.0\nM30\n", "b.drl: unknown units (the header must say METRIC or INCH"),
         "drill-empty": ("", "b.drl: empty file (expected an Excellon drill file)"),
         "drill-no-holes": ("M48\nMETRIC,TZ\n%\nM30\n", "b.drl: no holes"),

@@ -94,12 +94,16 @@ def test_rotation_offset_and_order(cfg):
     "content, match",
     [
         ("", "empty file"),
-        ("hello world\n", "not a readable Excellon drill file .*line 1"),
+        ("hello world\n", "line 1: unknown or malformed command 'hello world'"),
+        ("M48\nMETRIC\nT1C0.5\n%\nT1\nX1.0Y1.0\n", "line 6: the file ends after 'X1.0Y1.0' without the end-of-program code M30"),
+        ("M48\nMETRIC\nT1C0.5\n%\nT1\nX1.0Y1.0\nX2.0Y-05", "line 7: coordinate 'X2.0Y-05' is cut mid-number"),
+        ("M48\nMETRIC\nT1C0.5\n%\nT1\nX1.0Y1.0\nQ7\nM30\n", "line 7: unknown or malformed command 'Q7'"),
+        ("M48\nMETRIC\nT1C0.5\n%\nT1\nM30\nX1.0Y1.0\n", "line 7: 'X1.0Y1.0' after the end of program M30"),
         ("M48\nMETRIC\nT1C0.5\n%\nT1\nXabcY1\nM30\n", "line 6"),
         ("M48\nT1C0.5\n%\nT1\nX1.0Y1.0\nM30\n", "unknown units"),
         ("M48\nMETRIC,TZ\n%\nM30\n", "no holes"),
     ],
-    ids=["empty", "garbage", "bad-number", "no-units", "no-holes"],
+    ids=["empty", "garbage", "no-end-code", "cut-mid-number", "unknown-command", "after-end", "bad-number", "no-units", "no-holes"],
 )
 def test_bad_drill_files(tmp_path, content, match):
     f = tmp_path / "bad.drl"
@@ -120,3 +124,41 @@ def test_unknown_pattern_file_type(tmp_path, cfg):
     f.write_text("G04*")
     with pytest.raises(InputError, match="unknown pattern file type '.gbr'"):
         read_pattern_file(f, cfg.reference_range)
+
+
+@pytest.mark.parametrize("path", [LIME, A64, HACKRF], ids=lambda p: p.stem)
+def test_a_truncated_board_is_never_machined(tmp_path, path):
+    """Cut each real board at many random byte offsets: either refused (InputError, exit 2), or, cut after
+    the end code, exactly the full board's holes."""
+    data = path.read_bytes()
+    full = excellon.read_drill(path)
+    end = data.rindex(b"M30") + len(b"M30")
+    rng = np.random.default_rng(13)
+    cuts = sorted(set(rng.integers(1, len(data), 150).tolist()) | set(range(end - 6, len(data))) | {300})
+    cut_file = tmp_path / path.name
+    refused = 0
+    for n in cuts:
+        cut_file.write_bytes(data[:n])
+        if n < end:
+            with pytest.raises(InputError) as err:
+                excellon.read_drill(cut_file)
+            assert str(cut_file) in str(err.value) and "\n" not in str(err.value)
+            refused += 1
+        else:
+            got = excellon.read_drill(cut_file)
+            np.testing.assert_array_equal(got.points, full.points)
+            np.testing.assert_array_equal(got.tool, full.tool)
+    assert refused >= 100
+
+
+def test_the_cut_from_the_issue_exits_2(tmp_path, capsys):
+    """hackrf-one.drl cut to 300 bytes ends in the half-written coordinate Y-0567: exit 2, one line, no output."""
+    from dualstage.cli import main
+
+    cut = tmp_path / "hackrf-300.drl"
+    cut.write_bytes(HACKRF.read_bytes()[:300])
+    out = tmp_path / "p.csv"
+    assert main(["pattern", "--from", str(cut), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "hackrf-300.drl: line" in err and "cut mid-number" in err
+    assert not out.exists()

@@ -7,6 +7,11 @@ coordinates when there is none, as old KiCad files need), modal coordinates,
 several tools (duplicates kept apart), plating, and routed slots -- and it
 returns typed objects with units, so nothing here parses Excellon itself.
 
+Before gerbonara reads it, the file's statements are checked line by line
+(:func:`check_statements`): a file cut short (no end-of-program code, a
+coordinate cut mid-number) or holding a command this reader does not know is
+refused, naming the line, so that a half-written file is never machined.
+
 What is done with the file:
 
 * units are converted to metres;
@@ -23,6 +28,7 @@ What is done with the file:
 
 from __future__ import annotations
 
+import re
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,6 +40,23 @@ from ..errors import InputError
 
 MM = 1e-3
 INCH = 25.4e-3
+
+# The Excellon statements this reader accepts (upper case, one per line; ';' starts a comment).
+_NUMBER = r"[+-]?(?:\d+\.?\d*|\.\d+)"
+_COORD = rf"(?:X{_NUMBER})?(?:Y{_NUMBER})?"
+_STATEMENTS = re.compile(
+    "|".join(
+        [
+            r"M48|M95|%|M71|M72|M15|M16|M17|M00|M30|G90|G91|G05|G93.*|ICI(?:,ON|,OFF)?|VER,\d|FMAT,\d",
+            r"DETECT,(?:ON|OFF)|ATC,(?:ON|OFF)|AFS|BLKD|SBK|SG|TCST,(?:ON|OFF)|OSTOP|RWS|M47,.*",
+            r"(?:METRIC|INCH)(?:,(?:LZ|TZ))?(?:,0*\.0*)?",  # units, zeros kept, optional digit format
+            rf"T\d+(?:[CFSBHZ]{_NUMBER}?)*",  # a tool definition or selection
+            rf"(?:G0[0-3]|G85|R\d+)?{_COORD}(?:G85{_COORD})?",  # a hit, a move, a slot, a repeat
+        ]
+    )
+)
+_END_CODES = ("M30", "M00")
+_COORDINATE = re.compile(rf"(?:G0[0-3]|G85|R\d+)?[XY].*")
 
 
 @dataclass(frozen=True)
@@ -82,6 +105,7 @@ def read_drill(path: str | Path, slots: str = "drill", slot_pitch: float = 0.5) 
         raise InputError(f"{path}: no such drill file")
     if path.stat().st_size == 0:
         raise InputError(f"{path}: empty file (expected an Excellon drill file)")
+    check_statements(path)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
@@ -127,6 +151,40 @@ def read_drill(path: str | Path, slots: str = "drill", slot_pitch: float = 0.5) 
     if not np.all(np.isfinite(pts)):
         raise InputError(f"{path}: a coordinate is not a finite number")
     return DrillFile(pts, np.array(tools), np.array(diameters), n_hits, n_slots, unit, notes)
+
+
+def check_statements(path: Path) -> None:
+    """InputError naming the line if the file holds an unknown command or does not end with M30 (cut short)."""
+    text = path.read_bytes().decode("utf-8", errors="replace")  # only comments may hold non-ASCII
+    lines = text.split("\n")
+    last = None  # (line number, statement) of the last statement
+    for number, raw in enumerate(lines, start=1):
+        statement = raw.split(";", 1)[0].strip().upper()
+        if not statement:
+            continue
+        if last is not None and last[1] in _END_CODES:
+            raise InputError(f"{path}: line {number}: {statement!r} after the end of program {last[1]} (line {last[0]})")
+        if not _STATEMENTS.fullmatch(statement):
+            raise InputError(f"{path}: line {number}: unknown or malformed command {_shown(raw)}")
+        last = (number, statement)
+    if last is None:
+        raise InputError(f"{path}: no Excellon statements (only comments)")
+    if last[1] not in _END_CODES:
+        number, statement = last
+        if not text.endswith("\n") and number == len(lines) and _COORDINATE.fullmatch(statement):
+            raise InputError(
+                f"{path}: line {number}: coordinate {_shown(lines[-1])} is cut mid-number: the file ends there, "
+                f"without a newline or the end-of-program code M30 (a truncated file?)"
+            )
+        raise InputError(
+            f"{path}: line {number}: the file ends after {_shown(lines[number - 1])} without the end-of-program "
+            f"code M30 (a truncated file?)"
+        )
+
+
+def _shown(raw: str) -> str:
+    text = raw.strip()
+    return repr(text if len(text) <= 40 else text[:37] + "...")
 
 
 def _reason(err: Exception) -> str:

@@ -65,7 +65,11 @@ def read_csv_lines(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     names = [h.strip().lower() for h in header]
     missing = [c for c in ("x", "y") if c not in names]
     if missing:
-        raise InputError(f"{path}: line 1: missing column '{missing[0]}' (header must name columns x and y)")
+        found = text.splitlines()[0].strip()
+        raise InputError(
+            f"{path}: line 1: missing column '{missing[0]}' (found header {found[:60]!r}; the header must name "
+            f"columns x and y, separated by commas)"
+        )
     ix, iy = names.index("x"), names.index("y")
     rows, lines = [], []
     for line, row in enumerate(reader, start=2):
