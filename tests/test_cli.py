@@ -132,3 +132,20 @@ def test_interrupted_run_leaves_no_run_directory(tmp_path, sig):
     assert not out.exists()
     leftovers = list((tmp_path / "runs").rglob("*")) if (tmp_path / "runs").exists() else []
     assert not any(p.name == "run.json" for p in leftovers)
+
+
+def test_incomplete_run_says_so_and_fails_unless_allowed(tmp_path, small_pattern):
+    """Points left at the time limit: INCOMPLETE on the summary line, exit 3; --allow-incomplete exits 0.
+    The run directory is written either way (the comparison still gets its row)."""
+    pat = tmp_path / "p.csv"
+    write_csv(pat, small_pattern[:120])
+    short = ("--set", "simulation.time_limit_s=0.5")
+    out = tmp_path / "stuck"
+    r = run("run", "--pattern", str(pat), "--controller", "ecg", "--out", str(out), "--no-recording", *short)
+    assert r.returncode == 3, r.stderr
+    assert "INCOMPLETE: stuck after point" in r.stdout and "of 120" in r.stdout and "machined" not in r.stdout
+    assert "INCOMPLETE" in r.stderr and "--allow-incomplete" in r.stderr
+    assert (out / "run.json").exists()
+    allowed = run("run", "--pattern", str(pat), "--controller", "ecg", "--out", str(tmp_path / "ok"), "--no-recording",
+                  "--allow-incomplete", *short)  # fmt: skip
+    assert allowed.returncode == 0 and "INCOMPLETE" in allowed.stdout

@@ -22,6 +22,11 @@ from .errors import InputError
 from .io import atomic_file
 
 EXIT_BAD_INPUT = 2
+EXIT_INCOMPLETE = 3  # `dualstage run` left points unmachined (unless --allow-incomplete)
+
+
+class IncompleteRun(Exception):
+    """A run that left points unmachined: its run directory is written, but the command fails."""
 
 
 def _config(args: argparse.Namespace) -> Config:
@@ -243,12 +248,22 @@ def cmd_run(args: argparse.Namespace) -> None:
         run.info["tuning"] = tuning
     rundir.write(run, args.out, recording=not args.no_recording)
     m = run.metrics
+    n, total = m["n_machined"], run.info["n_points"]
+    if m["complete"]:
+        outcome = (
+            f"machined {n}/{total} points in {m['machining_time_s']:.3f} s "
+            f"(lower bound {m['lower_bound_s']:.3f} s, ratio {m['time_over_bound']:.3f})"
+        )
+    else:
+        outcome = f"INCOMPLETE: stuck after point {n} of {total} (lower bound {m['lower_bound_s']:.3f} s)"
     print(
-        f"{args.out}: {spec.name} machined {m['n_machined']}/{run.info['n_points']} points in {m['machining_time_s']:.3f} s "
-        f"(lower bound {m['lower_bound_s']:.3f} s, ratio {m['time_over_bound']:.3f}); max |v| {m['max_velocity_tf']:.4g} m/s, "
+        f"{args.out}: {spec.name} {outcome}; max |v| {m['max_velocity_tf']:.4g} m/s, "
         f"max |a| {m['max_acceleration_tf']:.4g} m/s^2 on the T_f grid; fallbacks {m['fallbacks']}; "
         f"controller median {m['controller_time_median_s'] * 1e3:.3f} ms; wall {wall:.2f} s"
     )
+    if not m["complete"] and not args.allow_incomplete:
+        raise IncompleteRun(f"{args.out}: {total - n} of {total} points left unmachined (exit {EXIT_INCOMPLETE}; "
+                            f"--allow-incomplete accepts this)")
 
 
 # -- parser --------------------------------------------------------------------------------
@@ -305,6 +320,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, metavar="DIR", help="the run directory (written atomically)")
     p.add_argument("--set-file", action="append", metavar="FILE.npz", help="admissible set artifact(s) to use (else computed)")
     p.add_argument("--no-recording", action="store_true", help="skip the rerun recording")
+    p.add_argument(
+        "--allow-incomplete",
+        action="store_true",
+        help=f"exit 0 even if points are left unmachined (otherwise exit {EXIT_INCOMPLETE}; the run directory is written either way)",
+    )
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None, help="progress bar (default: on a terminal)")
     _common(p)
     p.set_defaults(func=cmd_run)
@@ -356,6 +376,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except InputError as err:
         print(f"dualstage {args.command}: error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except IncompleteRun as err:
+        print(f"dualstage {args.command}: INCOMPLETE: {err}", file=sys.stderr)
+        return EXIT_INCOMPLETE
     return 0
 
 

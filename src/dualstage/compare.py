@@ -61,7 +61,7 @@ def note(info) -> str:
     elif "rate" in info.get("params", {}):
         parts.append(f"rate {info['params']['rate'] or 1 / (info['Ts'] / info['M']):.4g}")
     if not info["metrics"]["complete"]:
-        parts.append(f"stuck after point {info['metrics']['n_machined']}")
+        parts.append(f"stuck after point {info['metrics']['n_machined']} of {info['n_points']}")
     return "; ".join(parts)
 
 
@@ -71,11 +71,18 @@ def table(runs) -> pd.DataFrame:
 
 
 def markdown(df: pd.DataFrame) -> str:
-    """The table as GitHub Markdown, with readable headers and rounded numbers."""
+    """The table as GitHub Markdown, with readable headers and rounded numbers.
+
+    An incomplete run has no machining time: its time cell says where it stopped.
+    """
     shown = df.rename(columns=COLUMNS)
     lines = ["| " + " | ".join(shown.columns) + " |", "|" + "---|" * len(shown.columns)]
-    for _, r in shown.iterrows():
+    for _, r in df.iterrows():
         cells = [f"{v:.4g}" if isinstance(v, float) else str(v) for v in r]
+        if not r["complete"]:
+            done, total = str(r["n_machined"]).split("/")
+            cells[list(df.columns).index("machining_time_s")] = f"stuck after point {done} of {total}"
+            cells[list(df.columns).index("time_over_bound")] = "—"
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 

@@ -18,11 +18,14 @@ rule run:
     params:
         sig=lambda w: dw.signature(CFG, *RUN_KEYS, f"controllers.{w.controller}"),
         sets=lambda w, input: " ".join(f"--set-file {f}" for f in input.sets),
+        # baselines may strand points (that is a result: the comparison shows where they stopped);
+        # the default controller leaving points makes the workflow fail (exit 3)
+        allow=lambda w: "" if w.controller == CFG.default_controller else "--allow-incomplete",
     log:
         "results/logs/run/{pattern}/{controller}.log",
     shell:
         "{DUALSTAGE} run --pattern {input.pattern} --controller {wildcards.controller} {params.sets}"
-        " --config {CONFIG_FILE} --no-progress --out {output} > {log} 2>&1"
+        " --config {CONFIG_FILE} --no-progress {params.allow} --out {output} > {log} 2>&1"
 
 
 rule run_figures:
