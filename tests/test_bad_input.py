@@ -55,7 +55,7 @@ def case(tmp_path, name):
         "Ts-not-positive": (["--set", "timing.Ts=0"], "config key 'timing.Ts': must be > 0 (got 0)"),
         "nbar-below-1": (["--set", "governor.nbar=0"], "config key 'governor.nbar': must be >= 1 (got 0)"),
         "unknown-controller": (["--controller", "pid"], "--controller: unknown controller 'pid' (configured: ecg, mpc"),
-        "unknown-config-key": (["--set", "stroke.delt=0.02"], "config key 'stroke': unknown key ('delt' was unexpected)"),
+        "unknown-config-key": (["--set", "stroke.delt=0.02"], "config key 'stroke': unknown key ('delt' was unexpected; did you mean delta?)"),
         "missing-pattern-file": (["--pattern", str(tmp_path / "nope.csv")], "nope.csv: no such pattern file"),
         "unknown-pattern-type": (["--pattern", str(tmp_path / "board.gbr")], "board.gbr: unknown pattern file type '.gbr'"),
     }

@@ -16,10 +16,73 @@ def run(*args):
     return subprocess.run([sys.executable, "-m", "dualstage", *args], capture_output=True, text=True)
 
 
+SUBCOMMANDS = ["pattern", "reference", "reference-table", "figures", "sets", "set-figure", "run", "run-figures", "compare", "study"]
+HEAVY = ("control", "cvxpy", "numba", "matplotlib", "scipy.signal", "daqp", "rerun")
+
+
 def test_help_for_every_subcommand():
-    for sub in ["pattern", "reference", "reference-table", "figures", "sets", "set-figure", "run", "run-figures", "compare"]:
-        r = run(sub, "--help")
-        assert r.returncode == 0 and "usage: dualstage " + sub in r.stdout
+    """Each subcommand's --help: a description paragraph, an example that names the command, the exit codes."""
+    from dualstage.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, __import__("argparse")._SubParsersAction))
+    assert sorted(sub.choices) == sorted(SUBCOMMANDS)
+    for name in SUBCOMMANDS:
+        r = run(name, "--help")
+        assert r.returncode == 0 and "usage: dualstage " + name in r.stdout
+        body = r.stdout.split("\n\n")
+        assert len(body[1].split()) >= 5, f"{name}: no description"
+        example = r.stdout.split("example:\n", 1)[1].splitlines()[0].strip()
+        assert example.startswith(f"dualstage {name} "), f"{name}: no example"
+        assert "exit status: 0 done; 2 bad input" in r.stdout
+
+
+def test_version():
+    from dualstage import __version__
+
+    r = run("--version")
+    assert r.returncode == 0 and r.stdout.strip() == f"dualstage {__version__}"
+
+
+@pytest.mark.parametrize(
+    "args, suggestion",
+    [
+        (["rnu"], "did you mean run?"),
+        (["run", "--pattern", "p.csv", "--controller", "ecgg", "--out", "o"], "did you mean ecg?"),
+        (["run", "--pattern", "p.csv", "--controller", "ecg", "--out", "o", "--set", "stroke.delt=0.02"], "did you mean delta?"),
+        (["pattern", "--family", "spirl", "--out", "o.csv"], "did you mean spiral?"),
+        (["pattern", "--family", "spiral", "--param", "turn=3", "--out", "o.csv"], "did you mean turns?"),
+        (["pattern", "--name", "paperlike", "--out", "o.csv"], "did you mean paper_like?"),
+    ],
+    ids=["subcommand", "controller", "config-key", "family", "family-parameter", "pattern-name"],
+)
+def test_did_you_mean(tmp_path, args, suggestion):
+    r = subprocess.run([sys.executable, "-m", "dualstage", *args], capture_output=True, text=True, cwd=tmp_path)
+    assert r.returncode == 2 and suggestion in r.stderr and len(r.stderr.strip().splitlines()) <= 3
+    assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["run", "--pattern", "nope.csv", "--controller", "ecg", "--out", "o"],
+        ["run", "--pattern", "p.csv", "--controller", "ecg", "--out", "o", "--set", "timing.M=0"],
+        ["study", "--pattern", "nope.csv", "--out-dir", "o"],
+        ["sets", "--nbar", "-1", "--out", "o.npz"],
+        ["figures", "--pattern", "nope.csv", "--reference", "r.csv", "--out-dir", "o"],
+    ],
+    ids=["run-missing-pattern", "run-bad-config", "study-missing-pattern", "sets-bad-nbar", "figures-missing-pattern"],
+)
+def test_bad_input_fails_before_the_heavy_imports(tmp_path, args):
+    """A config or input error is reported before python-control, cvxpy, numba or matplotlib are imported
+    (they cost seconds; benchmarks/bench_cli_errors.py measures the wall time)."""
+    (tmp_path / "p.csv").write_text("x,y\n0.1,0.1\n")
+    code = (
+        "import sys; from dualstage.cli import main; rc = main(sys.argv[1:]); "
+        f"print(sorted(m for m in {HEAVY!r} if m in sys.modules)); sys.exit(rc)"
+    )
+    r = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, cwd=tmp_path)
+    assert r.returncode == 2, r.stderr
+    assert r.stdout.strip() == "[]", f"imported before the error: {r.stdout}"
 
 
 def test_pattern_and_reference(tmp_path, cfg):

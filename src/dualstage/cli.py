@@ -12,14 +12,17 @@ import signal
 import sys
 import time
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import TYPE_CHECKING, Callable, Sequence
 
-import numpy as np
 import yaml
 
-from .config import Config, load_config
-from .errors import InputError
+from .errors import InputError, did_you_mean
 from .io import atomic_file
+
+if TYPE_CHECKING:  # numpy and the configuration (jsonschema) load when a command needs them: --help stays quick
+    import numpy as np
+
+    from .config import Config
 
 EXIT_BAD_INPUT = 2
 EXIT_INCOMPLETE = 3  # `dualstage run` left points unmachined (unless --allow-incomplete)
@@ -30,6 +33,8 @@ class IncompleteRun(Exception):
 
 
 def _config(args: argparse.Namespace) -> Config:
+    from .config import load_config
+
     return load_config(args.config, overrides=dict(args.set or []))
 
 
@@ -61,7 +66,10 @@ def cmd_pattern(args: argparse.Namespace) -> None:
         return
     if args.name:
         if args.name not in cfg.patterns:
-            raise InputError(f"--name: unknown pattern {args.name!r} (configured: {', '.join(cfg.patterns)})")
+            raise InputError(
+                f"--name: unknown pattern {args.name!r} (configured: {', '.join(cfg.patterns)}"
+                f"{did_you_mean(args.name, cfg.patterns)})"
+            )
         spec = cfg.patterns[args.name]
         name, family, params = spec.name, spec.family, dict(spec.params)
     else:
@@ -77,11 +85,11 @@ def cmd_pattern(args: argparse.Namespace) -> None:
 
 def cmd_reference(args: argparse.Namespace) -> None:
     """Minimal-motion reference (20) of a pattern, written as x,y per pattern point."""
+    cfg = _config(args)
+    points = _read_pattern(args.pattern, cfg)
     from .patterns import write_csv
     from .reference import minimal_motion_reference, total_variation
 
-    cfg = _config(args)
-    points = _read_pattern(args.pattern, cfg)
     half_width = cfg.stroke.delta - cfg.stroke.eps
     ref = minimal_motion_reference(points, half_width, args.method)
     write_csv(args.out, ref)
@@ -91,15 +99,15 @@ def cmd_reference(args: argparse.Namespace) -> None:
 
 def cmd_reference_table(args: argparse.Namespace) -> None:
     """Travel and time of the minimal-motion reference by every method, per pattern and axis."""
+    cfg = _config(args)
+    patterns = {path: _read_pattern(path, cfg) for path in args.pattern}
     import pandas as pd
 
     from .reference import minimal_motion_axis, total_variation
 
-    cfg = _config(args)
     half_width = cfg.stroke.delta - cfg.stroke.eps
     rows = []
-    for path in args.pattern:
-        points = _read_pattern(path, cfg)
+    for path, points in patterns.items():
         for i, axis in enumerate("xy"):
             row = {"pattern": Path(path).stem, "axis": axis, "n_points": len(points)}
             for method in cfg.reference.methods:
@@ -122,7 +130,6 @@ def cmd_reference_table(args: argparse.Namespace) -> None:
 
 def cmd_figures(args: argparse.Namespace) -> None:
     """The paper's Figs. 1, 2, 4 and 5 for a pattern and its reference."""
-    from . import plots
     from .patterns import read_csv
 
     cfg = _config(args)
@@ -130,6 +137,8 @@ def cmd_figures(args: argparse.Namespace) -> None:
     ref = read_csv(args.reference)
     if ref.shape != points.shape:
         raise InputError(f"{args.reference}: {len(ref)} rows, but the pattern {args.pattern} has {len(points)} points")
+    from . import plots
+
     written = plots.reference_figures(points, ref, cfg, Path(args.out_dir))
     for path in written:
         print(path)
@@ -145,9 +154,7 @@ def cmd_run_figures(args: argparse.Namespace) -> None:
 
 def cmd_compare(args: argparse.Namespace) -> None:
     """One table row per run directory: comparison.csv and comparison.md."""
-    from . import compare, rundir
-
-    from . import recording
+    from . import compare, recording, rundir
 
     runs = [rundir.read(path) for path in args.run]
     table = compare.table(runs)
@@ -157,8 +164,6 @@ def cmd_compare(args: argparse.Namespace) -> None:
             group = [r for r in runs if r.info["pattern_name"] == name]
             written.append(compare.figure(group, Path(args.figure_dir) / f"comparison_{name}.png"))
     if args.recording:
-        from .io import atomic_file
-
         with atomic_file(args.recording) as tmp:
             recording.write_comparison(runs, tmp)
         written.append(Path(args.recording))
@@ -169,10 +174,10 @@ def cmd_compare(args: argparse.Namespace) -> None:
 
 def cmd_study(args: argparse.Namespace) -> None:
     """The mismatch and noise sweep of the study controller on a pattern, nominal against robust set."""
-    from . import study
-
     cfg = _config(args)
     points = _read_pattern(args.pattern, cfg)
+    from . import study
+
     table = study.sweep(cfg, points)
     written = study.write(table, Path(args.out_dir))
     if args.figure:
@@ -184,12 +189,12 @@ def cmd_study(args: argparse.Namespace) -> None:
 
 def cmd_sets(args: argparse.Namespace) -> None:
     """Compute the constraint-admissible set P-tilde (5) and write it as .npz."""
-    from . import sets
-
     cfg = _config(args)
     nbar = cfg.governor.nbar if args.nbar is None else args.nbar
     if nbar < 0:
         raise InputError(f"--nbar: must be >= 0 (got {nbar})")
+    from . import sets
+
     aset = sets.admissible_set(cfg, nbar)
     sets.save(aset, args.out)
     t = aset.timings
@@ -201,27 +206,33 @@ def cmd_sets(args: argparse.Namespace) -> None:
 
 def cmd_set_figure(args: argparse.Namespace) -> None:
     """Slices of P-tilde, with the constraint boundaries marked."""
+    cfg = _config(args)
+    if not Path(args.set_file).is_file():
+        raise InputError(f"{args.set_file}: no such set file (make one with `dualstage sets`)")
     from . import plots, sets
 
-    cfg = _config(args)
     aset = sets.load(args.set_file, expect=sets.set_params(cfg))
     print(plots.set_slices(aset, cfg, Path(args.out)))
 
 
 def cmd_run(args: argparse.Namespace) -> None:
     """Machine a pattern with a controller; write the run directory."""
+    from .io import check_writable
+
+    cfg = _config(args)
+    if args.controller not in cfg.controllers:
+        raise InputError(
+            f"--controller: unknown controller {args.controller!r} (configured: {', '.join(cfg.controllers)}"
+            f"{did_you_mean(args.controller, cfg.controllers)})"
+        )
+    points = _read_pattern(args.pattern, cfg)
+    check_writable(args.out)  # fail before the work, not after it
+    # the heavy modules (python-control, cvxpy, numba) only now, after every check: bad input fails fast
     from . import rundir
     from .controllers import Resources, make
     from .reference import minimal_motion_reference
     from .simulate import initial_state, simulate
 
-    cfg = _config(args)
-    if args.controller not in cfg.controllers:
-        raise InputError(f"--controller: unknown controller {args.controller!r} (configured: {', '.join(cfg.controllers)})")
-    points = _read_pattern(args.pattern, cfg)
-    from .io import check_writable
-
-    check_writable(args.out)  # fail before the work, not after it
     spec = cfg.controllers[args.controller]
     resources = Resources(cfg, args.set_file or [])
     controller = make(spec.name, spec.kind, spec.params, cfg, resources)
@@ -268,6 +279,37 @@ def cmd_run(args: argparse.Namespace) -> None:
 
 # -- parser --------------------------------------------------------------------------------
 
+EXAMPLES = {
+    "pattern": "dualstage pattern --name paper_like --out results/patterns/paper_like.csv\n"
+    "  dualstage pattern --family spiral --param turns=5 --seed 1 --out spiral.csv\n"
+    "  dualstage pattern --from data/excellon/hackrf-one.drl --out hackrf.csv",
+    "reference": "dualstage reference --pattern results/patterns/paper_like.csv --out ref.csv",
+    "reference-table": "dualstage reference-table --pattern a.csv --pattern b.csv --out reference.csv",
+    "figures": "dualstage figures --pattern pattern.csv --reference ref.csv --out-dir figures/",
+    "run": "dualstage run --pattern data/excellon/hackrf-one.drl --controller ecg --out runs/hackrf/ecg\n"
+    "  dualstage run --pattern pattern.csv --controller mpc --set stroke.delta=0.02 --out runs/p/mpc",
+    "run-figures": "dualstage run-figures --run results/runs/paper_like/ecg --out-dir figures/",
+    "compare": "dualstage compare --run runs/p/ecg --run runs/p/mpc --out-dir tables/ --figure-dir figures/",
+    "study": "dualstage study --pattern results/patterns/paper_like.csv --out-dir tables/ --figure robustness.png",
+    "sets": "dualstage sets --nbar 40 --out results/sets/nbar40.npz",
+    "set-figure": "dualstage set-figure --set-file results/sets/nbar40.npz --out set_slices.png",
+}
+EXIT_CODES = (
+    "exit status: 0 done; 2 bad input (one line on stderr, nothing written); "
+    f"{EXIT_INCOMPLETE} `run` left points unmachined (the run directory is written; --allow-incomplete gives 0)\n"
+)
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, with a suggestion for a mistyped subcommand or choice."""
+
+    def error(self, message: str):
+        if "invalid choice: '" in message and "(choose from " in message:
+            given = message.split("invalid choice: '", 1)[1].split("'", 1)[0]
+            choices = [c.strip(" '") for c in message.split("(choose from ", 1)[1].rstrip(")").split(",")]
+            message += did_you_mean(given, choices)
+        super().error(message)
+
 
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", metavar="FILE", help="configuration YAML, merged over the default config/config.yaml")
@@ -276,14 +318,33 @@ def _common(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _add(sub, name: str, summary: str, description: str, func: Callable) -> argparse.ArgumentParser:
+    p = sub.add_parser(
+        name,
+        help=summary,
+        description=f"{summary[0].upper()}{summary[1:]}.\n\n{description}",
+        epilog=f"example:\n  {EXAMPLES[name]}\n\n{EXIT_CODES}",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.set_defaults(func=func)
+    return p
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    from . import __version__
+
+    parser = _Parser(
         prog="dualstage",
         description="Constraint-enforcing motion splitting for dual-stage machines (ECG, Kalabic et al., ACC 2017).",
+        epilog="`dualstage COMMAND --help` explains a command and shows an example.\n" + EXIT_CODES,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser.add_argument("--version", action="version", version=f"dualstage {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
 
-    p = sub.add_parser("pattern", help="generate a pattern of target points as CSV (x,y)")
+    p = _add(sub, "pattern", "generate a pattern of target points as CSV (x,y)",
+             "A configured pattern by name, a family with parameters, or a user's CSV or Excellon drill file,\n"
+             "checked (every point reachable) and written as x,y in metres.", cmd_pattern)  # fmt: skip
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--name", help="a pattern configured under 'patterns'")
     src.add_argument("--family", help="a pattern family (paper_like, pcb, spiral, raster)")
@@ -292,29 +353,32 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--param", metavar="KEY=VALUE", action="append", type=_key_value, help="family parameter (repeatable)")
     p.add_argument("--out", required=True, metavar="FILE.csv")
     _common(p)
-    p.set_defaults(func=cmd_pattern)
 
-    p = sub.add_parser("reference", help="minimal-motion slow-stage reference (eq. 20) of a pattern")
+    p = _add(sub, "reference", "minimal-motion slow-stage reference (eq. 20) of a pattern",
+             "The slow stage's path of least travel that keeps every target within the fast stage's\n"
+             "stroke (delta - eps), one x,y row per pattern point.", cmd_reference)  # fmt: skip
     p.add_argument("--pattern", required=True, metavar="FILE.csv")
     p.add_argument("--out", required=True, metavar="REF.csv")
     p.add_argument("--method", choices=["taut", "lp"], default="taut", help="taut string (exact, O(N); default) or LP")
     _common(p)
-    p.set_defaults(func=cmd_reference)
 
-    p = sub.add_parser("reference-table", help="travel and time of the reference by every method")
+    p = _add(sub, "reference-table", "travel and time of the reference by every method",
+             "For each pattern and axis: the reference's travel and compute time by each configured\n"
+             "method (config reference.methods), and how far the methods agree.", cmd_reference_table)  # fmt: skip
     p.add_argument("--pattern", required=True, action="append", metavar="FILE.csv", help="repeatable")
     p.add_argument("--out", required=True, metavar="TABLE.csv")
     _common(p)
-    p.set_defaults(func=cmd_reference_table)
 
-    p = sub.add_parser("figures", help="the paper's Figs. 1, 2, 4, 5 for a pattern and its reference")
+    p = _add(sub, "figures", "the paper's Figs. 1, 2, 4, 5 for a pattern and its reference",
+             "Pattern, targets and the minimal-motion reference of each axis, as PNG files.", cmd_figures)  # fmt: skip
     p.add_argument("--pattern", required=True, metavar="FILE.csv")
     p.add_argument("--reference", required=True, metavar="REF.csv")
     p.add_argument("--out-dir", required=True, metavar="DIR")
     _common(p)
-    p.set_defaults(func=cmd_figures)
 
-    p = sub.add_parser("run", help="machine a pattern with a controller (two-time-scale simulation) into a run directory")
+    p = _add(sub, "run", "machine a pattern with a controller (two-time-scale simulation) into a run directory",
+             "Simulates the dual-stage machine on the fine T_f grid with the chosen slow-stage controller\n"
+             "and writes the run directory (tables, metrics, recording) atomically.", cmd_run)  # fmt: skip
     p.add_argument("--pattern", required=True, metavar="FILE", help="a pattern CSV or an Excellon drill file")
     p.add_argument("--controller", required=True, help="a controller configured under 'controllers' (ecg, ...)")
     p.add_argument("--out", required=True, metavar="DIR", help="the run directory (written atomically)")
@@ -327,38 +391,42 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None, help="progress bar (default: on a terminal)")
     _common(p)
-    p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser("run-figures", help="the paper's Figs. 6-10 from a run directory")
+    p = _add(sub, "run-figures", "the paper's Figs. 6-10 from a run directory",
+             "Step response, stroke use per axis, velocity and acceleration, and points machined over\n"
+             "time, from a run directory written by `dualstage run`.", cmd_run_figures)  # fmt: skip
     p.add_argument("--run", required=True, metavar="DIR")
     p.add_argument("--out-dir", required=True, metavar="DIR")
-    p.set_defaults(func=cmd_run_figures)
 
-    p = sub.add_parser("compare", help="the comparison table of run directories (CSV and Markdown)")
+    p = _add(sub, "compare", "the comparison table of run directories (CSV and Markdown)",
+             "One row per run: machining time against the lower bound, completeness, constraint excess\n"
+             "and step time; optionally a figure per pattern and one recording of all runs.", cmd_compare)  # fmt: skip
     p.add_argument("--run", required=True, action="append", metavar="DIR", help="repeatable")
     p.add_argument("--out-dir", required=True, metavar="DIR", help="for comparison.csv and comparison.md")
     p.add_argument("--figure-dir", metavar="DIR", help="also write comparison_{pattern}.png here")
     p.add_argument("--recording", metavar="FILE.rrd", help="also write one recording of all runs, each under /{pattern}/{controller}")
-    p.set_defaults(func=cmd_compare)
 
-    p = sub.add_parser("study", help="model-mismatch and noise sweep (config 'study'), nominal against robust set")
+    p = _add(sub, "study", "model-mismatch and noise sweep (config 'study'), nominal against robust set",
+             "Runs the study controller on a pattern for every mismatch and noise level of config 'study',\n"
+             "with the nominal and the robust admissible set, and tabulates the constraint excess.", cmd_study)  # fmt: skip
     p.add_argument("--pattern", required=True, metavar="FILE")
     p.add_argument("--out-dir", required=True, metavar="DIR", help="for robustness.csv and robustness.md")
     p.add_argument("--figure", metavar="FIG.png")
     _common(p)
-    p.set_defaults(func=cmd_study)
 
-    p = sub.add_parser("sets", help="the constraint-admissible set P-tilde of the ECG (eqs. 4, 5, 14) as .npz")
+    p = _add(sub, "sets", "the constraint-admissible set P-tilde of the ECG (eqs. 4, 5, 14) as .npz",
+             "The polytope of states and plans whose predicted response keeps every constraint, with\n"
+             "redundant rows removed; nbar 0 gives the reference governor's set.", cmd_sets)  # fmt: skip
     p.add_argument("--out", required=True, metavar="FILE.npz")
     p.add_argument("--nbar", type=int, help="horizon (default governor.nbar; 0 gives the reference-governor set)")
     _common(p)
-    p.set_defaults(func=cmd_sets)
 
-    p = sub.add_parser("set-figure", help="slices of P-tilde with the constraint boundaries")
+    p = _add(sub, "set-figure", "slices of P-tilde with the constraint boundaries",
+             "Two-dimensional slices of a set artifact, with the position, velocity and acceleration\n"
+             "limits drawn.", cmd_set_figure)  # fmt: skip
     p.add_argument("--set-file", required=True, metavar="FILE.npz", help="a set artifact from `dualstage sets`")
     p.add_argument("--out", required=True, metavar="FIG.png")
     _common(p)
-    p.set_defaults(func=cmd_set_figure)
     return parser
 
 

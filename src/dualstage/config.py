@@ -23,7 +23,7 @@ import jsonschema
 import numpy as np
 import yaml
 
-from .errors import ConfigError
+from .errors import ConfigError, did_you_mean
 
 # config/config.yaml, shipped inside the package too (schema/default_config.yaml links to it)
 DEFAULT_CONFIG = Path(str(resources.files("dualstage").joinpath("schema/default_config.yaml")))
@@ -355,7 +355,10 @@ def _describe(err: jsonschema.ValidationError) -> str:
     if v == "required":
         return err.message.replace("'", "").replace(" is a required property", " is required")
     if v == "additionalProperties":
-        return f"unknown key ({err.message.split('(')[-1].rstrip(')')})"
+        known = err.schema.get("properties", {})
+        unexpected = [k for k in inst if k not in known] if isinstance(inst, Mapping) else []
+        hint = did_you_mean(unexpected[0], known) if unexpected else ""
+        return f"unknown key ({err.message.split('(')[-1].rstrip(')')}{hint})"
     if v in ("minItems", "maxItems"):
         return f"must be a pair [lower, upper] (got {inst!r})"
     return err.message.splitlines()[0]
@@ -492,7 +495,9 @@ def _selection(value: Any, names: Mapping[str, Any], key: str) -> tuple[str, ...
         return tuple(names)
     unknown = [v for v in value if v not in names]
     if unknown:
-        raise ConfigError(f"config key '{key}': unknown name {unknown[0]!r} (configured: {', '.join(names)})")
+        raise ConfigError(
+            f"config key '{key}': unknown name {unknown[0]!r} (configured: {', '.join(names)}{did_you_mean(unknown[0], names)})"
+        )
     return tuple(value)
 
 

@@ -11,3 +11,11 @@ class InputError(ValueError):
 
 class ConfigError(InputError):
     """A configuration value is missing, mistyped or out of its allowed range."""
+
+
+def did_you_mean(name: object, choices) -> str:
+    """' (did you mean X?)' for the choice closest to a mistyped ``name``, or '' when none is close."""
+    import difflib
+
+    close = difflib.get_close_matches(str(name), [str(c) for c in choices], n=1, cutoff=0.6)
+    return f"; did you mean {close[0]}?" if close else ""

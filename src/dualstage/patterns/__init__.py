@@ -15,7 +15,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ..errors import ConfigError, InputError
+from ..errors import ConfigError, InputError, did_you_mean
 from . import excellon, files, paper_like, pcb, raster, spiral
 
 FAMILIES = {
@@ -42,7 +42,10 @@ def validate_params(name: str, spec: Mapping[str, Any]) -> dict[str, Any]:
     """
     family = spec.get("family")
     if family not in FAMILIES:
-        raise ConfigError(f"config key 'patterns.{name}.family': must be one of {', '.join(FAMILIES)} (got {family!r})")
+        raise ConfigError(
+            f"config key 'patterns.{name}.family': must be one of {', '.join(FAMILIES)} (got {family!r}"
+            f"{did_you_mean(family, FAMILIES)})"
+        )
     params_cls = FAMILIES[family].Params
     allowed = {f.name for f in dataclasses.fields(params_cls)}
     given = {k: v for k, v in spec.items() if k != "family"}
@@ -50,7 +53,7 @@ def validate_params(name: str, spec: Mapping[str, Any]) -> dict[str, Any]:
     if unknown:
         raise ConfigError(
             f"config key 'patterns.{name}.{unknown[0]}': unknown parameter for family {family} "
-            f"(allowed: {', '.join(sorted(allowed))})"
+            f"(allowed: {', '.join(sorted(allowed))}{did_you_mean(unknown[0], allowed)})"
         )
     try:
         params = params_cls(**given)

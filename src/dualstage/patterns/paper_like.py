@@ -14,7 +14,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from ._box import at_least, inner, nonnegative, positive
 
@@ -37,6 +36,8 @@ class Params:
 
 def _curve(ctrl: np.ndarray, lo: float, hi: float, per_point: int) -> tuple[np.ndarray, np.ndarray]:
     """The clipped natural cubic spline through ``ctrl`` and its arc length, ``per_point`` samples a control point."""
+    from scipy.interpolate import CubicSpline  # here, not at import: a config error stays quick
+
     spline = CubicSpline(np.arange(len(ctrl)), ctrl, bc_type="natural")
     curve = np.clip(spline(np.linspace(0, len(ctrl) - 1, per_point * len(ctrl))), lo, hi)  # it may bulge out
     arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(curve, axis=0).T))])
