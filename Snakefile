@@ -1,8 +1,8 @@
 # dualstage: reproduce Kalabic, Goldsmith & Di Cairano (ACC 2017).
 #
 #   snakemake -j2                       everything into results/
-#   snakemake -j2 --config stroke.delta=0.02
-#   snakemake -j2 --configfile my.yaml
+#   snakemake -j2 --config 'stroke={delta: 0.02}'   one value (Snakemake refuses dotted keys)
+#   snakemake -j2 --configfile my.yaml              your keys merged over config/config.yaml
 #
 # Rules are thin: each calls the `dualstage` CLI of the environment Snakemake
 # runs in. See README.md and workflow/rules/.
@@ -22,7 +22,7 @@ except ConfigError as err:
     sys.exit(f"dualstage: error: {err}")
 
 DUALSTAGE = dw.console_script()
-CONFIG_FILE = dw.write_effective_config(CFG, "results/config.effective.yaml")
+CONFIG_FILE = "results/config.effective.yaml"  # the validated configuration every rule's command reads
 PATTERNS = list(CFG.select.patterns)
 CONTROLLERS = list(CFG.select.controllers)
 EXTRA_RUNS = list(CFG.extensions.runs)  # written by a user's own rules (extensions.rules)
@@ -45,6 +45,10 @@ for extra_rules in CFG.extensions.rules:
 
     include: extra_rules
 
+
+
+onstart:  # only when jobs run: a dry run (-n), --lint or --list-rules writes nothing
+    dw.write_effective_config(CFG, CONFIG_FILE)
 
 
 rule all:

@@ -5,8 +5,9 @@
 # SI units throughout (s, m, m/s, m/s^2). Validated against
 # workflow/schemas/config.schema.yaml when the workflow is parsed and when the
 # CLI loads it; the package turns it into frozen dataclasses (dualstage.config).
-# Override a single value with `snakemake --config stroke.delta=0.02` (dotted
-# keys reach nested values) or a whole file with `--configfile other.yaml`.
+# Override a single value with `snakemake --config 'stroke={delta: 0.02}'` (Snakemake
+# refuses dotted keys) or `dualstage ... --set stroke.delta=0.02` (the CLI takes dotted
+# keys), or a whole file with `--configfile other.yaml` (keys you set are merged over these).
 
 timing:
   Ts: 0.0356        # slow-stage controller sampling period T_s [s]; Sec. V

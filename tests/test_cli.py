@@ -173,6 +173,7 @@ def test_run_unwritable_output(tmp_path, small_pattern):
     assert len(r.stderr.strip().splitlines()) == 1
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", ["SIGTERM", "SIGKILL"])
 def test_interrupted_run_leaves_no_run_directory(tmp_path, sig):
     """A long run stopped midway leaves nothing that looks like a finished run directory."""

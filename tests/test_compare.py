@@ -18,12 +18,19 @@ def test_table_figure_and_notes(tmp_path, cfg, ecg_run, small_pattern, small_ref
     )
     table = compare.table([stuck, run])
     assert list(table.controller) == ["ecg", "zz"] and len(table) == 2
-    assert table.loc[1, "note"] == f"stuck after point 10 of {len(small_pattern)}"
     md = compare.markdown(table)
-    assert md.count("\n") == 3 and "machining time [s]" in md
-    stuck_row = md.splitlines()[3]
-    assert f"| stuck after point 10 of {len(small_pattern)} |" in stuck_row
-    assert f"{stuck.metrics['machining_time_s']:.4g}" not in stuck_row.split("|")[3]  # no time for an unfinished run
+    assert md.count("\n") == 3
+    head, _, done, stuck_row = md.splitlines()
+    assert [c.strip() for c in head.strip("|").split("|")] == [
+        "pattern", "controller", "machining time [s]", "lower bound [s]", "time / bound", "complete",
+        "max velocity excess [mm/s]", "max acceleration excess [mm/s²]", "step time, median [ms]", "note",
+    ]  # fmt: skip
+    cells = [c.strip() for c in stuck_row.strip("|").split("|")]
+    assert cells[2] == f"stuck after point 10 of {len(small_pattern)}" and cells[4] == "—"  # no time for an unfinished run
+    assert cells[5] == f"no (10/{len(small_pattern)})"
+    cells = [c.strip() for c in done.strip("|").split("|")]
+    assert cells[2] == f"{run.metrics['machining_time_s']:.2f}" and cells[5] == "yes"
+    assert cells[8] == f"{run.metrics['controller_time_median_s'] * 1e3:.3g}"
     written = compare.write_table(table, tmp_path)
     back = pd.read_csv(written[0])
     assert np.isclose(back.machining_time_s[0], run.metrics["machining_time_s"])

@@ -10,6 +10,8 @@ from pathlib import Path
 import pytest
 import yaml
 
+pytestmark = pytest.mark.slow  # a tiny pipeline end to end: about 3 minutes
+
 ROOT = Path(__file__).resolve().parents[1]
 SNAKEMAKE = str(Path(sys.executable).with_name("snakemake"))
 
@@ -100,3 +102,33 @@ def test_bad_value_fails_at_parse_time_naming_the_key(project):
     r = snakemake(project, "-n", "--configfile", "tiny.yaml", "--config", "governor={nbar: 0}")
     assert r.returncode != 0
     assert "config key 'governor.nbar': must be >= 1" in r.stdout + r.stderr
+
+
+def _tree(root):
+    """Every file under ``root`` (outside .snakemake/) with its size and modification time."""
+    return {p.relative_to(root): (p.stat().st_size, p.stat().st_mtime_ns) for p in root.rglob("*")
+            if p.is_file() and ".snakemake" not in p.parts}  # fmt: skip
+
+
+def test_a_dry_run_writes_nothing(project):
+    before = _tree(project)
+    for args in (["-n", "--config", "stroke={delta: 0.02}"], ["--list-rules"], ["--lint"]):
+        snakemake(project, *args, "--configfile", *CONFIGS)
+    assert _tree(project) == before
+
+
+def test_the_commands_in_file_headers_work(project):
+    """Every `snakemake ... --config ...` shown in the Snakefile's and the configuration's header parses (dry run)."""
+    import shlex
+
+    shown = []
+    for name in ("Snakefile", "config/config.yaml"):
+        for line in (ROOT / name).read_text().splitlines():
+            if line.startswith("#") and "snakemake" in line and "--config" in line:
+                command = line.split("`")[1] if "`" in line else line.lstrip("# ").split("  ")[0]
+                shown.append(shlex.split(command))
+    assert len(shown) >= 2
+    for argv in shown:
+        assert argv[0] == "snakemake"
+        r = snakemake(project, *argv[1:], "-n", "--configfile", *CONFIGS)
+        assert r.returncode == 0, f"{' '.join(argv)}: {r.stderr[-1500:]}"

@@ -52,7 +52,7 @@ def row(run) -> dict:
 
 
 def note(info) -> str:
-    """What a reader needs to know about a row: a tuned setting, or where it stopped."""
+    """What a reader needs to know about a row: a tuned setting (where it stopped is in the time column)."""
     parts = []
     tuning = info.get("tuning")
     if tuning:
@@ -60,8 +60,6 @@ def note(info) -> str:
         parts.append(f"{tuning['parameter']} {tuning['value']:.4g} ({found}, {len(tuning['history'])} runs)")
     elif "rate" in info.get("params", {}):
         parts.append(f"rate {info['params']['rate'] or 1 / (info['Ts'] / info['M']):.4g}")
-    if not info["metrics"]["complete"]:
-        parts.append(f"stuck after point {info['metrics']['n_machined']} of {info['n_points']}")
     return "; ".join(parts)
 
 
@@ -70,20 +68,41 @@ def table(runs) -> pd.DataFrame:
     return pd.DataFrame([row(r) for r in runs], columns=list(COLUMNS)).sort_values(["pattern", "controller"], ignore_index=True)
 
 
-def markdown(df: pd.DataFrame) -> str:
-    """The table as GitHub Markdown, with readable headers and rounded numbers.
+# What a reader compares, in the Markdown table (the CSV keeps every column, in SI units):
+# column -> (header with its unit, scale from the CSV's SI value, format)
+SHOWN = {
+    "pattern": ("pattern", None, "{}"),
+    "controller": ("controller", None, "{}"),
+    "machining_time_s": ("machining time [s]", 1.0, "{:.2f}"),
+    "lower_bound_s": ("lower bound [s]", 1.0, "{:.2f}"),
+    "time_over_bound": ("time / bound", 1.0, "{:.2f}"),
+    "complete": ("complete", None, "{}"),
+    "velocity_excess_tf": ("max velocity excess [mm/s]", 1e3, "{:.3g}"),
+    "acceleration_excess_tf": ("max acceleration excess [mm/s²]", 1e3, "{:.3g}"),
+    "controller_median_ms": ("step time, median [ms]", 1.0, "{:.3g}"),
+    "note": ("note", None, "{}"),
+}
 
-    An incomplete run has no machining time: its time cell says where it stopped.
+
+def markdown(df: pd.DataFrame) -> str:
+    """The columns a reader compares (:data:`SHOWN`) as GitHub Markdown, units in the headers.
+
+    An incomplete run has no machining time and no ratio: its time cell says where it stopped.
     """
-    shown = df.rename(columns=COLUMNS)
-    lines = ["| " + " | ".join(shown.columns) + " |", "|" + "---|" * len(shown.columns)]
+    lines = ["| " + " | ".join(head for head, _, _ in SHOWN.values()) + " |", "|" + "---|" * len(SHOWN)]
     for _, r in df.iterrows():
-        cells = [f"{v:.4g}" if isinstance(v, float) else str(v) for v in r]
-        if not r["complete"]:
-            done, total = str(r["n_machined"]).split("/")
-            cells[list(df.columns).index("machining_time_s")] = f"stuck after point {done} of {total}"
-            cells[list(df.columns).index("time_over_bound")] = "—"
-        lines.append("| " + " | ".join(cells) + " |")
+        cells = {}
+        for key, (_, scale, fmt) in SHOWN.items():
+            value = r[key]
+            cells[key] = fmt.format(value * scale if scale is not None else value)
+        done, total = str(r["n_machined"]).split("/")
+        if r["complete"]:
+            cells["complete"] = "yes"
+        else:
+            cells["complete"] = f"no ({done}/{total})"
+            cells["machining_time_s"] = f"stuck after point {done} of {total}"
+            cells["time_over_bound"] = "—"
+        lines.append("| " + " | ".join(cells.values()) + " |")
     return "\n".join(lines)
 
 

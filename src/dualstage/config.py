@@ -256,7 +256,7 @@ def schema() -> dict[str, Any]:
 def expand_dotted(overrides: Mapping[str, Any]) -> dict[str, Any]:
     """Turn ``{"stroke.delta": 0.02}`` into ``{"stroke": {"delta": 0.02}}``.
 
-    Lets ``snakemake --config stroke.delta=0.02`` reach a nested value.
+    Lets ``dualstage ... --set stroke.delta=0.02`` reach a nested value.
     """
     nested: dict[str, Any] = {}
     for key, value in overrides.items():
