@@ -53,7 +53,14 @@ def test_csv_round_trip(tmp_path):
     pts = np.random.default_rng(0).uniform(0.01, 0.2, (50, 2))
     f = tmp_path / "p.csv"
     write_csv(f, pts)
-    np.testing.assert_array_equal(read_csv(f), pts)  # full precision
+    np.testing.assert_allclose(read_csv(f), pts, rtol=5e-12, atol=0)  # 12 significant digits: half a unit in the 12th
+
+
+def test_csv_without_float_noise(tmp_path):
+    """0.1 + 0.07453 is 0.17453000000000002 in binary; the file says 0.17453."""
+    f = tmp_path / "p.csv"
+    write_csv(f, np.array([[0.1 + 0.07453, 0.2]]))
+    assert f.read_text() == "x,y\n0.17453,0.2\n"
 
 
 def test_csv_other_columns_and_order(tmp_path):

@@ -23,7 +23,7 @@ def test_round_trip(tmp_path, run):
     back = rundir.read(out)
     assert set(rundir.RUN_KEYS) <= set(back.info)
     assert list(back.steps.columns[:9]) == list(rundir.STEP_COLUMNS)
-    np.testing.assert_array_equal(back.pattern, run.pattern)
+    np.testing.assert_allclose(back.pattern, run.pattern, rtol=5e-12, atol=0)  # CSV: 12 significant digits
     np.testing.assert_array_equal(back.machined["j"], run.machined["j"])
     m = back.metrics
     assert m["complete"] and m["n_machined"] == len(run.pattern)
@@ -67,3 +67,20 @@ def test_bad_run_directories(tmp_path, run):
     (out / "run.json").write_text(json.dumps(info))
     with pytest.raises(InputError, match="missing key 'metrics'"):
         rundir.read(out)
+
+
+def test_parquet_files_carry_units(tmp_path, run):
+    """Every column of every Parquet file names its unit in the schema (field and table metadata)."""
+    import json
+
+    import pyarrow.parquet as pq
+
+    out = rundir.write(run, tmp_path / "r", recording=False)
+    for name in ("steps", "machined", "samples"):
+        schema = pq.read_schema(out / f"{name}.parquet")
+        units = json.loads(schema.metadata[b"units"])
+        assert set(units) == set(schema.names), name
+        for field in schema:
+            assert field.metadata[b"unit"].decode() == units[field.name]
+    steps = pq.read_schema(out / "steps.parquet")
+    assert json.loads(steps.metadata[b"units"])["excess_acc_tf"] == "m/s^2"

@@ -40,4 +40,5 @@ def test_sweep_nominal_against_robust(cfg, small_pattern):
     assert worst.loc["nominal", "max_excess_rel"] > 0.01
     assert worst.loc["robust", "max_excess_rel"] == 0.0
     assert table.complete.all()
-    assert "| +20% | -20% | 0 | robust | True |" in study.markdown(table)
+    md = study.markdown(table)
+    assert "| +20% | -20% | 0 | robust | yes |" in md and "| noise [µm] |" in md

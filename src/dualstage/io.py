@@ -1,8 +1,9 @@
-"""Atomic output: a result appears complete or not at all."""
+"""Atomic output: a result appears complete or not at all; tables that carry their units."""
 
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import shutil
 import tempfile
@@ -85,3 +86,16 @@ def write_table(table, out_dir: str | Path, stem: str, markdown: str) -> list[Pa
     with atomic_file(md) as tmp:
         tmp.write_text(markdown + "\n")
     return [csv, md]
+
+
+def write_parquet(table, path: str | Path, units: dict[str, str]) -> None:
+    """``table`` as Parquet with each column's unit in the schema: field metadata ``unit`` and a
+    table-level ``units`` JSON map (read back with ``pyarrow.parquet.read_schema``)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    data = pa.Table.from_pandas(table, preserve_index=False)
+    fields = [f.with_metadata({"unit": units[f.name]}) if f.name in units else f for f in data.schema]
+    known = {name: units[name] for name in data.column_names if name in units}
+    meta = {**(data.schema.metadata or {}), b"units": json.dumps(known).encode()}
+    pq.write_table(data.cast(pa.schema(fields, metadata=meta)), path)

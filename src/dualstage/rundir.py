@@ -25,12 +25,21 @@ import numpy as np
 import pandas as pd
 
 from .errors import InputError
-from .io import atomic_dir
+from .io import atomic_dir, write_parquet
 from .patterns import read_csv, write_csv
 
 FORMAT_VERSION = 1
 STEP_COLUMNS = ("k", "t", "vx", "vy", "yx", "yy", "j", "solve_s", "status")
 MACHINED_COLUMNS = ("j", "t")
+# The unit of every column the simulation writes, stored in each Parquet file's schema ("1": a count or an index).
+UNITS = {
+    "k": "1", "t": "s", "vx": "m", "vy": "m", "yx": "m", "yy": "m", "j": "1", "solve_s": "s", "status": "text",
+    "vel_max_tf": "m/s", "acc_max_tf": "m/s^2", "vel_max_tp": "m/s", "acc_max_tp": "m/s^2",
+    "excess_pos_tf": "m", "excess_vel_tf": "m/s", "excess_acc_tf": "m/s^2",
+    "excess_pos_tp": "m", "excess_vel_tp": "m/s", "excess_acc_tp": "m/s^2",
+    "fast_max": "m", "tool_error": "m", "stroke_max": "m", "path_x": "m", "path_y": "m", "ex": "m", "ey": "m",
+    "ydx": "m/s", "yddx": "m/s^2", "ydy": "m/s", "yddy": "m/s^2",
+}  # fmt: skip
 RUN_KEYS = ("controller", "pattern", "n_points", "Ts", "M", "delta", "limits", "plant", "x0", "metrics")
 
 
@@ -58,9 +67,8 @@ def write(run: Run, path: str | Path, recording: bool = True) -> Path:
     path = Path(path)
     with atomic_dir(path) as tmp:
         (tmp / "run.json").write_text(json.dumps(run.info, indent=2, default=_jsonable) + "\n")
-        run.steps.to_parquet(tmp / "steps.parquet", index=False)
-        run.machined.to_parquet(tmp / "machined.parquet", index=False)
-        run.samples.to_parquet(tmp / "samples.parquet", index=False)
+        for name in ("steps", "machined", "samples"):
+            write_parquet(getattr(run, name), tmp / f"{name}.parquet", UNITS)
         write_csv(tmp / "pattern.csv", run.pattern)
         write_csv(tmp / "reference.csv", run.reference)
         if recording:

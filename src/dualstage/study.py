@@ -78,12 +78,12 @@ def sweep(cfg: Config, points: np.ndarray) -> pd.DataFrame:
 
 def markdown(table: pd.DataFrame) -> str:
     cols = ["natural_frequency_error", "damping_error", "noise_position_m", "set", "complete", "machining_time_s", "velocity_excess_rel", "acceleration_excess_rel", "fallbacks", "unverified"]
-    heads = ["omega_n error", "zeta error", "noise [m]", "set", "complete", "machining time [s]", "velocity excess", "acceleration excess", "fallbacks", "unverified"]
+    heads = ["omega_n error", "zeta error", "noise [µm]", "set", "complete", "machining time [s]", "velocity excess [% of limit]", "acceleration excess [% of limit]", "fallbacks", "unverified"]
     lines = ["| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
     for _, r in table[cols].iterrows():
         cells = [
-            f"{r.natural_frequency_error:+.0%}", f"{r.damping_error:+.0%}", f"{r.noise_position_m:.0e}" if r.noise_position_m else "0", r.set, str(r.complete),
-            f"{r.machining_time_s:.2f}", f"{r.velocity_excess_rel:.2%}", f"{r.acceleration_excess_rel:.2%}", str(r.fallbacks), str(r.unverified),
+            f"{r.natural_frequency_error:+.0%}", f"{r.damping_error:+.0%}", f"{r.noise_position_m * 1e6:.3g}", r.set, "yes" if r.complete else "no",
+            f"{r.machining_time_s:.2f}", f"{r.velocity_excess_rel * 100:.2f}", f"{r.acceleration_excess_rel * 100:.2f}", str(r.fallbacks), str(r.unverified),
         ]  # fmt: skip
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)

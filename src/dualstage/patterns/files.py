@@ -18,6 +18,9 @@ from ..errors import InputError
 from ..io import atomic_file
 
 
+CSV_DIGITS = 12  # significant digits of a written coordinate
+
+
 @dataclass(frozen=True)
 class Params:
     """A pattern entry of family ``csv`` names its file."""
@@ -93,8 +96,12 @@ def read_csv_lines(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
 
 
 def write_csv(path: str | Path, points: np.ndarray) -> None:
-    """Write a pattern (or a reference) as CSV with columns x,y, full precision."""
+    """Write a pattern (or a reference) as CSV with columns x,y [m], 12 significant digits.
+
+    12 digits keep 0.1 pm at the stage's 0.1 m scale (far below any machine's resolution) and drop
+    binary float noise: 0.17453, not 0.17453000000000002.
+    """
     points = np.asarray(points, dtype=float)
-    lines = ["x,y"] + [f"{x!r},{y!r}" for x, y in points.tolist()]
+    lines = ["x,y"] + [f"{x:.{CSV_DIGITS}g},{y:.{CSV_DIGITS}g}" for x, y in points.tolist()]
     with atomic_file(path) as tmp:
         tmp.write_text("\n".join(lines) + "\n")
