@@ -9,8 +9,13 @@
 
 import sys
 
+from snakemake.utils import min_version
+
 from dualstage import workflow as dw
 from dualstage.errors import ConfigError
+
+
+min_version("9.0")
 
 
 configfile: "config/config.yaml"
@@ -34,6 +39,7 @@ wildcard_constraints:  # any configured one can be built; the selection is what 
     controller="|".join(CFG.controllers),
 
 
+include: "workflow/rules/common.smk"
 include: "workflow/rules/patterns.smk"
 include: "workflow/rules/reference.smk"
 include: "workflow/rules/figures.smk"
@@ -52,6 +58,7 @@ onstart:  # only when jobs run: a dry run (-n), --lint or --list-rules writes no
 
 
 rule all:
+    """Everything: patterns, references, admissible sets, every run, the paper's figures, the comparison and the study."""
     input:
         expand("results/patterns/{pattern}.csv", pattern=PATTERNS),
         expand("results/references/{pattern}.csv", pattern=PATTERNS),

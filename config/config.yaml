@@ -26,8 +26,8 @@ stroke:
 
 plant:
   slow:             # closed-loop slow-stage servo per axis, eq. (8); the paper gives no matrices
-    natural_frequency_hz: 4.0   # omega_n / (2 pi) [Hz]; our choice, see README "Plant model"
-    damping: 0.8                # zeta [-]; our choice, see README "Plant model"
+    natural_frequency_hz: 4.0   # omega_n / (2 pi) [Hz]; our choice, see docs/model.md "Plant model"
+    damping: 0.8                # zeta [-]; our choice, see docs/model.md "Plant model"
   fast:             # fast stage per axis, eq. (9): overdamped, tracks r - y_s
     time_constant_s: 5.0e-6     # first-order time constant [s]; "much faster than T_s", Sec. III
 
@@ -43,7 +43,7 @@ sets:               # constraint-admissible set P-tilde, eqs. (4), (5), (14)
                                 # 'paper': Y at the T_p instants only, as in Sec. IV-A.1
   max_steps: 2000               # give up the Gilbert-Tan recursion after this many T_p sub-steps
 
-tolerances:         # chosen together; see README "Tolerances" (solver << accept << box margin < eps)
+tolerances:         # chosen together; see docs/model.md "Tolerances" (solver << accept << box margin < eps)
   solver: 1.0e-9              # QP primal feasibility tolerance (normalised rows)
   verify: 1.0e-7              # a QP answer is applied only if it meets P-tilde and S_k to this [m]
   accept: 1.0e-7              # index predictor: a point fits an interval if within delta - margin + accept [m]
@@ -60,7 +60,7 @@ simulation:
     velocity: 0.0             # [m/s]
     seed: 0
 
-robust:             # make the set robust to these bounds (0: nominal set); README "Model mismatch"
+robust:             # make the set robust to these bounds (0: nominal set); docs/robustness.md "Model mismatch"
   natural_frequency: 0.0      # |relative error of omega_n| the tightening covers
   damping: 0.0                # |relative error of zeta|
   noise_position: 0.0         # bound on the position measurement error [m]
@@ -121,15 +121,15 @@ controllers:        # name -> kind (a registered controller) and its parameters;
     kind: ecg       # extended command governor, eqs. (15)-(18), (21)
     qp: fast        # 'fast': DAQP, set up once, warm-started; 'reference': cvxpy + Clarabel (slow)
     deadline_s: 0.0       # a solve slower than this is discarded as late, the shifted plan applied (0: none)
-    fault_fraction: 0.0   # fault injection: this fraction of solves fails (README "Faults")
+    fault_fraction: 0.0   # fault injection: this fraction of solves fails (docs/robustness.md "Faults")
     fault_kind: fail      # 'fail' (solver error) or 'timeout' (missed deadline)
   mpc:
-    kind: mpc       # bounded tracking-error MPC, after the paper's ref. [12]; see README "Baselines"
+    kind: mpc       # bounded tracking-error MPC, after the paper's ref. [12]; see docs/baselines.md
     horizon: 0      # T_s steps optimised; 0 = governor.nbar, the ECG's horizon
     tracking_weight: 1.0    # q on (y - r)^2 at the T_s instants [1/m^2]; our tuning
     rate_weight: 0.01       # q_du on (u_i - u_(i-1))^2 [1/m^2]; our tuning
   freqsplit:
-    kind: freqsplit # frequency separation, the paper's ref. [9]; see README "Baselines"
+    kind: freqsplit # frequency separation, the paper's ref. [9]; see docs/baselines.md
     rate: 0         # point rate [points/s]; 0 = 1/T_f, the full machining rate
     cutoff_hz: 0.5  # Butterworth low-pass cut-off for the slow stage [Hz]; our tuning
     order: 2        # filter order
@@ -144,7 +144,7 @@ select:            # which configured patterns and controllers the workflow runs
   patterns: all
   controllers: all
 
-extensions:         # your own baselines; see README "Add a baseline"
+extensions:         # your own baselines; see docs/add-a-baseline.md
   controller_modules: []    # Python files that define and register a controller (one file each)
   rules: []                 # extra Snakemake rule files (.smk) the Snakefile includes
   runs: []                  # names of runs those rules write as results/runs/{pattern}/{name}

@@ -25,6 +25,6 @@ lock=requirements.lock
 want=$(cat "$lock" pyproject.toml | sha256sum | cut -d' ' -f1)
 if [ "$(cat "$VENV/.installed" 2>/dev/null || true)" != "$want" ]; then
     echo "setting up $VENV (Python $version, pins from $lock) ..." >&2
-    "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check -c "$lock" -e ".[workflow,test]"
+    "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check -c "$lock" -e ".[workflow,test,docs]"
     echo "$want" > "$VENV/.installed"
 fi

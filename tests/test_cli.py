@@ -213,3 +213,26 @@ def test_incomplete_run_says_so_and_fails_unless_allowed(tmp_path, small_pattern
     allowed = run("run", "--pattern", str(pat), "--controller", "ecg", "--out", str(tmp_path / "ok"), "--no-recording",
                   "--allow-incomplete", *short)  # fmt: skip
     assert allowed.returncode == 0 and "INCOMPLETE" in allowed.stdout
+
+
+def test_quiet_and_verbose(tmp_path):
+    """--quiet: nothing but errors; default: the result on stdout and 'done in' on stderr; --verbose: details."""
+    out = str(tmp_path / "p.csv")
+    args = ["pattern", "--family", "spiral", "--param", "n_points=100", "--out", out]
+    quiet, normal, verbose = run(*args, "--quiet"), run(*args), run(*args, "--verbose")
+    assert quiet.returncode == normal.returncode == verbose.returncode == 0
+    assert quiet.stdout == "" and quiet.stderr == ""
+    assert "100 points (spiral)" in normal.stdout and "dualstage pattern: done in" in normal.stderr
+    r = run("run", "--pattern", out, "--controller", "ecg", "--out", str(tmp_path / "r"), "--no-recording", "-v")
+    assert "machining 100 points" in r.stderr and "controller parameters:" in r.stderr  # DEBUG only with -v
+
+
+def test_study_shows_labelled_progress(tmp_path, small_pattern):
+    pat = tmp_path / "p.csv"
+    write_csv(pat, small_pattern[:100])
+    one = ["--set", "study.natural_frequency=[0.1]", "--set", "study.damping=[0.0]", "--set", "study.noise_position=[0.0]"]
+    r = run("study", "--pattern", str(pat), "--out-dir", str(tmp_path / "t"), *one)
+    assert r.returncode == 0, r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if ln.startswith("dualstage study: study ")]
+    assert [ln.split(":")[1].split()[1] for ln in lines] == ["1/2", "2/2"]
+    assert "omega_n +10%" in lines[0] and "nominal set" in lines[0] and "robust set" in lines[1]

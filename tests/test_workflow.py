@@ -24,9 +24,10 @@ CONFIGS = ("tiny.yaml", "my.yaml", "my-rule.yaml")
 
 
 def readme_example(name):
-    """The code block that follows `<!-- example: NAME -->` in README.md, verbatim."""
-    text = (ROOT / "README.md").read_text()
-    after = text.split(f"<!-- example: {name} -->", 1)[1]
+    """The code block that follows `<!-- example: NAME -->` in README.md or a page of docs/, verbatim."""
+    marker = f"<!-- example: {name} -->"
+    text = next(t for t in (p.read_text() for p in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]) if marker in t)
+    after = text.split(marker, 1)[1]
     block = after.split("```", 2)[1]
     return block.split("\n", 1)[1]  # drop the language tag
 
@@ -58,8 +59,9 @@ def test_outputs(project):
     assert (project / "results" / "sets" / "nbar40.npz").exists()
     for name in TINY["patterns"]:
         assert (project / "results" / "runs" / name / "ecg" / "run.json").exists()
-    figures = ["fig1_pattern", "fig2_targets", "fig4_reference_x", "fig5_reference_y", "set_slices"]
-    figures += ["fig6_response", "fig7_stroke_x", "fig8_stroke_y", "fig9_velocity_acceleration", "fig10_machined"]
+    figures = [f"{f}_paper_like" for f in ("fig1_pattern", "fig2_targets", "fig4_reference_x", "fig5_reference_y")]
+    figures += [f"{f}_paper_like_ecg" for f in ("fig6_response", "fig7_stroke_x", "fig8_stroke_y", "fig9_velocity_acceleration", "fig10_machined")]
+    figures += ["set_slices"]
     for fig in figures:
         png = project / "results" / "figures" / f"{fig}.png"
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -132,3 +134,53 @@ def test_the_commands_in_file_headers_work(project):
         assert argv[0] == "snakemake"
         r = snakemake(project, *argv[1:], "-n", "--configfile", *CONFIGS)
         assert r.returncode == 0, f"{' '.join(argv)}: {r.stderr[-1500:]}"
+
+
+def test_lint_is_clean_but_for_conda(project):
+    """`snakemake --lint`: nothing but the advice to use conda environments (the pinned venv is used instead,
+    docs/workflow.md says why)."""
+    r = snakemake(project, "--lint", "--configfile", *CONFIGS)
+    lints = {line.strip() for line in r.stdout.splitlines() + r.stderr.splitlines() if line.strip().startswith("* ")}
+    assert lints == {"* Specify a conda environment or container for each rule.:"}, lints
+
+
+def test_every_rule_explains_itself(project):
+    r = snakemake(project, "--list-rules", "--configfile", *CONFIGS)
+    rules = [line for line in r.stdout.splitlines() if line.strip()]
+    assert len(rules) >= 12  # the built-in rules and the README's user rule
+    assert all(line.endswith(")") and " (" in line for line in rules), rules
+
+
+def test_a_user_rule_reruns_when_its_config_changes(project):
+    r = snakemake(project, "-n", "--configfile", *CONFIGS, "--config", "stroke={delta: 0.02}")
+    assert "rule hold_baseline:" in r.stdout + r.stderr
+
+
+def test_the_report_holds_every_figure_and_table(project, tmp_path):
+    """`snakemake --report`: every figure and table of results/, with its caption; rendered by headless Chromium."""
+    import zipfile
+
+    report = tmp_path / "report.zip"
+    r = snakemake(project, "--report", str(report), "--configfile", *CONFIGS)
+    assert r.returncode == 0, r.stderr[-2000:]
+    names = {Path(n).name for n in zipfile.ZipFile(report).namelist()}
+    results = project / "results"
+    expected = {p.name for p in (results / "figures").glob("*.png")} | {p.name for p in (results / "tables").iterdir()}
+    assert len(expected) >= 15 and expected <= names, expected - names
+    zipfile.ZipFile(report).extractall(tmp_path)
+    html = next(tmp_path.rglob("report.html"))
+    assert "Fig. 10 of the paper" in html.read_text()  # captions are in
+    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
+    if chromium is None:
+        pytest.skip("chromium is not installed (.ci/run installs it)")
+    dom = subprocess.run(
+        [chromium, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+         "--disable-background-networking", "--disable-component-update", "--disable-sync",
+         f"--user-data-dir={tmp_path / 'profile'}", "--virtual-time-budget=10000", "--dump-dom", html.as_uri()],
+        capture_output=True, text=True, timeout=120,
+    ).stdout  # fmt: skip
+    import re
+
+    shown = re.sub(r"<script.*?</script>", "", dom, flags=re.S)  # what the page rendered, not its data
+    for category in ("Paper figures", "Tables", "Comparison", "Model mismatch", "Admissible set"):
+        assert category in shown, f"the rendered report has no {category!r} section"

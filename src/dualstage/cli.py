@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import logging
 import signal
 import sys
 import time
@@ -24,8 +25,26 @@ if TYPE_CHECKING:  # numpy and the configuration (jsonschema) load when a comman
 
     from .config import Config
 
+log = logging.getLogger("dualstage")
+QUIET = {"on": False}  # set by --quiet: results are not echoed on stdout
+
 EXIT_BAD_INPUT = 2
 EXIT_INCOMPLETE = 3  # `dualstage run` left points unmachined (unless --allow-incomplete)
+
+
+def _say(*lines) -> None:
+    """A command's result (what it wrote, its summary) on stdout, unless --quiet."""
+    if not QUIET["on"]:
+        print(*lines)
+
+
+def _logging(args: argparse.Namespace) -> None:
+    """The standard logging module on stderr: INFO by default, DEBUG with --verbose, errors only with --quiet."""
+    level = logging.DEBUG if args.verbose else logging.WARNING if args.quiet else logging.INFO
+    # other libraries keep to warnings; the package's loggers ("dualstage.*") follow the flags
+    logging.basicConfig(level=logging.WARNING, stream=sys.stderr, format=f"dualstage {args.command}: %(message)s", force=True)
+    log.setLevel(level)
+    QUIET["on"] = bool(args.quiet)
 
 
 class IncompleteRun(Exception):
@@ -62,7 +81,7 @@ def cmd_pattern(args: argparse.Namespace) -> None:
     if args.from_file:
         points = _read_pattern(args.from_file, cfg)
         write_csv(args.out, points)
-        print(f"{args.out}: {len(points)} points (from {args.from_file})")
+        _say(f"{args.out}: {len(points)} points (from {args.from_file})")
         return
     if args.name:
         if args.name not in cfg.patterns:
@@ -80,7 +99,7 @@ def cmd_pattern(args: argparse.Namespace) -> None:
         params = validate_params(name, given)
     points = make_pattern(name, family, params, cfg.reference_range)
     write_csv(args.out, points)
-    print(f"{args.out}: {len(points)} points ({family})")
+    _say(f"{args.out}: {len(points)} points ({family})")
 
 
 def cmd_reference(args: argparse.Namespace) -> None:
@@ -94,7 +113,7 @@ def cmd_reference(args: argparse.Namespace) -> None:
     ref = minimal_motion_reference(points, half_width, args.method)
     write_csv(args.out, ref)
     tv = ", ".join(f"{total_variation(ref[:, i]):.6g}" for i in range(2))
-    print(f"{args.out}: reference by {args.method}, travel (x, y) = ({tv}) m")
+    _say(f"{args.out}: reference by {args.method}, travel (x, y) = ({tv}) m")
 
 
 def cmd_reference_table(args: argparse.Namespace) -> None:
@@ -125,7 +144,7 @@ def cmd_reference_table(args: argparse.Namespace) -> None:
         table["speedup_lp_over_taut"] = table.time_lp_s / table.time_taut_s
     with atomic_file(args.out) as tmp:
         table.to_csv(tmp, index=False, float_format="%.9g")
-    print(table.to_string(index=False))
+    _say(table.to_string(index=False))
 
 
 def cmd_figures(args: argparse.Namespace) -> None:
@@ -139,9 +158,9 @@ def cmd_figures(args: argparse.Namespace) -> None:
         raise InputError(f"{args.reference}: {len(ref)} rows, but the pattern {args.pattern} has {len(points)} points")
     from . import plots
 
-    written = plots.reference_figures(points, ref, cfg, Path(args.out_dir))
+    written = plots.reference_figures(points, ref, cfg, Path(args.out_dir), Path(args.pattern).stem)
     for path in written:
-        print(path)
+        _say(path)
 
 
 def cmd_run_figures(args: argparse.Namespace) -> None:
@@ -149,7 +168,7 @@ def cmd_run_figures(args: argparse.Namespace) -> None:
     from . import plots, rundir
 
     for path in plots.run_figures(rundir.read(args.run), Path(args.out_dir)):
-        print(path)
+        _say(path)
 
 
 def cmd_compare(args: argparse.Namespace) -> None:
@@ -167,9 +186,9 @@ def cmd_compare(args: argparse.Namespace) -> None:
         with atomic_file(args.recording) as tmp:
             recording.write_comparison(runs, tmp)
         written.append(Path(args.recording))
-    print(compare.markdown(table))
+    _say(compare.markdown(table))
     for path in written:
-        print(path)
+        _say(path)
 
 
 def cmd_study(args: argparse.Namespace) -> None:
@@ -178,13 +197,14 @@ def cmd_study(args: argparse.Namespace) -> None:
     points = _read_pattern(args.pattern, cfg)
     from . import study
 
+    log.info("sweeping %d settings x 2 sets on %s (%d points)", study.n_settings(cfg), args.pattern, len(points))
     table = study.sweep(cfg, points)
     written = study.write(table, Path(args.out_dir))
     if args.figure:
         written.append(study.figure(table, Path(args.figure)))
-    print(study.markdown(table))
+    _say(study.markdown(table))
     for path in written:
-        print(path)
+        _say(path)
 
 
 def cmd_sets(args: argparse.Namespace) -> None:
@@ -198,7 +218,7 @@ def cmd_sets(args: argparse.Namespace) -> None:
     aset = sets.admissible_set(cfg, nbar)
     sets.save(aset, args.out)
     t = aset.timings
-    print(
+    _say(
         f"{args.out}: nbar={aset.nbar} N={aset.N} kstar={aset.kstar} sub-steps, rows {aset.rows_before} -> "
         f"{aset.rows_after} irredundant, {t['total_s']:.3f} s (redundancy removal {t['redundancy_s']:.3f} s)"
     )
@@ -212,7 +232,7 @@ def cmd_set_figure(args: argparse.Namespace) -> None:
     from . import plots, sets
 
     aset = sets.load(args.set_file, expect=sets.set_params(cfg))
-    print(plots.set_slices(aset, cfg, Path(args.out)))
+    _say(plots.set_slices(aset, cfg, Path(args.out)))
 
 
 def cmd_run(args: argparse.Namespace) -> None:
@@ -236,6 +256,8 @@ def cmd_run(args: argparse.Namespace) -> None:
     spec = cfg.controllers[args.controller]
     resources = Resources(cfg, args.set_file or [])
     controller = make(spec.name, spec.kind, spec.params, cfg, resources)
+    log.info("machining %d points of %s with %s (%s)", len(points), args.pattern, spec.name, spec.kind)
+    log.debug("controller parameters: %s", dataclasses.asdict(spec.params))
     reference = minimal_motion_reference(points, cfg.stroke.delta - cfg.stroke.eps)
     tuning = None
     if getattr(spec.params, "bisect", False):
@@ -267,7 +289,7 @@ def cmd_run(args: argparse.Namespace) -> None:
         )
     else:
         outcome = f"INCOMPLETE: stuck after point {n} of {total} (lower bound {m['lower_bound_s']:.3f} s)"
-    print(
+    _say(
         f"{args.out}: {spec.name} {outcome}; max |v| {m['max_velocity_tf']:.4g} m/s, "
         f"max |a| {m['max_acceleration_tf']:.4g} m/s^2 on the T_f grid; fallbacks {m['fallbacks']}; "
         f"controller median {m['controller_time_median_s'] * 1e3:.3f} ms; wall {wall:.2f} s"
@@ -327,6 +349,9 @@ def _add(sub, name: str, summary: str, description: str, func: Callable) -> argp
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.set_defaults(func=func)
+    talk = p.add_mutually_exclusive_group()
+    talk.add_argument("-v", "--verbose", action="store_true", help="log each step in detail (DEBUG)")
+    talk.add_argument("-q", "--quiet", action="store_true", help="print only errors")
     return p
 
 
@@ -439,8 +464,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     func: Callable[[argparse.Namespace], None] = args.func
+    _logging(args)
+    t0 = time.perf_counter()
     try:
         func(args)
+        log.info("done in %.2f s", time.perf_counter() - t0)
     except InputError as err:
         print(f"dualstage {args.command}: error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT

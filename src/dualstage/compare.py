@@ -114,17 +114,18 @@ def figure(runs, path: Path) -> Path:
     """j(t) of every controller on one plot, and their slow-stage paths over the pattern (one pattern)."""
     import numpy as np
 
+    from .palette import PATTERN, colour
     from .plots import plt, save
 
     fig, (ax_j, ax_xy) = plt.subplots(1, 2, figsize=(13, 5.5), gridspec_kw={"width_ratios": [3, 2]})
     pattern = runs[0].pattern
-    ax_xy.plot(pattern[:, 0], pattern[:, 1], ".", ms=0.8, color="0.7", label="pattern")
-    for i, run in enumerate(sorted(runs, key=lambda r: r.info["controller"])):
+    ax_xy.plot(pattern[:, 0], pattern[:, 1], ".", ms=0.8, color=PATTERN, label="pattern")
+    for run in sorted(runs, key=lambda r: r.info["controller"]):
         t = run.machined["t"].to_numpy()
         m = run.metrics
         label = f"{run.info['controller']}: {m['n_machined']}/{run.info['n_points']}" + (f" in {m['machining_time_s']:.1f} s" if m["complete"] else " (stuck)")
-        ax_j.step(np.r_[0.0, t], np.arange(len(t) + 1), where="post", color=f"C{i}", label=label)
-        ax_xy.plot(run.samples["yx"], run.samples["yy"], "-", lw=0.9, color=f"C{i}", label=run.info["controller"])
+        ax_j.step(np.r_[0.0, t], np.arange(len(t) + 1), where="post", color=colour(run.info["controller"]), label=label)
+        ax_xy.plot(run.samples["yx"], run.samples["yy"], "-", lw=0.9, color=colour(run.info["controller"]), label=run.info["controller"])
     ax_j.axhline(len(pattern), color="k", lw=0.6, ls=":")
     ax_j.set_xlabel("time [s]")
     ax_j.set_ylabel("points machined j(t)")

@@ -17,6 +17,7 @@ import numpy as np  # noqa: E402
 
 from .config import Config  # noqa: E402
 from .io import atomic_file  # noqa: E402
+from .palette import PATTERN, REFERENCE, colour  # noqa: E402
 
 DPI = 150
 AXES = ("x", "y")
@@ -39,8 +40,9 @@ def _range_box(ax: plt.Axes, cfg: Config) -> None:
 def fig1_pattern(points: np.ndarray, ref: np.ndarray, cfg: Config, path: Path) -> Path:
     """Fig. 1: the target pattern (7) (solid) and the desired reference (19) (dotted)."""
     fig, ax = plt.subplots(figsize=(6, 6))
-    ax.plot(points[:, 0], points[:, 1], "-", lw=0.4, color="C0", label="target pattern $c_j$ (7)")
-    ax.plot(ref[:, 0], ref[:, 1], ":", lw=1.5, color="C3", label=r"reference $\hat c_j$ (19)")
+    # the pattern's thousands of segments underneath, light; the reference on top, dark and thicker
+    ax.plot(points[:, 0], points[:, 1], "-", lw=0.3, color=PATTERN, alpha=0.6, zorder=1, label="target pattern $c_j$ (7)")
+    ax.plot(ref[:, 0], ref[:, 1], "-", lw=1.3, color=REFERENCE, zorder=3, label=r"reference $\hat c_j$ (19)")
     _range_box(ax, cfg)
     ax.set_aspect("equal")
     ax.set_xlabel("$x$ [m]")
@@ -79,14 +81,18 @@ def fig_reference_axis(points: np.ndarray, ref: np.ndarray, axis: int, cfg: Conf
     return save(fig, path)
 
 
-def reference_figures(points: np.ndarray, ref: np.ndarray, cfg: Config, out_dir: Path) -> list[Path]:
-    """Write Figs. 1, 2, 4 and 5 into ``out_dir``; returns their paths."""
-    out_dir = Path(out_dir)
+REFERENCE_FIGURES = ("fig1_pattern", "fig2_targets", "fig4_reference_x", "fig5_reference_y")
+RUN_FIGURES = ("fig6_response", "fig7_stroke_x", "fig8_stroke_y", "fig9_velocity_acceleration", "fig10_machined")
+
+
+def reference_figures(points: np.ndarray, ref: np.ndarray, cfg: Config, out_dir: Path, name: str) -> list[Path]:
+    """Write Figs. 1, 2, 4 and 5 of the pattern ``name`` into ``out_dir`` as ``fig*_{name}.png``."""
+    fig1, fig2, fig4, fig5 = (Path(out_dir) / f"{stem}_{name}.png" for stem in REFERENCE_FIGURES)
     return [
-        fig1_pattern(points, ref, cfg, out_dir / "fig1_pattern.png"),
-        fig2_targets(points, out_dir / "fig2_targets.png"),
-        fig_reference_axis(points, ref, 0, cfg, 4, out_dir / "fig4_reference_x.png"),
-        fig_reference_axis(points, ref, 1, cfg, 5, out_dir / "fig5_reference_y.png"),
+        fig1_pattern(points, ref, cfg, fig1),
+        fig2_targets(points, fig2),
+        fig_reference_axis(points, ref, 0, cfg, 4, fig4),
+        fig_reference_axis(points, ref, 1, cfg, 5, fig5),
     ]
 
 
@@ -163,8 +169,8 @@ def stroke_envelope(run) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def fig6_response_2d(run, path: Path) -> Path:
     """Fig. 6: the slow stage's path (y_s^x, y_s^y) against the pattern (7)."""
     fig, ax = plt.subplots(figsize=(6, 6))
-    ax.plot(run.pattern[:, 0], run.pattern[:, 1], ".", ms=1.0, color="0.6", label="pattern $c_j$ (7)")
-    ax.plot(run.samples["yx"], run.samples["yy"], "-", lw=1.2, color="C0", label="slow stage $(y_s^x, y_s^y)$")
+    ax.plot(run.pattern[:, 0], run.pattern[:, 1], ".", ms=1.0, color=PATTERN, label="pattern $c_j$ (7)")
+    ax.plot(run.samples["yx"], run.samples["yy"], "-", lw=1.2, color=colour(run.info["controller"]), label="slow stage $(y_s^x, y_s^y)$")
     ax.set_aspect("equal")
     ax.set_xlabel("$x$ [m]")
     ax.set_ylabel("$y$ [m]")
@@ -229,21 +235,28 @@ def fig10_machined(run, path: Path) -> Path:
     axs[0].set_ylabel("points machined $j(t)$")
     per_step = np.bincount(np.floor(t / Ts - 1e-9).astype(int), minlength=len(run.steps))
     axs[1].bar(run.steps["t"], per_step, width=Ts, align="edge", color="C0")
-    axs[1].axhline(M, ls="--", color="k", lw=0.8, label=f"M = {M}")
+    top = max(int(per_step.max(initial=0)), 1)
+    if M <= 1.3 * top:
+        axs[1].axhline(M, ls="--", color="k", lw=0.8, label=f"M = {M}, the most per $T_s$")
+        axs[1].legend(fontsize=8)
+    else:  # scaled to the bars, not to M (they would be squashed into a few per cent of the panel)
+        axs[1].text(0.99, 0.95, f"at most {top} per $T_s$; the limit M = {M} is off the scale", transform=axs[1].transAxes,
+                    ha="right", va="top", fontsize=8)  # fmt: skip
+    axs[1].set_ylim(0, 1.25 * max(top, M if M <= 1.3 * top else top))
     axs[1].set_ylabel("points per $T_s$")
     axs[1].set_xlabel("time [s]")
-    axs[1].legend(fontsize=8)
     axs[0].set_title(f"Fig. 10: {len(t)} of {run.info['n_points']} points machined")
     return save(fig, path)
 
 
 def run_figures(run, out_dir: Path) -> list[Path]:
-    """Figs. 6-10 of a run directory."""
-    out_dir = Path(out_dir)
+    """Figs. 6-10 of a run directory, as ``fig*_{pattern}_{controller}.png`` in ``out_dir``."""
+    tag = f"{run.info['pattern_name']}_{run.info['controller']}"
+    fig6, fig7, fig8, fig9, fig10 = (Path(out_dir) / f"{stem}_{tag}.png" for stem in RUN_FIGURES)
     return [
-        fig6_response_2d(run, out_dir / "fig6_response.png"),
-        fig_stroke_axis(run, 0, 7, out_dir / "fig7_stroke_x.png"),
-        fig_stroke_axis(run, 1, 8, out_dir / "fig8_stroke_y.png"),
-        fig9_velocity_acceleration(run, out_dir / "fig9_velocity_acceleration.png"),
-        fig10_machined(run, out_dir / "fig10_machined.png"),
+        fig6_response_2d(run, fig6),
+        fig_stroke_axis(run, 0, 7, fig7),
+        fig_stroke_axis(run, 1, 8, fig8),
+        fig9_velocity_acceleration(run, fig9),
+        fig10_machined(run, fig10),
     ]

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import logging
+import time
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +28,7 @@ from .reference import minimal_motion_reference
 from .sets import robust_margins
 from .simulate import simulate
 
+log = logging.getLogger(__name__)
 STEADY_STATE_FACTOR = 2.0  # V' keeps this multiple of the robust position margin from the limits
 
 
@@ -37,6 +40,12 @@ def robust_config(cfg: Config) -> Config:
     return dataclasses.replace(cfg, sets=dataclasses.replace(cfg.sets, steady_state_margin=max(cfg.sets.steady_state_margin, STEADY_STATE_FACTOR * margin)))
 
 
+def n_settings(cfg: Config) -> int:
+    """How many mismatch and noise settings the sweep runs (each with both sets)."""
+    st = cfg.study
+    return len(st.natural_frequency) * len(st.damping) * len(st.noise_position)
+
+
 def sweep(cfg: Config, points: np.ndarray) -> pd.DataFrame:
     """Run the study's controller on ``points`` at every setting, nominal and robust."""
     st = cfg.study
@@ -45,9 +54,9 @@ def sweep(cfg: Config, points: np.ndarray) -> pd.DataFrame:
     resources = {name: Resources(c) for name, c in variants.items()}
     reference = minimal_motion_reference(points, cfg.stroke.delta - cfg.stroke.eps)  # the same in every setting
     rows = []
-    for (fw, fz, noise), (variant, vcfg) in itertools.product(
-        itertools.product(st.natural_frequency, st.damping, st.noise_position), variants.items()
-    ):
+    cases = list(itertools.product(itertools.product(st.natural_frequency, st.damping, st.noise_position), variants.items()))
+    for case, ((fw, fz, noise), (variant, vcfg)) in enumerate(cases, start=1):
+        t0 = time.perf_counter()
         sim = dataclasses.replace(vcfg.simulation, mismatch=Mismatch(fw, fz), noise=Noise(noise, 0.0, 0))
         run_cfg = dataclasses.replace(vcfg, simulation=sim)
         run = simulate(make(spec.name, spec.kind, spec.params, run_cfg, resources[variant]), points, reference, run_cfg)
@@ -73,6 +82,13 @@ def sweep(cfg: Config, points: np.ndarray) -> pd.DataFrame:
                 "unverified": int(np.sum(status == "fallback_unverified")),
             }
         )
+        r = rows[-1]
+        log.info(
+            "study %d/%d: omega_n %+.0f%%, zeta %+.0f%%, noise %.3g µm, %s set: %s, largest excess %.2f %% of a limit (%.1f s)",
+            case, len(cases), fw * 100, fz * 100, noise * 1e6, variant,
+            f"complete in {r['machining_time_s']:.2f} s" if r["complete"] else f"stuck after point {r['machined']} of {len(points)}",
+            r["max_excess_rel"] * 100, time.perf_counter() - t0,
+        )  # fmt: skip
     return pd.DataFrame(rows)
 
 
@@ -97,7 +113,7 @@ def figure(table: pd.DataFrame, path: Path) -> Path:
     for (variant, noise), group in table.groupby(["set", "noise_position_m"]):
         worst = group.groupby("natural_frequency_error").agg(excess=("max_excess_rel", "max"), time=("machining_time_s", "max"))
         style = "-o" if variant == "nominal" else "--s"
-        label = f"{variant} set, noise {noise:.0e} m" if noise else f"{variant} set, no noise"
+        label = f"{variant} set, noise {noise * 1e6:.3g} µm" if noise else f"{variant} set, no noise"
         ax_e.plot(worst.index * 100, worst.excess * 100, style, label=label)
         ax_t.plot(worst.index * 100, worst.time, style, label=label)
     ax_e.set_xlabel("natural-frequency error of the plant [%] (worst over the damping errors)")

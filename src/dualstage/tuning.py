@@ -10,12 +10,15 @@ completing rate the bisection found, with its history.
 from __future__ import annotations
 
 import dataclasses
+import logging
+import time
 
 import numpy as np
 
 from .controllers import make
 from .simulate import simulate
 
+log = logging.getLogger(__name__)
 SETTLE_S = 2.0  # after the open-loop command ends, the slow stage settles within this long (4 Hz servo)
 
 
@@ -33,12 +36,17 @@ def fastest_completing(spec, points, reference, cfg, resources, hi: float, rel_t
     history = []
 
     def completes(rate: float) -> bool:
+        t0 = time.perf_counter()
         params = dataclasses.replace(spec.params, rate=rate, bisect=False)
         limit = min(cfg.simulation.time_limit_s, J / rate + SETTLE_S)  # nothing changes once the command ends
         short = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, time_limit_s=limit))
         run = simulate(make(spec.name, spec.kind, params, short, resources), points, reference, short)
         done = len(run.machined["j"]) == J
         history.append({"rate": rate, "complete": done, "machining_time_s": float(run.machined["t"][-1]) if len(run.machined["t"]) else None})
+        log.info(
+            "rate search, run %d (at most %d): %.4g points/s %s (%.1f s)", len(history), max_runs, rate,
+            "completes" if done else f"stops after point {len(run.machined['j'])} of {J}", time.perf_counter() - t0,
+        )  # fmt: skip
         return done
 
     if completes(hi):

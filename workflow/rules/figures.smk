@@ -2,18 +2,21 @@
 
 
 rule reference_figures:
+    """The paper's Figs. 1, 2, 4 and 5 (pattern, targets, reference per axis) for the default pattern."""
     input:
         pattern=f"results/patterns/{DEFAULT}.csv",
         reference=f"results/references/{DEFAULT}.csv",
     output:
-        "results/figures/fig1_pattern.png",
-        "results/figures/fig2_targets.png",
-        "results/figures/fig4_reference_x.png",
-        "results/figures/fig5_reference_y.png",
+        report(f"results/figures/fig1_pattern_{DEFAULT}.png", caption="../report/fig1_pattern.rst", category="Paper figures"),
+        report(f"results/figures/fig2_targets_{DEFAULT}.png", caption="../report/fig2_targets.rst", category="Paper figures"),
+        report(f"results/figures/fig4_reference_x_{DEFAULT}.png", caption="../report/fig4_reference_x.rst", category="Paper figures"),
+        report(f"results/figures/fig5_reference_y_{DEFAULT}.png", caption="../report/fig5_reference_y.rst", category="Paper figures"),
     params:
         sig=lambda w: dw.signature(CFG, "stroke", "limits"),
+        dualstage=DUALSTAGE,
+        config=CONFIG_FILE,
     log:
         "results/logs/reference_figures.log",
     shell:
-        "{DUALSTAGE} figures --pattern {input.pattern} --reference {input.reference}"
-        " --config {CONFIG_FILE} --out-dir results/figures > {log} 2>&1"
+        "{params.dualstage} figures --pattern {input.pattern} --reference {input.reference}"
+        " --config {params.config} --out-dir results/figures > {log} 2>&1"

@@ -2,27 +2,33 @@
 
 
 rule reference:
+    """The minimal-motion slow-stage reference (eq. 20) of a pattern, by the taut-string method."""
     input:
         "results/patterns/{pattern}.csv",
     output:
         "results/references/{pattern}.csv",
     params:
         sig=lambda w: dw.signature(CFG, "stroke", "limits.position", "sets.steady_state_margin"),
+        dualstage=DUALSTAGE,
+        config=CONFIG_FILE,
     log:
         "results/logs/reference/{pattern}.log",
     shell:
-        "{DUALSTAGE} reference --pattern {input} --method taut --config {CONFIG_FILE} --out {output} > {log} 2>&1"
+        "{params.dualstage} reference --pattern {input} --method taut --config {params.config} --out {output} > {log} 2>&1"
 
 
 rule reference_table:
+    """Travel and compute time of the reference by every method (taut string, LP), per pattern and axis."""
     input:
         expand("results/patterns/{pattern}.csv", pattern=PATTERNS),
     output:
-        "results/tables/reference.csv",
+        report("results/tables/reference.csv", caption="../report/reference_table.rst", category="Tables"),
     params:
         sig=lambda w: dw.signature(CFG, "stroke", "reference", "limits.position", "sets.steady_state_margin"),
         patterns=lambda w, input: " ".join(f"--pattern {p}" for p in input),
+        dualstage=DUALSTAGE,
+        config=CONFIG_FILE,
     log:
         "results/logs/reference_table.log",
     shell:
-        "{DUALSTAGE} reference-table {params.patterns} --config {CONFIG_FILE} --out {output} > {log} 2>&1"
+        "{params.dualstage} reference-table {params.patterns} --config {params.config} --out {output} > {log} 2>&1"

@@ -6,26 +6,32 @@ SET_KEYS = ("timing.Ts", "timing.N", "limits", "plant.slow", "sets", "robust")
 
 
 rule admissible_set:
+    """The constraint-admissible set P-tilde (eqs. 4, 5, 14) for horizon nbar, redundant rows removed, as .npz."""
     output:
         "results/sets/nbar{nbar}.npz",
     wildcard_constraints:
         nbar=r"\d+",
     params:
         sig=lambda w: dw.signature(CFG, *SET_KEYS),
+        dualstage=DUALSTAGE,
+        config=CONFIG_FILE,
     log:
         "results/logs/sets/nbar{nbar}.log",
     shell:
-        "{DUALSTAGE} sets --nbar {wildcards.nbar} --config {CONFIG_FILE} --out {output} > {log} 2>&1"
+        "{params.dualstage} sets --nbar {wildcards.nbar} --config {params.config} --out {output} > {log} 2>&1"
 
 
 rule set_figure:
+    """Two slices of the ECG's admissible set with the constraint boundaries drawn."""
     input:
         f"results/sets/nbar{CFG.governor.nbar}.npz",
     output:
-        "results/figures/set_slices.png",
+        report("results/figures/set_slices.png", caption="../report/set_slices.rst", category="Admissible set"),
     params:
         sig=lambda w: dw.signature(CFG, *SET_KEYS, "governor.nbar"),
+        dualstage=DUALSTAGE,
+        config=CONFIG_FILE,
     log:
         "results/logs/sets/figure.log",
     shell:
-        "{DUALSTAGE} set-figure --set-file {input} --config {CONFIG_FILE} --out {output} > {log} 2>&1"
+        "{params.dualstage} set-figure --set-file {input} --config {params.config} --out {output} > {log} 2>&1"
