@@ -18,18 +18,30 @@ def rrd(tmp_path_factory, cfg, ecg_run, small_pattern, small_reference):
 
 
 def rows(path):
+    """Rows on a timeline per entity (static rows apart), and the timelines of each entity."""
     counts, timelines = {}, {}
     for chunk in RrdReader(path).stream().to_chunks():
-        counts[chunk.entity_path] = counts.get(chunk.entity_path, 0) + chunk.num_rows
+        if chunk.timeline_names:
+            counts[chunk.entity_path] = counts.get(chunk.entity_path, 0) + chunk.num_rows
         timelines.setdefault(chunk.entity_path, set()).update(chunk.timeline_names)
     return counts, timelines
+
+
+def statics(path):
+    """The static components logged at each entity: {entity: {column name: values}}."""
+    out = {}
+    for chunk in RrdReader(path).stream().to_chunks():
+        if not chunk.timeline_names:
+            batch = chunk.to_record_batch()
+            out.setdefault(chunk.entity_path, {}).update({n: batch.column(n).to_pylist() for n in batch.schema.names})
+    return out
 
 
 def test_recording_holds_the_run(rrd):
     path, run = rrd
     counts, timelines = rows(path)
     n_steps, n_machined = len(run.steps), len(run.machined)
-    assert counts["/pattern/targets"] == 1 and counts["/pattern/reference"] == 1  # static
+    assert "/pattern/targets" not in counts and "/pattern/reference" not in counts  # static only
     assert counts["/pattern/machined"] == n_machined
     assert counts["/stage/position"] == n_steps
     assert counts["/progress/machined"] == n_steps
@@ -68,3 +80,56 @@ def test_comparison_recording(tmp_path, rrd):
     recording.write_comparison([run, other], tmp_path / "c.rrd")
     counts, _ = rows(tmp_path / "c.rrd")
     assert counts["/small/ecg/pattern/machined"] == counts["/small/other/pattern/machined"] == len(run.machined)
+
+
+def _static(path, entity, field):
+    """The first value of a static component whose column name contains ``field``."""
+    cols = statics(path)[entity]
+    name = next(n for n in cols if field in n.lower())
+    value = cols[name][0]
+    return value[0] if isinstance(value, list) else value
+
+
+def test_series_named_and_coloured_once(rrd):
+    """Each series has a name and a colour, set statically: the controller's colour (palette) for its
+    values, grey for the limits, so 'lower' and 'value' never share a colour."""
+    from dualstage import palette
+
+    path, _ = rrd
+    ecg = int.from_bytes(bytes([*palette.rgb("ecg"), 255]), "big")
+    for axis in "xy":
+        value, lower = f"/stage/{axis}/position/value", f"/stage/{axis}/position/lower"
+        assert _static(path, value, "names") == f"ecg: {axis} position"
+        assert _static(path, lower, "names") == "lower position limit"
+        assert _static(path, value, "colors") == ecg != _static(path, lower, "colors")
+    assert _static(path, "/stage/position", "colors") == ecg
+    radii = statics(path)  # the stage's dots are smaller than the reference would need to hide it
+    assert recording.STAGE_RADIUS < 2 * recording.REFERENCE_RADIUS and radii
+
+
+@pytest.mark.slow
+def test_the_real_viewer_shows_the_combined_recording(tmp_path, rrd):
+    """Open a comparison recording in the real rerun viewer (headless: Xvfb, Mesa's software Vulkan) and
+    check its screenshot is not blank: many colours, and the controllers' own colours among them."""
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location("viewer_screenshot", Path(__file__).resolve().parents[1] / "scripts" / "viewer_screenshot.py")
+    shot = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(shot)
+    if shot.missing():
+        pytest.skip(f"not installed: {', '.join(shot.missing())} (.ci/run installs them)")
+    from PIL import Image
+
+    from dualstage import palette
+
+    _, run = rrd
+    other = rundir.Run({**run.info, "controller": "mpc"}, run.steps, run.machined, run.samples, run.pattern, run.reference)
+    recording.write_comparison([run, other], tmp_path / "c.rrd")
+    png = shot.screenshot(tmp_path / "c.rrd", tmp_path / "viewer.png", window="1200x800")
+    image = np.asarray(Image.open(png).convert("RGB"))
+    assert image.shape[0] >= 800 and image.shape[1] >= 1200
+    assert image.std() > 10 and len(np.unique(image.reshape(-1, 3), axis=0)) > 200  # not a blank screen
+    for name in ("ecg", "mpc"):
+        near = np.abs(image.astype(int) - np.array(palette.rgb(name))).max(axis=2) < 20
+        assert near.sum() > 200, f"{name}'s colour is not on the screen"
