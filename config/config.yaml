@@ -5,8 +5,9 @@
 # SI units throughout (s, m, m/s, m/s^2). Validated against
 # workflow/schemas/config.schema.yaml when the workflow is parsed and when the
 # CLI loads it; the package turns it into frozen dataclasses (dualstage.config).
-# Override a single value with `snakemake --config stroke.delta=0.02` (dotted
-# keys reach nested values) or a whole file with `--configfile other.yaml`.
+# Override a single value with `snakemake --config 'stroke={delta: 0.02}'` (Snakemake
+# refuses dotted keys) or `dualstage ... --set stroke.delta=0.02` (the CLI takes dotted
+# keys), or a whole file with `--configfile other.yaml` (keys you set are merged over these).
 
 timing:
   Ts: 0.0356        # slow-stage controller sampling period T_s [s]; Sec. V
@@ -30,8 +31,8 @@ plant:
                                 # DC gain 1 (or normalize: true), relative degree >= 2; our
                                 # generalisation, see docs/your-machine.md. A slow_y key (same
                                 # form) gives the y axis its own model.
-    natural_frequency_hz: 4.0   # omega_n / (2 pi) [Hz]; our choice, see README "Plant model"
-    damping: 0.8                # zeta [-]; our choice, see README "Plant model"
+    natural_frequency_hz: 4.0   # omega_n / (2 pi) [Hz]; our choice, see docs/model.md "Plant model"
+    damping: 0.8                # zeta [-]; our choice, see docs/model.md "Plant model"
   fast:             # fast stage per axis, eq. (9): overdamped, tracks r - y_s
     time_constant_s: 5.0e-6     # first-order time constant [s]; "much faster than T_s", Sec. III
 
@@ -50,7 +51,7 @@ sets:               # constraint-admissible set P-tilde, eqs. (4), (5), (14)
                                 # our choice, docs/beyond-the-paper.md "Inter-sample constraints"
   max_steps: 2000               # give up the Gilbert-Tan recursion after this many T_p sub-steps
 
-tolerances:         # chosen together; see README "Tolerances" (solver << accept << box margin < eps)
+tolerances:         # chosen together; see docs/model.md "Tolerances" (solver << accept << box margin < eps)
   solver: 1.0e-9              # QP primal feasibility tolerance (normalised rows)
   verify: 1.0e-7              # a QP answer is applied only if it meets P-tilde and S_k to this [m]
   accept: 1.0e-7              # index predictor: a point fits an interval if within delta - margin + accept [m]
@@ -71,7 +72,7 @@ simulation:
     velocity: 0.0             # [m/s]
     seed: 0
 
-robust:             # make the set robust to these bounds (0: nominal set); README "Model mismatch"
+robust:             # make the set robust to these bounds (0: nominal set); docs/robustness.md "Model mismatch"
   natural_frequency: 0.0      # |relative error of omega_n| the tightening covers
   damping: 0.0                # |relative error of zeta|
   noise_position: 0.0         # bound on the position measurement error [m]
@@ -133,10 +134,10 @@ controllers:        # name -> kind (a registered controller) and its parameters;
     qp: fast        # 'fast': DAQP, set up once, warm-started; 'reference': cvxpy + Clarabel (slow)
     eq21: machined_by     # eq. (21): r at the first point not yet machined by t_k+l (the formula; default)
     deadline_s: 0.0       # a solve slower than this is discarded as late, the shifted plan applied (0: none)
-    fault_fraction: 0.0   # fault injection: this fraction of solves fails (README "Faults")
+    fault_fraction: 0.0   # fault injection: this fraction of solves fails (docs/robustness.md "Faults")
     fault_kind: fail      # 'fail' (solver error) or 'timeout' (missed deadline)
   mpc:
-    kind: mpc       # bounded tracking-error MPC, after the paper's ref. [12]; see README "Baselines"
+    kind: mpc       # bounded tracking-error MPC, after the paper's ref. [12]; see docs/baselines.md
     horizon: 0      # T_s steps optimised; 0 = governor.nbar, the ECG's horizon
     tracking_weight: 1.0    # q on (y - r)^2 at the T_s instants [1/m^2]; our tuning
     rate_weight: 0.01       # q_du on (u_i - u_(i-1))^2 [1/m^2]; our tuning
@@ -159,7 +160,7 @@ controllers:        # name -> kind (a registered controller) and its parameters;
     window: 8       # a merge is tested on an LP over this many T_s either side (exact splice); our
                     # choice, about the servo's settling time (0.3 s at 4 Hz, zeta 0.8)
   freqsplit:
-    kind: freqsplit # frequency separation, the paper's ref. [9]; see README "Baselines"
+    kind: freqsplit # frequency separation, the paper's ref. [9]; see docs/baselines.md
     rate: 0         # point rate [points/s]; 0 = 1/T_f, the full machining rate
     cutoff_hz: 0.5  # Butterworth low-pass cut-off for the slow stage [Hz]; our tuning
     order: 2        # filter order
@@ -182,7 +183,7 @@ select:            # which configured patterns and controllers the workflow runs
   patterns: all
   controllers: all
 
-extensions:         # your own baselines; see README "Add a baseline"
+extensions:         # your own baselines; see docs/add-a-baseline.md
   controller_modules: []    # Python files that define and register a controller (one file each)
   rules: []                 # extra Snakemake rule files (.smk) the Snakefile includes
   runs: []                  # names of runs those rules write as results/runs/{pattern}/{name}

@@ -16,10 +16,73 @@ def run(*args):
     return subprocess.run([sys.executable, "-m", "dualstage", *args], capture_output=True, text=True)
 
 
+SUBCOMMANDS = ["pattern", "reference", "reference-table", "figures", "sets", "set-figure", "run", "run-figures", "compare", "study"]
+HEAVY = ("control", "cvxpy", "numba", "matplotlib", "scipy.signal", "daqp", "rerun")
+
+
 def test_help_for_every_subcommand():
-    for sub in ["pattern", "reference", "reference-table", "figures", "sets", "set-figure", "run", "run-figures", "compare"]:
-        r = run(sub, "--help")
-        assert r.returncode == 0 and "usage: dualstage " + sub in r.stdout
+    """Each subcommand's --help: a description paragraph, an example that names the command, the exit codes."""
+    from dualstage.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, __import__("argparse")._SubParsersAction))
+    assert sorted(sub.choices) == sorted(SUBCOMMANDS)
+    for name in SUBCOMMANDS:
+        r = run(name, "--help")
+        assert r.returncode == 0 and "usage: dualstage " + name in r.stdout
+        body = r.stdout.split("\n\n")
+        assert len(body[1].split()) >= 5, f"{name}: no description"
+        example = r.stdout.split("example:\n", 1)[1].splitlines()[0].strip()
+        assert example.startswith(f"dualstage {name} "), f"{name}: no example"
+        assert "exit status: 0 done; 2 bad input" in r.stdout
+
+
+def test_version():
+    from dualstage import __version__
+
+    r = run("--version")
+    assert r.returncode == 0 and r.stdout.strip() == f"dualstage {__version__}"
+
+
+@pytest.mark.parametrize(
+    "args, suggestion",
+    [
+        (["rnu"], "did you mean run?"),
+        (["run", "--pattern", "p.csv", "--controller", "ecgg", "--out", "o"], "did you mean ecg?"),
+        (["run", "--pattern", "p.csv", "--controller", "ecg", "--out", "o", "--set", "stroke.delt=0.02"], "did you mean delta?"),
+        (["pattern", "--family", "spirl", "--out", "o.csv"], "did you mean spiral?"),
+        (["pattern", "--family", "spiral", "--param", "turn=3", "--out", "o.csv"], "did you mean turns?"),
+        (["pattern", "--name", "paperlike", "--out", "o.csv"], "did you mean paper_like?"),
+    ],
+    ids=["subcommand", "controller", "config-key", "family", "family-parameter", "pattern-name"],
+)
+def test_did_you_mean(tmp_path, args, suggestion):
+    r = subprocess.run([sys.executable, "-m", "dualstage", *args], capture_output=True, text=True, cwd=tmp_path)
+    assert r.returncode == 2 and suggestion in r.stderr and len(r.stderr.strip().splitlines()) <= 3
+    assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["run", "--pattern", "nope.csv", "--controller", "ecg", "--out", "o"],
+        ["run", "--pattern", "p.csv", "--controller", "ecg", "--out", "o", "--set", "timing.M=0"],
+        ["study", "--pattern", "nope.csv", "--out-dir", "o"],
+        ["sets", "--nbar", "-1", "--out", "o.npz"],
+        ["figures", "--pattern", "nope.csv", "--reference", "r.csv", "--out-dir", "o"],
+    ],
+    ids=["run-missing-pattern", "run-bad-config", "study-missing-pattern", "sets-bad-nbar", "figures-missing-pattern"],
+)
+def test_bad_input_fails_before_the_heavy_imports(tmp_path, args):
+    """A config or input error is reported before python-control, cvxpy, numba or matplotlib are imported
+    (they cost seconds; benchmarks/bench_cli_errors.py measures the wall time)."""
+    (tmp_path / "p.csv").write_text("x,y\n0.1,0.1\n")
+    code = (
+        "import sys; from dualstage.cli import main; rc = main(sys.argv[1:]); "
+        f"print(sorted(m for m in {HEAVY!r} if m in sys.modules)); sys.exit(rc)"
+    )
+    r = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, cwd=tmp_path)
+    assert r.returncode == 2, r.stderr
+    assert r.stdout.strip() == "[]", f"imported before the error: {r.stdout}"
 
 
 def test_pattern_and_reference(tmp_path, cfg):
@@ -134,3 +197,43 @@ def test_interrupted_run_leaves_no_run_directory(tmp_path, sig):
     assert not out.exists()
     leftovers = list((tmp_path / "runs").rglob("*")) if (tmp_path / "runs").exists() else []
     assert not any(p.name == "run.json" for p in leftovers)
+
+
+def test_incomplete_run_says_so_and_fails_unless_allowed(tmp_path, small_pattern):
+    """Points left at the time limit: INCOMPLETE on the summary line, exit 3; --allow-incomplete exits 0.
+    The run directory is written either way (the comparison still gets its row)."""
+    pat = tmp_path / "p.csv"
+    write_csv(pat, small_pattern[:120])
+    short = ("--set", "simulation.time_limit_s=0.5")
+    out = tmp_path / "stuck"
+    r = run("run", "--pattern", str(pat), "--controller", "ecg", "--out", str(out), "--no-recording", *short)
+    assert r.returncode == 3, r.stderr
+    assert "INCOMPLETE: stuck after point" in r.stdout and "of 120" in r.stdout and "machined" not in r.stdout
+    assert "INCOMPLETE" in r.stderr and "--allow-incomplete" in r.stderr
+    assert (out / "run.json").exists()
+    allowed = run("run", "--pattern", str(pat), "--controller", "ecg", "--out", str(tmp_path / "ok"), "--no-recording",
+                  "--allow-incomplete", *short)  # fmt: skip
+    assert allowed.returncode == 0 and "INCOMPLETE" in allowed.stdout
+
+
+def test_quiet_and_verbose(tmp_path):
+    """--quiet: nothing but errors; default: the result on stdout and 'done in' on stderr; --verbose: details."""
+    out = str(tmp_path / "p.csv")
+    args = ["pattern", "--family", "spiral", "--param", "n_points=100", "--out", out]
+    quiet, normal, verbose = run(*args, "--quiet"), run(*args), run(*args, "--verbose")
+    assert quiet.returncode == normal.returncode == verbose.returncode == 0
+    assert quiet.stdout == "" and quiet.stderr == ""
+    assert "100 points (spiral)" in normal.stdout and "dualstage pattern: done in" in normal.stderr
+    r = run("run", "--pattern", out, "--controller", "ecg", "--out", str(tmp_path / "r"), "--no-recording", "-v")
+    assert "machining 100 points" in r.stderr and "controller parameters:" in r.stderr  # DEBUG only with -v
+
+
+def test_study_shows_labelled_progress(tmp_path, small_pattern):
+    pat = tmp_path / "p.csv"
+    write_csv(pat, small_pattern[:100])
+    one = ["--set", "study.natural_frequency=[0.1]", "--set", "study.damping=[0.0]", "--set", "study.noise_position=[0.0]"]
+    r = run("study", "--pattern", str(pat), "--out-dir", str(tmp_path / "t"), *one)
+    assert r.returncode == 0, r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if ln.startswith("dualstage study: study ")]
+    assert [ln.split(":")[1].split()[1] for ln in lines] == ["1/2", "2/2"]
+    assert "omega_n +10%" in lines[0] and "nominal set" in lines[0] and "robust set" in lines[1]

@@ -170,7 +170,7 @@ def test_prediction_model_is_the_zoh_of_the_servo(case):
 
 def base_points(gold):
     """Points strictly inside: at rest mid-range, and moving with register offsets."""
-    n, nbar = gold.n, gold.nbar
+    nbar = gold.nbar
     rest = np.r_[0.125, 0.0, np.zeros(nbar), 0.125]
     moving = np.r_[0.1, 0.01, 0.001 * (-1.0) ** np.arange(nbar), 0.105]
     return [rest, moving]

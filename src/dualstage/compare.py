@@ -64,7 +64,7 @@ def row(run) -> dict:
 
 
 def note(info) -> str:
-    """What a reader needs to know about a row: a tuned setting, or where it stopped."""
+    """What a reader needs to know about a row: a tuned setting (where it stopped is in the time column)."""
     parts = []
     tuning = info.get("tuning")
     if tuning:
@@ -72,8 +72,6 @@ def note(info) -> str:
         parts.append(f"{tuning['parameter']} {tuning['value']:.4g} ({found}, {len(tuning['history'])} runs)")
     elif "rate" in info.get("params", {}):
         parts.append(f"rate {info['params']['rate'] or 1 / (info['Ts'] / info['M']):.4g}")
-    if not info["metrics"]["complete"]:
-        parts.append(f"stuck after point {info['metrics']['n_machined']}")
     return "; ".join(parts)
 
 
@@ -86,13 +84,41 @@ def table(runs) -> pd.DataFrame:
     return df.sort_values(["pattern", "controller"], ignore_index=True)
 
 
+# What a reader compares, in the Markdown table (the CSV keeps every column, in SI units):
+# column -> (header with its unit, scale from the CSV's SI value, format)
+SHOWN = {
+    "pattern": ("pattern", None, "{}"),
+    "controller": ("controller", None, "{}"),
+    "machining_time_s": ("machining time [s]", 1.0, "{:.2f}"),
+    "lower_bound_s": ("lower bound [s]", 1.0, "{:.2f}"),
+    "time_over_bound": ("time / bound", 1.0, "{:.2f}"),
+    "complete": ("complete", None, "{}"),
+    "velocity_excess_tf": ("max velocity excess [mm/s]", 1e3, "{:.3g}"),
+    "acceleration_excess_tf": ("max acceleration excess [mm/s²]", 1e3, "{:.3g}"),
+    "controller_median_ms": ("step time, median [ms]", 1.0, "{:.3g}"),
+    "note": ("note", None, "{}"),
+}
+
+
 def markdown(df: pd.DataFrame) -> str:
-    """The table as GitHub Markdown, with readable headers and rounded numbers."""
-    shown = df.rename(columns=COLUMNS)
-    lines = ["| " + " | ".join(shown.columns) + " |", "|" + "---|" * len(shown.columns)]
-    for _, r in shown.iterrows():
-        cells = [f"{v:.4g}" if isinstance(v, float) else str(v) for v in r]
-        lines.append("| " + " | ".join(cells) + " |")
+    """The columns a reader compares (:data:`SHOWN`) as GitHub Markdown, units in the headers.
+
+    An incomplete run has no machining time and no ratio: its time cell says where it stopped.
+    """
+    lines = ["| " + " | ".join(head for head, _, _ in SHOWN.values()) + " |", "|" + "---|" * len(SHOWN)]
+    for _, r in df.iterrows():
+        cells = {}
+        for key, (_, scale, fmt) in SHOWN.items():
+            value = r[key]
+            cells[key] = fmt.format(value * scale if scale is not None else value)
+        done, total = str(r["n_machined"]).split("/")
+        if r["complete"]:
+            cells["complete"] = "yes"
+        else:
+            cells["complete"] = f"no ({done}/{total})"
+            cells["machining_time_s"] = f"stuck after point {done} of {total}"
+            cells["time_over_bound"] = "—"
+        lines.append("| " + " | ".join(cells.values()) + " |")
     return "\n".join(lines)
 
 
@@ -104,17 +130,18 @@ def figure(runs, path: Path) -> Path:
     """j(t) of every controller on one plot, and their slow-stage paths over the pattern (one pattern)."""
     import numpy as np
 
+    from .palette import PATTERN, colour
     from .plots import plt, save
 
     fig, (ax_j, ax_xy) = plt.subplots(1, 2, figsize=(13, 5.5), gridspec_kw={"width_ratios": [3, 2]})
     pattern = runs[0].pattern
-    ax_xy.plot(pattern[:, 0], pattern[:, 1], ".", ms=0.8, color="0.7", label="pattern")
-    for i, run in enumerate(sorted(runs, key=lambda r: r.info["controller"])):
+    ax_xy.plot(pattern[:, 0], pattern[:, 1], ".", ms=0.8, color=PATTERN, label="pattern")
+    for run in sorted(runs, key=lambda r: r.info["controller"]):
         t = run.machined["t"].to_numpy()
         m = run.metrics
         label = f"{run.info['controller']}: {m['n_machined']}/{run.info['n_points']}" + (f" in {m['machining_time_s']:.1f} s" if m["complete"] else " (stuck)")
-        ax_j.step(np.r_[0.0, t], np.arange(len(t) + 1), where="post", color=f"C{i}", label=label)
-        ax_xy.plot(run.samples["yx"], run.samples["yy"], "-", lw=0.9, color=f"C{i}", label=run.info["controller"])
+        ax_j.step(np.r_[0.0, t], np.arange(len(t) + 1), where="post", color=colour(run.info["controller"]), label=label)
+        ax_xy.plot(run.samples["yx"], run.samples["yy"], "-", lw=0.9, color=colour(run.info["controller"]), label=run.info["controller"])
     ax_j.axhline(len(pattern), color="k", lw=0.6, ls=":")
     ax_j.set_xlabel("time [s]")
     ax_j.set_ylabel("points machined j(t)")

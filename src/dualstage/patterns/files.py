@@ -18,6 +18,9 @@ from ..errors import InputError
 from ..io import atomic_file
 
 
+CSV_DIGITS = 12  # significant digits of a written coordinate
+
+
 @dataclass(frozen=True)
 class Params:
     """A pattern entry of family ``csv`` names its file."""
@@ -65,7 +68,11 @@ def read_csv_lines(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     names = [h.strip().lower() for h in header]
     missing = [c for c in ("x", "y") if c not in names]
     if missing:
-        raise InputError(f"{path}: line 1: missing column '{missing[0]}' (header must name columns x and y)")
+        found = text.splitlines()[0].strip()
+        raise InputError(
+            f"{path}: line 1: missing column '{missing[0]}' (found header {found[:60]!r}; the header must name "
+            f"columns x and y, separated by commas)"
+        )
     ix, iy = names.index("x"), names.index("y")
     rows, lines = [], []
     for line, row in enumerate(reader, start=2):
@@ -89,8 +96,12 @@ def read_csv_lines(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
 
 
 def write_csv(path: str | Path, points: np.ndarray) -> None:
-    """Write a pattern (or a reference) as CSV with columns x,y, full precision."""
+    """Write a pattern (or a reference) as CSV with columns x,y [m], 12 significant digits.
+
+    12 digits keep 0.1 pm at the stage's 0.1 m scale (far below any machine's resolution) and drop
+    binary float noise: 0.17453, not 0.17453000000000002.
+    """
     points = np.asarray(points, dtype=float)
-    lines = ["x,y"] + [f"{x!r},{y!r}" for x, y in points.tolist()]
+    lines = ["x,y"] + [f"{x:.{CSV_DIGITS}g},{y:.{CSV_DIGITS}g}" for x, y in points.tolist()]
     with atomic_file(path) as tmp:
         tmp.write_text("\n".join(lines) + "\n")
