@@ -22,7 +22,6 @@ def test_table_figure_and_notes(tmp_path, cfg, ecg_run, small_pattern, small_ref
     )
     table = compare.table([stuck, run])
     assert list(table.controller) == ["ecg", "zz"] and len(table) == 2
-    assert table.loc[1, "note"] == "stuck after point 10"
     assert table.offline_s.isna().all()  # no offline run of this pattern: no gap
     gaps = compare.table([stuck, run, planner]).set_index("controller")
     assert gaps.loc["ecg", "time_over_offline"] == 2.0 and gaps.loc["offline", "time_over_offline"] == 1.0

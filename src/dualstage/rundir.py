@@ -38,6 +38,7 @@ UNITS = {
     "excess_pos_tf": "m", "excess_vel_tf": "m/s", "excess_acc_tf": "m/s^2",
     "excess_pos_tp": "m", "excess_vel_tp": "m/s", "excess_acc_tp": "m/s^2",
     "fast_max": "m", "tool_error": "m", "stroke_max": "m", "path_x": "m", "path_y": "m", "ex": "m", "ey": "m",
+    "violations": "1", "clipped": "1",  # per step: planned points out of stroke, ticks the fast-stage clip engaged
     "ydx": "m/s", "yddx": "m/s^2", "ydy": "m/s", "yddy": "m/s^2",
 }  # fmt: skip
 RUN_KEYS = ("controller", "pattern", "n_points", "Ts", "M", "delta", "limits", "plant", "x0", "metrics")
