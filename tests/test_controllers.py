@@ -53,6 +53,8 @@ def test_unknown_kind_and_parameter():
 
     with pytest.raises(ConfigError, match="unknown controller kind 'nope'"):
         params_from("nope", {}, error)
+    with pytest.raises(ConfigError, match="did you mean ecg_track"):
+        params_from("ecg_trak", {}, error)
     with pytest.raises(ConfigError, match="colour: unknown parameter"):
         params_from("ecg", {"colour": 1}, error)
 

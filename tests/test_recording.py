@@ -47,12 +47,22 @@ def test_recording_holds_the_run(rrd):
     assert counts["/progress/machined"] == n_steps
     assert counts["/controller/solve_ms"] == n_steps
     assert counts["/stroke/x/value"] == n_machined
+    assert counts["/stroke/x/upper"] == counts["/stroke/x/lower"] == 2  # both sides of the stroke, +-delta
     for axis in "xy":
         for q in ("position", "velocity", "acceleration"):
             assert counts[f"/stage/{axis}/{q}/value"] == len(run.samples)
             assert counts[f"/stage/{axis}/{q}/upper"] == 2
     assert {"time", "step"} <= timelines["/stage/position"]
     assert "time" in timelines["/pattern/machined"]
+
+
+def test_stroke_is_signed_within_both_limits(rrd):
+    """c - y_s of the machined points takes both signs (so -delta is worth drawing) and stays within +-delta."""
+    path, run = rrd
+    delta = run.info["delta"]
+    for axis in "xy":
+        e = run.machined[f"e{axis}"].to_numpy()
+        assert e.min() < 0 < e.max() and np.abs(e).max() <= delta
 
 
 def test_recording_values_and_times(rrd):

@@ -8,7 +8,7 @@ Entity tree::
     /stage/position             Points2D: the slow stage at t_k (trail in the 2-D view)
     /stage/{x,y}/{position,velocity,acceleration}/value   Scalars at the T_p instants
     /stage/{x,y}/{position,velocity,acceleration}/{lower,upper}   the limits
-    /stroke/{x,y}/value         Scalars: |c_j - y_s| of each machined point (>= 0); /limit: delta
+    /stroke/{x,y}/value         Scalars: c_j - y_s of each machined point; /upper, /lower: +delta, -delta
     /progress/machined          Scalars: j(t), points machined before t_k
     /controller/solve_ms        Scalars: controller wall time per step [ms]
 
@@ -127,17 +127,18 @@ def log_run(rec, run, root: str = "") -> None:
         )
         rr.log(f"{root}/pattern/machined", rr.Points2D.from_fields(colors=[colour]), static=True, recording=rec)
         for a, axis in enumerate("xy"):
-            series(f"{root}/stroke/{axis}/value", f"{name}: |c - y_s| on {axis} (stroke used)", colour)
-            series(f"{root}/stroke/{axis}/limit", f"stroke limit delta on {axis}", LIMIT_RGB)
+            series(f"{root}/stroke/{axis}/value", f"{name}: c - y_s on {axis} (stroke used)", colour)
             rr.send_columns(
                 f"{root}/stroke/{axis}/value",
                 indexes=[rr.TimeColumn("time", duration=_ns(machined["t"]))],
                 columns=rr.Scalars.columns(scalars=machined[f"e{axis}"].to_numpy()),
                 recording=rec,
             )
-            rr.send_columns(
-                f"{root}/stroke/{axis}/limit", indexes=[ends], columns=rr.Scalars.columns(scalars=[info["delta"]] * 2), recording=rec
-            )
+            for side, sign in (("upper", 1.0), ("lower", -1.0)):
+                series(f"{root}/stroke/{axis}/{side}", f"stroke limit {'+' if sign > 0 else '-'}delta on {axis}", LIMIT_RGB)
+                rr.send_columns(
+                    f"{root}/stroke/{axis}/{side}", indexes=[ends], columns=rr.Scalars.columns(scalars=[sign * info["delta"]] * 2), recording=rec
+                )
     rr.send_columns(
         f"{root}/stage/position",
         indexes=[step_time, step_seq],

@@ -101,7 +101,7 @@ def machine(pos, points, j, delta, yf, lag, planned):  # pragma: no cover - comp
     number of points the controller planned for this interval (machine exactly
     those, one per tick from tick 1, wherever the slow stage is; one not within
     delta is a stroke violation).
-    Returns (j, ticks of the machined points, their |c_j - y_s| per axis (count, 2),
+    Returns (j, ticks of the machined points, their c_j - y_s per axis (count, 2), signed,
     max |y_f|, max tool error |y_s + y_f - c_j|, stroke violations, machining ticks whose
     fast-stage command was clipped to the stroke).
     """
@@ -124,9 +124,9 @@ def machine(pos, points, j, delta, yf, lag, planned):  # pragma: no cover - comp
             yf[a] = lag * yf[a] + (1.0 - lag) * u
             max_fast = max(max_fast, abs(yf[a]))
         if j < total:
-            ex = abs(points[j, 0] - pos[m, 0])
-            ey = abs(points[j, 1] - pos[m, 1])
-            within = ex <= delta and ey <= delta
+            ex = points[j, 0] - pos[m, 0]
+            ey = points[j, 1] - pos[m, 1]
+            within = abs(ex) <= delta and abs(ey) <= delta
             if (planned == GREEDY and within) or count < planned:
                 violations += not within
                 clipped_ticks += clipped
@@ -211,7 +211,7 @@ def simulate(controller: Controller, points: np.ndarray, reference: np.ndarray, 
             *excess(zp, z_lo, z_hi, "tp"),
             ("fast_max", fast_max),
             ("tool_error", tool_error),
-            ("stroke_max", strokes.max() if len(strokes) else 0.0),
+            ("stroke_max", np.abs(strokes).max() if len(strokes) else 0.0),
             ("path_x", np.abs(np.diff(pos[:, 0])).sum()),
             ("path_y", np.abs(np.diff(pos[:, 1])).sum()),
             ("violations", violations),

@@ -129,7 +129,9 @@ def params_from(kind: str, given: Mapping[str, Any], error: Callable[[str, str],
     """Build the Params of ``kind`` from a mapping; ``error(key, problem)`` makes the exception to raise."""
     cls = REGISTRY.get(kind)
     if cls is None:
-        raise error("kind", f"unknown controller kind {kind!r} (registered: {', '.join(sorted(REGISTRY))})")
+        from ..errors import did_you_mean
+
+        raise error("kind", f"unknown controller kind {kind!r} (registered: {', '.join(sorted(REGISTRY))}){did_you_mean(kind, REGISTRY)}")
     allowed = {f.name for f in dataclasses.fields(cls.Params)}
     unknown = sorted(set(given) - allowed)
     if unknown:
