@@ -31,12 +31,13 @@ import dataclasses
 import numpy as np
 import pytest
 import scipy.linalg
+from test_simulate import Replay  # replays fixed commands: the simulator alone
 
 from dualstage import governor as g
 from dualstage import sets
 from dualstage.config import load_config
 from dualstage.controllers import Resources, make
-from dualstage.controllers.base import Controller, Decision, Observation, Problem
+from dualstage.controllers.base import Observation, Problem
 from dualstage.controllers.ecg import Params
 from dualstage.simulate import simulate
 
@@ -410,22 +411,6 @@ def test_one_governor_step_end_to_end(case):
 
 
 # -- the grids: T_s steps, T_p instants, T_f machining ticks -------------------------------------
-
-
-class Replay(Controller):
-    """Replays a fixed command sequence (tests the simulator alone)."""
-
-    kind = "golden-replay"
-    Params = type("Params", (), {"__dataclass_fields__": {}})
-
-    def __init__(self, commands):
-        self.commands = commands
-
-    def reset(self, problem):
-        pass
-
-    def step(self, obs):
-        return Decision(command=self.commands[min(obs.k, len(self.commands) - 1)], status="optimal")
 
 
 def test_time_grids_and_machining_ticks():
