@@ -147,8 +147,8 @@ def test_degenerate_inputs():
 def test_bad_inputs():
     with pytest.raises(ValueError):
         minimal_motion_axis(np.array([]), 0.1)
-    with pytest.raises(ValueError):
-        minimal_motion_axis(np.zeros(3), -1.0)
+    with pytest.raises(ValueError, match="half_width must be >= 0"):
+        minimal_motion_axis(np.zeros(3), -1e-3)
     with pytest.raises(ValueError):
         minimal_motion_axis(np.zeros(3), 0.1, "magic")
     with pytest.raises(ValueError, match="pinned"):
