@@ -133,6 +133,14 @@ def test_taut_string_known_answer():
     assert total_variation(ref) == pytest.approx(3.5)
 
 
+def test_taut_string_through_interior_pins():
+    """Zero-width tubes inside the pattern (a target the reference must hit) are knots the string passes."""
+    lo = np.array([0.0, -1.0, 0.5, -1.0, -1.0, 0.0, -1.0, 0.0])
+    hi = np.array([0.0, 1.0, 0.5, 1.0, 1.0, 0.0, 1.0, 0.0])
+    np.testing.assert_allclose(taut_string(lo, hi), [0.0, 0.25, 0.5, 1 / 3, 1 / 6, 0.0, 0.0, 0.0], atol=1e-15)
+    np.testing.assert_allclose(taut_string(lo, hi), cone_taut_string(lo, hi), atol=1e-15)
+
+
 def test_degenerate_inputs():
     one = minimal_motion_axis(np.array([0.1]), 0.02)
     np.testing.assert_array_equal(one, [0.1])
@@ -153,6 +161,8 @@ def test_bad_inputs():
         minimal_motion_axis(np.zeros(3), 0.1, "magic")
     with pytest.raises(ValueError, match="pinned"):
         taut_string(np.zeros(3), np.ones(3))
+    with pytest.raises(ValueError, match="pinned"):  # one end free is not a tube of eq. (20) either
+        taut_string(np.zeros(3), np.array([0.0, 1.0, 1.0]))
     with pytest.raises(ValueError, match="1-D"):
         taut_string(np.zeros((2, 2)), np.zeros((2, 2)))
     with pytest.raises(ValueError, match="non-empty"):
