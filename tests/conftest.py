@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path
 
 import pytest
 from hypothesis import settings
 
+import dualstage
 from dualstage.config import load_config
 
 # property tests are deterministic: the same examples on every run (and in CI)
@@ -38,12 +40,42 @@ def small_reference(cfg, small_pattern):
     return minimal_motion_reference(small_pattern, cfg.stroke.delta - cfg.stroke.eps)
 
 
+# the modules an admissible set is computed by: a change to any of them invalidates the cached sets
+SET_SOURCES = ("sets.py", "plant.py", "realization.py")
+
+
 @pytest.fixture(scope="session")
-def resources(cfg):
-    """Admissible sets computed once for the whole session."""
+def resources(cfg, request):
+    """Admissible sets computed once for the whole session, and kept between sessions in pytest's cache.
+
+    A cached set is keyed by its parameters and by the source of the modules
+    that compute it, so an edit there recomputes it; ``-p no:cacheprovider``
+    (as in CI) computes every set afresh.
+    """
     from dualstage.controllers import Resources
 
-    return Resources(cfg)
+    cache = getattr(request.config, "cache", None)
+    return Resources(cfg) if cache is None else CachedResources(cfg, cache.mkdir("dualstage-sets"))
+
+
+class CachedResources:
+    """Resources whose sets are read from (or written to) a cache folder; see ``resources``."""
+
+    def __init__(self, cfg, folder: Path):
+        self.cfg, self.folder, self._sets = cfg, folder, {}
+        package = Path(dualstage.__file__).parent
+        self._code = hashlib.sha256(b"".join((package / name).read_bytes() for name in SET_SOURCES)).hexdigest()[:12]
+
+    def admissible_set(self, nbar: int):
+        from dualstage import sets
+        from dualstage.controllers import Resources
+
+        if nbar not in self._sets:
+            path = self.folder / f"nbar{nbar}-{sets.params_signature(sets.set_params(self.cfg, nbar))}-{self._code}.npz"
+            if not path.exists():
+                sets.save(sets.admissible_set(self.cfg, nbar), path)
+            self._sets[nbar] = Resources(self.cfg, [path]).admissible_set(nbar)  # the checked path a --set-file takes
+        return self._sets[nbar]
 
 
 @pytest.fixture(scope="session")

@@ -20,6 +20,7 @@ SUBCOMMANDS = ["pattern", "reference", "reference-table", "figures", "sets", "se
 HEAVY = ("control", "cvxpy", "numba", "matplotlib", "scipy.signal", "daqp", "rerun")
 
 
+@pytest.mark.slow
 def test_help_for_every_subcommand():
     """Each subcommand's --help: a description paragraph, an example that names the command, the exit codes."""
     from dualstage.cli import build_parser
@@ -199,6 +200,7 @@ def test_interrupted_run_leaves_no_run_directory(tmp_path, sig):
     assert not any(p.name == "run.json" for p in leftovers)
 
 
+@pytest.mark.slow
 def test_incomplete_run_says_so_and_fails_unless_allowed(tmp_path, small_pattern):
     """Points left at the time limit: INCOMPLETE on the summary line, exit 3; --allow-incomplete exits 0.
     The run directory is written either way (the comparison still gets its row)."""
@@ -216,6 +218,7 @@ def test_incomplete_run_says_so_and_fails_unless_allowed(tmp_path, small_pattern
     assert allowed.returncode == 0 and "INCOMPLETE" in allowed.stdout
 
 
+@pytest.mark.slow
 def test_quiet_and_verbose(tmp_path):
     """--quiet: nothing but errors; default: the result on stdout and 'done in' on stderr; --verbose: details."""
     out = str(tmp_path / "p.csv")
@@ -228,6 +231,7 @@ def test_quiet_and_verbose(tmp_path):
     assert "machining 100 points" in r.stderr and "controller parameters:" in r.stderr  # DEBUG only with -v
 
 
+@pytest.mark.slow
 def test_study_shows_labelled_progress(tmp_path, small_pattern):
     pat = tmp_path / "p.csv"
     write_csv(pat, small_pattern[:100])

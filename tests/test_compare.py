@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
+import pytest
 
 from dualstage import compare, rundir
 from dualstage.simulate import initial_state
 
 
+@pytest.mark.slow
 def test_table_figure_and_notes(tmp_path, cfg, ecg_run, small_pattern, small_reference):
     x0 = initial_state(small_reference)
     run = rundir.assemble(ecg_run, small_pattern, small_reference, x0, cfg, "ecg", "s.csv", "small")

@@ -13,6 +13,10 @@ from dualstage.errors import ConfigError
 from dualstage.simulate import initial_state, simulate
 
 
+SLOW_KINDS = {"mpc", "offline", "freqsplit", "freqsplit_tuned"}  # seconds each: a large set, a whole-pattern LP, a rate search
+KINDS = [pytest.param(k, marks=pytest.mark.slow) if k in SLOW_KINDS else k for k in sorted(REGISTRY)]
+
+
 def configured(cfg, kind):
     """The configured controller of this kind, or the kind with default parameters."""
     for spec in cfg.controllers.values():
@@ -21,7 +25,7 @@ def configured(cfg, kind):
     return kind, REGISTRY[kind].Params()
 
 
-@pytest.mark.parametrize("kind", sorted(REGISTRY))
+@pytest.mark.parametrize("kind", KINDS)
 def test_step_contract(kind, cfg, resources, small_pattern, small_reference):
     name, params = configured(cfg, kind)
     ctrl = make(name, kind, params, cfg, resources)
@@ -32,7 +36,7 @@ def test_step_contract(kind, cfg, resources, small_pattern, small_reference):
     assert np.asarray(d.command).shape == (2,) and np.all(np.isfinite(d.command))
 
 
-@pytest.mark.parametrize("kind", sorted(REGISTRY))
+@pytest.mark.parametrize("kind", KINDS)
 def test_runs_the_small_pattern(kind, cfg, resources, small_pattern, small_reference):
     """Every controller makes progress; one that claims to enforce the constraints completes within them."""
     name, params = configured(cfg, kind)

@@ -7,6 +7,8 @@ import sys
 import tomllib
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -60,6 +62,7 @@ def test_readme_commands_are_installed():
             assert (bin_dir / words[0]).exists(), f"{words[0]} is not in the environment"
 
 
+@pytest.mark.slow
 def test_the_site_builds_strictly(tmp_path):
     """`mkdocs build --strict`: every page of docs/ in the site, no broken link."""
     import os

@@ -37,6 +37,7 @@ def test_slow_rate_completes_a_line_and_full_rate_gets_stuck(cfg, resources):
     assert len(fast.machined["j"]) < 200
 
 
+@pytest.mark.slow
 def test_bisection_finds_the_edge(cfg, resources, small_pattern, small_reference):
     spec = dataclasses.replace(cfg.controllers["freqsplit_fastest"], name="f")
     best, history = fastest_completing(spec, small_pattern, small_reference, cfg, resources, hi=1 / cfg.timing.Tf)
@@ -54,6 +55,7 @@ def test_pause_fetches_a_stranded_point(cfg, resources, small_pattern, small_ref
     assert len(plain.machined["j"]) < len(small_pattern) == len(paused.machined["j"])
 
 
+@pytest.mark.slow
 def test_tuned_split_picks_the_fastest_setting_within_limits(cfg, resources, small_pattern, small_reference):
     """freqsplit_tuned runs the setting its search found fastest among those completing within every limit."""
     spec = cfg.controllers["freqsplit_tuned"]

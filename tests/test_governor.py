@@ -88,6 +88,7 @@ class Shadow:
         return w, late
 
 
+@pytest.mark.slow
 def test_fast_and_reference_paths_agree(cfg, resources, small_pattern, small_reference):
     """On every QP of a run (72 steps), both paths reach the same optimum, and the compiled step's QP data is eq. (17)'s.
 

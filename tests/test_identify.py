@@ -99,6 +99,7 @@ def test_the_fit_agrees_with_python_control_and_the_snippet_loads():
         assert control.dcgain(slow_stage(loaded))[0] == pytest.approx(1.0, abs=1e-9)  # normalised
 
 
+@pytest.mark.slow
 def test_cli_writes_a_loadable_config_and_a_figure(tmp_path, capsys):
     t = np.arange(0.0, 2.0, DT)
     data = _write(tmp_path / "response.csv", _record(RESONANT, t, _staircase(t)))
@@ -192,6 +193,7 @@ def test_an_unwritable_output_is_refused_before_the_fit(tmp_path, capsys):
     assert "cannot create output folder" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_the_shipped_example_record_gives_back_the_example_model(tmp_path):
     """config/examples/resonant_stage_response.csv (scripts/example_record.py) fitted at order 4: the x axis back."""
     from pathlib import Path

@@ -114,6 +114,7 @@ def chase(points, delta, v_lim, a_lim, Tf, rng):
     return np.array(pos)
 
 
+@pytest.mark.slow
 @settings(max_examples=60, deadline=None)
 @given(seed=st.integers(0, 2**31), n=st.integers(2, 30), spread=st.floats(0.005, 0.15))
 def test_no_admissible_double_integrator_beats_the_bound(seed, n, spread):

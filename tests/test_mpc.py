@@ -18,6 +18,7 @@ def ctrl(cfg, resources):
     return make("mpc", "mpc", cfg.controllers["mpc"].params, cfg, resources)
 
 
+@pytest.mark.slow
 def test_rows_are_irredundant_but_equivalent(cfg, resources, ctrl):
     """Removing redundant rows over (x, u) keeps the feasible set: same LP optima as the full rows."""
     m = ctrl.model
@@ -64,6 +65,7 @@ def mpc_model_rows(cfg, terminal, H):
     return np.vstack(rows), np.concatenate(b)
 
 
+@pytest.mark.slow
 def test_shifted_solution_is_feasible(cfg, ctrl):
     """Recursive feasibility: solve, apply the first command for T_s, and the shifted plan verifies.
 

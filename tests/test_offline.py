@@ -37,6 +37,7 @@ def test_split_and_boxes():
     np.testing.assert_allclose(hi, [[0.6, 1.0], [np.inf, np.inf], [0.8, 0.8]])
 
 
+@pytest.mark.slow
 def test_plan_machines_everything_within_the_limits(planned_cfg, offline, small_pattern):
     """Planned machining of the plan: every point, in its interval, on the T_f grid within Y, no violation, no clip."""
     _, run = offline
@@ -45,6 +46,7 @@ def test_plan_machines_everything_within_the_limits(planned_cfg, offline, small_
     assert run.steps["violations"].sum() == 0 and run.steps["clipped"].sum() == 0
 
 
+@pytest.mark.slow
 def test_plan_checked_by_exact_resimulation(planned_cfg, offline, small_pattern):
     """The LP's answer against a second model: the exact T_f response of its commands. The predicted boundary
     states match, and every point of an interval is within the stroke box of the slow stage at *every* tick of
@@ -65,6 +67,7 @@ def test_plan_checked_by_exact_resimulation(planned_cfg, offline, small_pattern)
     assert worst <= planned_cfg.stroke.delta - planned_cfg.tolerances.stroke_box_margin
 
 
+@pytest.mark.slow
 def test_plan_is_bounded_below_and_compression_helps(planned_cfg, resources, offline, small_pattern, small_reference):
     ctrl, run = offline
     cfg = planned_cfg

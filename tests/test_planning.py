@@ -13,7 +13,7 @@ from dualstage.sets import prediction_model
 from dualstage.simulate import simulate
 
 
-@pytest.mark.parametrize("name", ["ecg_track", "mpc"])
+@pytest.mark.parametrize("name", ["ecg_track", pytest.param("mpc", marks=pytest.mark.slow)])
 def test_successor_is_the_same_constraint_one_step_later(name, cfg, resources):
     """For every matched row pair (i, j): row j at the next step, after applying the plan for T_s, is row i now."""
     spec = cfg.controllers[name]
@@ -70,7 +70,7 @@ def test_shifted_warm_start_needs_fewer_iterations(cfg, resources, small_pattern
     assert counts[True] < 0.5 * counts[False]
 
 
-@pytest.mark.parametrize("name", ["ecg", "ecg_eq21_interval_end", "ecg_track", "mpc"])
+@pytest.mark.parametrize("name", ["ecg", "ecg_eq21_interval_end", "ecg_track", pytest.param("mpc", marks=pytest.mark.slow)])
 def test_compiled_step_matches_the_python_path(name, cfg, resources, small_pattern, small_reference):
     """On every step of a run: the compiled kernel's indexes, eq. (21) in the controller's reading and boxes are
     governor.targets' from the same predicted positions, and its shift is the register's (governor.shift)."""

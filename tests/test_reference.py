@@ -39,6 +39,7 @@ def lp_objective(c, w):
     return total_variation(minimal_motion_lp(c, w))
 
 
+@pytest.mark.slow
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(tubes)
 def test_taut_string_is_an_lp_optimum(tube):
@@ -181,6 +182,7 @@ def test_two_axes():
         np.testing.assert_array_equal(ref[:, i], minimal_motion_axis(pts[:, i], 0.01))
 
 
+@pytest.mark.slow
 @settings(max_examples=100, deadline=None)
 @given(tubes, st.floats(min_value=-0.1, max_value=0.3))
 def test_least_travel_matches_lp(tube, start):

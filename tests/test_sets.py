@@ -22,7 +22,7 @@ from dualstage.plant import slow_stage
 FINE = 8  # evaluation points per T_p for the inter-sample check
 
 
-@pytest.fixture(scope="module", params=[8, 40], ids=["nbar8", "nbar40"])
+@pytest.fixture(scope="module", params=[8, pytest.param(40, marks=pytest.mark.slow)], ids=["nbar8", "nbar40"])
 def small_cfg(request):
     """A short horizon, and the paper's nbar = 40; N = 3 as in the paper."""
     return load_config(overrides={"governor.nbar": request.param})

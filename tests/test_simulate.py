@@ -151,7 +151,7 @@ def planned_cfg(cfg):
     return dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, machining="planned"))
 
 
-@pytest.fixture(scope="module", params=["ecg", "mpc"])
+@pytest.fixture(scope="module", params=["ecg", pytest.param("mpc", marks=pytest.mark.slow)])
 def planned_run(request, planned_cfg, resources, small_pattern, small_reference):
     from dualstage.controllers import make
 

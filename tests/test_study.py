@@ -31,6 +31,7 @@ def test_mismatch_does_not_freeze_the_loop(cfg, resources, small_pattern, small_
     assert np.any(run.steps["status"] != "optimal")  # the mismatch is felt
 
 
+@pytest.mark.slow
 def test_sweep_nominal_against_robust(cfg, small_pattern):
     """With the plant 20 % faster and 20 % less damped, the nominal set is exceeded, the robust one is not."""
     small = dataclasses.replace(cfg, study=Study("pcb", "ecg", (0.0, 0.2), (-0.2,), (0.0,), cfg.study.robust_bound))
