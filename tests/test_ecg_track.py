@@ -66,7 +66,7 @@ def test_fixed_point_and_convergence(cfg, ctrl, resources):
     from rest elsewhere, the closed loop reaches it: x-bar -> 0, rho = v = r."""
     nbar = cfg.governor.nbar
     pm = ctrl.plan_model
-    no_box = np.full(nbar + 1, g.UNBOUNDED)
+    no_box = np.full(len(pm.box_w), g.UNBOUNDED)
     model = ctrl.model
 
     def solve(x, r_value, last):

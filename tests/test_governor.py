@@ -18,13 +18,12 @@ def model(cfg, resources):
     return g.governor_model(resources.admissible_set(cfg.governor.nbar), cfg)
 
 
-def brute_force_indexes(points, j0, Y, M, reach):
+def brute_force_indexes(points, j0, Y, M, reach, stride=1):
     J = [j0]
-    for ell in range(Y.shape[1] - 1):
+    for ell in range((Y.shape[1] - 1) // stride):
         j = J[-1]
-        while j < len(points) and j - J[-1] < M and all(
-            abs(points[j, a] - Y[a, ell]) <= reach and abs(points[j, a] - Y[a, ell + 1]) <= reach for a in range(2)
-        ):
+        instants = range(ell * stride, (ell + 1) * stride + 1)
+        while j < len(points) and j - J[-1] < M and all(abs(points[j, a] - Y[a, i]) <= reach for a in range(2) for i in instants):
             j += 1
         J.append(j)
     return np.array(J)
@@ -34,19 +33,21 @@ def test_predict_indexes_matches_brute_force():
     rng = np.random.default_rng(0)
     for _ in range(50):
         pts = np.cumsum(rng.normal(0, 0.005, (400, 2)), axis=0) + 0.12
-        Y = 0.12 + np.cumsum(rng.normal(0, 0.01, (2, 12)), axis=1)
+        Y = 0.12 + np.cumsum(rng.normal(0, 0.01, (2, 13)), axis=1)
         j0 = int(rng.integers(0, 50))
         for M in (1, 7, 500):
-            J = g.predict_indexes(pts, j0, Y, M, 0.02)
-            np.testing.assert_array_equal(J, brute_force_indexes(pts, j0, Y, M, 0.02))
-            assert np.all(np.diff(J) >= 0) and np.all(np.diff(J) <= M)
+            for stride in (1, 3):  # boxes at the T_s instants, or at every T_p instant (N = 3)
+                J = g.predict_indexes(pts, j0, Y, M, 0.02, stride)
+                assert len(J) == 12 // stride + 1
+                np.testing.assert_array_equal(J, brute_force_indexes(pts, j0, Y, M, 0.02, stride))
+                assert np.all(np.diff(J) >= 0) and np.all(np.diff(J) <= M)
 
 
 def test_stroke_boxes_contain_exactly_the_admissible_positions():
     rng = np.random.default_rng(1)
     pts = rng.uniform(0.1, 0.14, (60, 2))
     J = np.array([0, 5, 5, 12, 30])
-    lo, hi = g.stroke_boxes(pts, J, 0.025, g.UNBOUNDED)
+    lo, hi = g.stroke_boxes(pts, J, 0.025, g.UNBOUNDED, 1)
     for ell in range(len(J) - 1):
         group = pts[J[ell] : J[ell + 1]]
         for a in range(2):
@@ -60,6 +61,24 @@ def test_stroke_boxes_contain_exactly_the_admissible_positions():
     # instant 1 (end of interval 0, start of the empty interval 1) carries interval 0's box exactly
     np.testing.assert_allclose([lo[0, 0], hi[0, 0]], [pts[0:5, 0].max() - 0.025, pts[0:5, 0].min() + 0.025])
     assert lo[0, 1] == pts[5:12, 0].max() - 0.025  # instant 2 only bounds interval 2's points
+
+
+def test_stroke_boxes_at_every_tp_instant():
+    """With N box instants per T_s: the T_s instants get the same boxes as before, the instants inside an
+    interval exactly that interval's box (its points must be in reach all the way, not only at its ends)."""
+    rng = np.random.default_rng(2)
+    pts = rng.uniform(0.1, 0.14, (60, 2))
+    J = np.array([0, 5, 5, 12, 30])
+    lo1, hi1 = g.stroke_boxes(pts, J, 0.025, g.UNBOUNDED, 1)
+    lo3, hi3 = g.stroke_boxes(pts, J, 0.025, g.UNBOUNDED, 3)
+    assert lo3.shape == (2, 12)
+    np.testing.assert_array_equal(lo3[:, 2::3], lo1)
+    np.testing.assert_array_equal(hi3[:, 2::3], hi1)
+    for ell, inner in ((0, [0, 1]), (2, [6, 7]), (3, [9, 10])):
+        group = pts[J[ell] : J[ell + 1]]
+        np.testing.assert_array_equal(lo3[:, inner], np.repeat(group.max(axis=0)[:, None] - 0.025, 2, axis=1))
+        np.testing.assert_array_equal(hi3[:, inner], np.repeat(group.min(axis=0)[:, None] + 0.025, 2, axis=1))
+    assert np.all(lo3[:, 3:5] == -g.UNBOUNDED)  # inside the empty interval 1: no box
 
 
 class Shadow:
@@ -113,9 +132,10 @@ def test_qp_answer_is_optimal_and_admissible(cfg, model):
     """Against the reference path on one step from rest, and its constraints hold."""
     x = np.array([0.1, 0.0])
     r = np.linspace(0.1, 0.16, model.nbar + 1)  # a reference running away
-    box_lo = np.full(model.nbar + 1, -g.UNBOUNDED)
-    box_hi = np.full(model.nbar + 1, g.UNBOUNDED)
-    box_hi[:3] = 0.105  # the next three instants must stay near the start
+    stride = len(model.box_w) // len(model.pos_w)
+    box_lo = np.full(len(model.box_w), -g.UNBOUNDED)
+    box_hi = np.full(len(model.box_w), g.UNBOUNDED)
+    box_hi[: 3 * stride] = 0.105  # the next three T_s must stay near the start
     fast = g.FastQP(model, cfg.tolerances).solve(x, r, box_lo, box_hi)
     ref = g.ReferenceQP(model, dataclasses.replace(cfg.tolerances, solver=1e-10)).solve(x, r, box_lo, box_hi)
     assert g.violation(model, x, fast, box_lo, box_hi) <= 1e-9
@@ -130,7 +150,7 @@ def test_shifted_plan_stays_admissible(cfg, model, resources):
     aset = resources.admissible_set(cfg.governor.nbar)
     x = np.array([0.1, 0.0])
     r = np.full(model.nbar + 1, 0.2)
-    no_box = np.full(model.nbar + 1, g.UNBOUNDED)
+    no_box = np.full(len(model.box_w), g.UNBOUNDED)
     w = g.FastQP(model, cfg.tolerances).solve(x, r, -no_box, no_box)
     A, B = aset.model.A, aset.model.B
     for _ in range(aset.N):

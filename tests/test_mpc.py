@@ -80,11 +80,11 @@ def test_shifted_solution_is_feasible(cfg, ctrl):
     np.testing.assert_allclose(pm.Fx @ x + pm.Fr @ r + pm.f_last * x[0], f, atol=1e-12)
     diff = np.eye(m.horizon) - np.eye(m.horizon, k=-1)
     np.testing.assert_allclose(pm.hessian, 2 * (p.tracking_weight * m.pos_u.T @ m.pos_u + p.rate_weight * diff.T @ diff))
-    no_box = np.full(m.horizon + 1, UNBOUNDED)
+    no_box = np.full(len(m.box_u), UNBOUNDED)
 
     def bounds(x):
-        upper = np.r_[m.g - m.Gx @ x, no_box - m.pos_x @ x]
-        return np.r_[np.full(len(m.g), -1e30), -no_box - m.pos_x @ x], upper
+        upper = np.r_[m.g - m.Gx @ x, no_box - m.box_x @ x]
+        return np.r_[np.full(len(m.g), -1e30), -no_box - m.box_x @ x], upper
 
     u = ctrl.qps[0].solve(f, *bounds(x))
     assert excess(ctrl.A, u, *bounds(x)) <= 1e-9

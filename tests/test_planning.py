@@ -1,4 +1,4 @@
-"""The shared planner: the row successors used for the shifted warm start, and what they buy."""
+"""The shared planner: the row successors used for the shifted warm start, what they buy, and planned machining."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from dualstage.controllers import make
-from dualstage.controllers.planning import row_successors
+from dualstage.controllers import REGISTRY, make
+from dualstage.controllers.planning import PlanningController, row_successors
 from dualstage.sets import prediction_model
 from dualstage.simulate import simulate
 
@@ -36,12 +36,17 @@ def test_successor_is_the_same_constraint_one_step_later(name, cfg, resources):
         now = pm.Ax @ x + pm.Aw @ w - pm.b
         later = pm.Ax @ x_next + pm.Aw @ (pm.shift @ w) - pm.b
         ratios.append(later[j] / now[matched])
+        # the boxes: the position at box instant i after t_k is the one at instant i - stride after t_k+1
+        box_now, box_later = pm.box_x @ x + pm.box_w @ w, pm.box_x @ x_next + pm.box_w @ (pm.shift @ w)
+        has = np.flatnonzero(succ[m:] >= 0)
+        np.testing.assert_allclose(box_later[succ[m + has] - m], box_now[has], rtol=1e-9, atol=1e-9)
     # row j's residual later is row i's now times a positive scale (unit rows): the same for every (x, w)
     ratios = np.array(ratios)
     assert np.all(ratios > 0)
     np.testing.assert_allclose(ratios, np.broadcast_to(ratios[0], ratios.shape), rtol=1e-6)
-    # the boxes: y(t_k+l) becomes y(t_k+1 + l-1)
-    assert np.array_equal(succ[m + 1 :], np.arange(m, m + len(pm.pos_w) - 1))
+    stride = len(pm.box_w) // len(pm.pos_w)
+    assert stride == cfg.timing.N  # the default boxes hold at every T_p instant
+    assert np.array_equal(succ[m + stride :], np.arange(m, m + len(pm.box_w) - stride))
 
 
 def test_shifted_warm_start_needs_fewer_iterations(cfg, resources, small_pattern, small_reference):
@@ -82,11 +87,11 @@ def test_compiled_step_matches_the_python_path(name, cfg, resources, small_patte
     rule = g.StrokeRule.from_config(cfg)
     prepare, checked = g.prepare, []
 
-    def checked_prepare(first, plan, x, last, arrays, points, c_hat, j, reach, half, M, after):
-        out = prepare(first, plan, x, last, arrays, points, c_hat, j, reach, half, M, after)
+    def checked_prepare(first, plan, x, last, arrays, points, c_hat, j, reach, half, M, stride, after):
+        out = prepare(first, plan, x, last, arrays, points, c_hat, j, reach, half, M, stride, after)
         shifted, J, r, box_lo, box_hi = out[:5]
         pm = ctrl.plan_model
-        Y = np.array([np.r_[x[a, 0], pm.pos_x @ x[a] + pm.pos_w @ shifted[a]] for a in range(2)])
+        Y = np.array([np.r_[x[a, 0], pm.box_x @ x[a] + pm.box_w @ shifted[a]] for a in range(2)])
         want = g.targets(points, c_hat, j, Y, rule, after)
         np.testing.assert_array_equal(J, want.J)
         np.testing.assert_array_equal(r, want.r)
@@ -101,3 +106,38 @@ def test_compiled_step_matches_the_python_path(name, cfg, resources, small_patte
     ctrl.g.prepare = checked_prepare
     simulate(ctrl, small_pattern, small_reference, short)
     assert len(checked) > 30 and set(checked) == {getattr(spec.params, "eq21", "machined_by") == "interval_end"}
+
+
+def planning_controllers():
+    from dualstage.config import load_config
+
+    return [name for name, c in load_config().controllers.items() if issubclass(REGISTRY[c.kind], PlanningController)]
+
+
+@pytest.fixture(scope="module")
+def turning_raster(cfg):
+    """Two raster rows of 120 holes: the slow stage turns round at the row ends, inside a T_s interval (where
+    boxes at the T_s instants only let the MPC plan a point it then left behind)."""
+    from dualstage.patterns import make_pattern
+    from dualstage.reference import minimal_motion_reference
+
+    pts = make_pattern("turning", "raster", {**cfg.patterns["raster"].params, "rows": 2, "columns": 120}, cfg.reference_range)
+    return pts, minimal_motion_reference(pts, cfg.stroke.delta - cfg.stroke.eps)
+
+
+@pytest.mark.parametrize("name", planning_controllers())
+def test_planned_machining_without_violations(name, cfg, resources, turning_raster):
+    """Every planning controller, machining exactly what it planned: every point, zero stroke violations, the
+    clip never engaged, every limit kept on the T_f grid (independent re-simulation), each planned point within
+    delta - margin of the true slow-stage position at its tick."""
+    from test_simulate import check_on_fine_grid
+
+    planned = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, machining="planned"))
+    pts, ref = turning_raster
+    spec = cfg.controllers[name]
+    run = simulate(make(name, spec.kind, spec.params, planned, resources), pts, ref, planned)
+    assert run.machining == "planned" and len(run.machined["j"]) == len(pts)
+    assert run.steps["violations"].sum() == 0 and run.steps["clipped"].sum() == 0
+    check_on_fine_grid(planned, run, pts)
+    stroke = np.abs(np.column_stack([run.machined["ex"], run.machined["ey"]])).max()
+    assert stroke <= cfg.stroke.delta - cfg.tolerances.stroke_box_margin

@@ -151,7 +151,7 @@ def planned_cfg(cfg):
     return dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, machining="planned"))
 
 
-@pytest.fixture(scope="module", params=["ecg", "mpc"])
+@pytest.fixture(scope="module", params=["ecg", "ecg_track", "mpc"])
 def planned_run(request, planned_cfg, resources, small_pattern, small_reference):
     from dualstage.controllers import make
 

@@ -12,7 +12,11 @@ the register.) The command held on [t_k, t_k+1) is v = x-bar_1 + rho (18).
 The stroke boxes come from the predicted indexes j(k+l|k) (both axes share
 them): the points machined in interval [t_k+l, t_k+l+1) must all lie within
 the stroke of the slow stage at both ends of the interval, which under
-assumption (15) keeps them within the stroke throughout.
+assumption (15) keeps them within the stroke throughout (``sets.intersample:
+paper``). Assumption (15) need not hold (the slow stage can turn round inside
+an interval), so by default (``tightened``) the boxes hold at every T_p
+instant of the interval, shrunk by a T_p^2/8 (:class:`StrokeRule`): that keeps
+every planned point within delta - margin at every tick, not only at t_k+l.
 
 Two QP paths solve the same formulation: :class:`FastQP` (DAQP, set up once;
 per step only the linear term and the bounds change, warm-started from the
@@ -45,6 +49,8 @@ class GovernorModel:
     h: np.ndarray
     pos_x: np.ndarray  # y(t_k+l) = pos_x[l-1] x + pos_w[l-1] w, l = 1..nbar+1
     pos_w: np.ndarray
+    box_x: np.ndarray  # the same at the stroke boxes' instants (StrokeRule.stride of them per T_s)
+    box_w: np.ndarray
     hessian: np.ndarray  # of 0.5 w' H w
     block_weight: float  # N Q
     end_weight: float  # R
@@ -59,9 +65,9 @@ def governor_model(aset: AdmissibleSet, cfg: Config) -> GovernorModel:
     """Build the constant QP data from the admissible set and the weights Q, R of eq. (17)."""
     n, nbar, N = aset.n, aset.nbar, aset.N
     A, B = aset.model.A, aset.model.B
-    # positions at the T_s instants: N sub-steps per block, command x-bar_(l) + rho, then rho
+    # positions at the T_p instants: N sub-steps per block, command x-bar_(l) + rho, then rho
     X = np.hstack([np.eye(n), np.zeros((n, nbar + 1))])
-    pos = []
+    sub = []
     for ell in range(nbar + 1):
         E = np.zeros((1, n + nbar + 1))
         E[0, -1] = 1.0
@@ -69,8 +75,9 @@ def governor_model(aset: AdmissibleSet, cfg: Config) -> GovernorModel:
             E[0, n + ell] = 1.0
         for _ in range(N):
             X = A @ X + B @ E
-        pos.append(X[0])
-    pos = np.array(pos)
+            sub.append(X[0])
+    sub = np.array(sub)
+    pos, box = sub[N - 1 :: N], box_instants(sub, N, StrokeRule.from_config(cfg).stride)
     block_weight = N * cfg.governor.Q
     end_weight = cfg.governor.R
     hessian = 2.0 * np.diag(np.r_[np.full(nbar, block_weight), end_weight])
@@ -80,11 +87,18 @@ def governor_model(aset: AdmissibleSet, cfg: Config) -> GovernorModel:
         h=aset.h,
         pos_x=pos[:, :n],
         pos_w=pos[:, n:],
+        box_x=box[:, :n],
+        box_w=box[:, n:],
         hessian=hessian,
         block_weight=block_weight,
         end_weight=end_weight,
         nbar=nbar,
     )
+
+
+def box_instants(sub: np.ndarray, N: int, stride: int) -> np.ndarray:
+    """The rows of ``sub`` (one per T_p instant t_k + i T_p, i = 1..) at the stroke boxes' instants, ``stride`` per T_s."""
+    return sub[N // stride - 1 :: N // stride]
 
 
 def shift(w: np.ndarray) -> np.ndarray:
@@ -129,22 +143,24 @@ def desired_reference(c_hat: np.ndarray, J: np.ndarray, after: bool = False) -> 
 
 
 @numba.njit(cache=True)
-def predict_indexes(points, j0, Y, M, reach):  # pragma: no cover - compiled
+def predict_indexes(points, j0, Y, M, reach, stride):  # pragma: no cover - compiled
     """Predicted machined counts J_0 = j0, J_1, ..., J_L at t_k..t_k+L (both axes).
 
     Greedy and maximal: interval l takes the following points, at most M,
-    while each is within ``reach`` of the slow stage at both ends of the
-    interval on both axes (Y: predicted positions, shape (2, L + 1)).
+    while each is within ``reach`` of the slow stage at every box instant of
+    the interval on both axes (Y: predicted positions at t_k and at ``stride``
+    box instants per T_s, the last at t_k+l+1; shape (2, L stride + 1)).
     """
-    L = Y.shape[1] - 1
+    L = (Y.shape[1] - 1) // stride
     J = np.empty(L + 1, dtype=np.int64)
     J[0] = j0
     total = points.shape[0]
     for ell in range(L):
-        lo0 = max(Y[0, ell], Y[0, ell + 1]) - reach
-        hi0 = min(Y[0, ell], Y[0, ell + 1]) + reach
-        lo1 = max(Y[1, ell], Y[1, ell + 1]) - reach
-        hi1 = min(Y[1, ell], Y[1, ell + 1]) + reach
+        span = Y[:, ell * stride : (ell + 1) * stride + 1]
+        lo0 = span[0].max() - reach
+        hi0 = span[0].min() + reach
+        lo1 = span[1].max() - reach
+        hi1 = span[1].min() + reach
         j = J[ell]
         stop = min(total, J[ell] + M)
         while j < stop:
@@ -157,15 +173,16 @@ def predict_indexes(points, j0, Y, M, reach):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def stroke_boxes(points, J, half, unbounded):  # pragma: no cover - compiled
-    """Bounds on y(t_k+l), l = 1..L, from the points of each interval; shape (2, L) each.
+def stroke_boxes(points, J, half, unbounded, stride):  # pragma: no cover - compiled
+    """Bounds on y at the box instants after t_k (``stride`` per T_s, the last at t_k+l+1); shape (2, L stride) each.
 
-    Interval l's points (J_l, J_l+1] require both ends within ``half`` of every
-    one of them: max c - half <= y <= min c + half at t_k+l and t_k+l+1.
+    Interval l's points (J_l, J_l+1] require every box instant of the
+    interval, both ends included, within ``half`` of every one of them:
+    max c - half <= y <= min c + half.
     """
     L = J.shape[0] - 1
-    lo = np.full((2, L), -unbounded)
-    hi = np.full((2, L), unbounded)
+    lo = np.full((2, L * stride), -unbounded)
+    hi = np.full((2, L * stride), unbounded)
     for ell in range(L):
         if J[ell + 1] == J[ell]:
             continue
@@ -177,11 +194,10 @@ def stroke_boxes(points, J, half, unbounded):  # pragma: no cover - compiled
                 cmin = min(cmin, c)
                 cmax = max(cmax, c)
             box_lo, box_hi = cmax - half, cmin + half
-            if ell > 0:  # the interval's start, t_k+l (t_k itself is the measured position)
-                lo[a, ell - 1] = max(lo[a, ell - 1], box_lo)
-                hi[a, ell - 1] = min(hi[a, ell - 1], box_hi)
-            lo[a, ell] = max(lo[a, ell], box_lo)  # its end, t_k+l+1
-            hi[a, ell] = min(hi[a, ell], box_hi)
+            # from the interval's start, t_k+l (t_k itself is the measured position), to its end, t_k+l+1
+            for i in range(max(ell * stride - 1, 0), (ell + 1) * stride):
+                lo[a, i] = max(lo[a, i], box_lo)
+                hi[a, i] = min(hi[a, i], box_hi)
     return lo, hi
 
 
@@ -189,7 +205,7 @@ INFINITE = 1e30  # DAQP's "no bound"
 
 
 @numba.njit(cache=True)
-def prepare(first, plan, x, last, model_arrays, points, c_hat, j, reach, half, M, after):  # pragma: no cover - compiled
+def prepare(first, plan, x, last, model_arrays, points, c_hat, j, reach, half, M, stride, after):  # pragma: no cover - compiled
     """A planning step up to its QPs (:mod:`dualstage.controllers.planning`), both axes at once.
 
     The shifted plan, the predicted positions from it, the indexes J
@@ -197,31 +213,33 @@ def prepare(first, plan, x, last, model_arrays, points, c_hat, j, reach, half, M
     reading ``after`` (False: c-hat at J_l; True: at J_(l+1)), the boxes
     (:func:`stroke_boxes`), the QP's bounds and its linear term.
 
-    ``model_arrays`` = (Ax, b, pos_x, pos_w, Fx, Fr, f_last, shift). Returns
-    (shifted (2, nv), J (L + 1), r (2, L), box_lo (2, L), box_hi (2, L),
-    lower (2, m + L), upper (2, m + L), f (2, nv)).
+    ``model_arrays`` = (Ax, b, box_x, box_w, Fx, Fr, f_last, shift), the
+    positions at the B = L ``stride`` box instants. Returns (shifted (2, nv),
+    J (L + 1), r (2, L), box_lo (2, B), box_hi (2, B), lower (2, m + B),
+    upper (2, m + B), f (2, nv)).
     """
-    Ax, b, pos_x, pos_w, Fx, Fr, f_last, shift = model_arrays
-    L = pos_x.shape[0]
+    Ax, b, box_x, box_w, Fx, Fr, f_last, shift = model_arrays
+    B = box_x.shape[0]
+    L = B // stride
     m = b.shape[0]
     shifted = plan.copy() if first else plan @ shift.T
-    Y = np.empty((2, L + 1))
+    Y = np.empty((2, B + 1))
     Y[:, 0] = x[:, 0]
-    Y[:, 1:] = x @ pos_x.T + shifted @ pos_w.T
-    J = predict_indexes(points, j, Y, M, reach)
-    box_lo, box_hi = stroke_boxes(points, J, half, UNBOUNDED)
+    Y[:, 1:] = x @ box_x.T + shifted @ box_w.T
+    J = predict_indexes(points, j, Y, M, reach, stride)
+    box_lo, box_hi = stroke_boxes(points, J, half, UNBOUNDED, stride)
     last_point = c_hat.shape[0] - 1
     r = np.empty((2, L))
     for ell in range(L):
         idx = min(J[ell + 1] if after else J[ell], last_point)
         r[0, ell], r[1, ell] = c_hat[idx, 0], c_hat[idx, 1]
-    lower = np.empty((2, m + L))
-    upper = np.empty((2, m + L))
+    lower = np.empty((2, m + B))
+    upper = np.empty((2, m + B))
     f = x @ Fx.T + r @ Fr.T
     for a in range(2):
         upper[a, :m] = b - Ax @ x[a]
         lower[a, :m] = -INFINITE
-        offset = pos_x @ x[a]
+        offset = box_x @ x[a]
         upper[a, m:] = box_hi[a] - offset
         lower[a, m:] = box_lo[a] - offset
         f[a] += f_last * last[a]
@@ -251,17 +269,17 @@ class Targets:
 
     J: np.ndarray  # predicted machined counts at t_k..t_k+L
     r: np.ndarray  # desired reference of both axes at t_k..t_k+L-1, shape (2, L)
-    box_lo: np.ndarray  # bounds on the positions at t_k+1..t_k+L, shape (2, L)
+    box_lo: np.ndarray  # bounds on the positions at the box instants after t_k, shape (2, L stride)
     box_hi: np.ndarray
 
 
 def targets(points: np.ndarray, c_hat: np.ndarray, j: int, Y: np.ndarray, rule: StrokeRule, after: bool = False) -> Targets:
-    """Index prediction from predicted positions Y (2, L + 1), then eq. (21) and the stroke boxes.
+    """Index prediction from predicted positions Y (2, L stride + 1) at t_k and the box instants, then eq. (21) and the boxes.
 
     The reference the compiled step (:func:`prepare`) is tested against.
     """
-    J = predict_indexes(points, j, Y, rule.M, rule.reach)
-    box_lo, box_hi = stroke_boxes(points, J, rule.half_box, UNBOUNDED)
+    J = predict_indexes(points, j, Y, rule.M, rule.reach, rule.stride)
+    box_lo, box_hi = stroke_boxes(points, J, rule.half_box, UNBOUNDED, rule.stride)
     return Targets(J=J, r=desired_reference(c_hat, J, after), box_lo=box_lo, box_hi=box_hi)
 
 
@@ -269,14 +287,23 @@ def targets(points: np.ndarray, c_hat: np.ndarray, j: int, Y: np.ndarray, rule: 
 class StrokeRule:
     """The index predictor's reach and the stroke boxes' half width (tolerances chosen together; README)."""
 
-    reach: float  # a point fits an interval if within this of both ends: delta - margin + accept
-    half_box: float  # S_k: |y_s - c_j| <= delta - margin
+    reach: float  # a point fits an interval if within this of its box instants: half_box + accept
+    half_box: float  # S_k: |y_s - c_j| <= delta - margin (- a T_p^2 / 8 with boxes at the T_p instants)
     M: int  # at most M points per interval
+    stride: int  # box instants per T_s: 1 (t_k+l only, assumption (15)) or N (every T_p instant)
 
     @classmethod
     def from_config(cls, cfg: Config) -> "StrokeRule":
+        """Boxes at the T_s instants with ``sets.intersample: paper``, else at every T_p instant, shrunk by the
+        chord bound: a C^2 position with |acceleration| <= a strays at most a T_p^2 / 8 from the chord between
+        two instants T_p apart, so a point within half_box of both is within delta - margin between them."""
         tol = cfg.tolerances
-        return cls(cfg.stroke.delta - tol.stroke_box_margin + tol.accept, cfg.stroke.delta - tol.stroke_box_margin, cfg.timing.M)
+        half = cfg.stroke.delta - tol.stroke_box_margin
+        stride = 1
+        if cfg.sets.intersample != "paper":
+            stride = cfg.timing.N
+            half -= max(-cfg.limits.acceleration[0], cfg.limits.acceleration[1]) * cfg.timing.Tp**2 / 8
+        return cls(half + tol.accept, half, cfg.timing.M, stride)
 
 
 def choose(candidate, shifted: np.ndarray, violation, tol: float, late: bool = False) -> tuple[np.ndarray, str]:
@@ -306,8 +333,8 @@ def worst(statuses) -> str:
 
 
 def constraint_bounds(model: GovernorModel, x: np.ndarray, box_lo: np.ndarray, box_hi: np.ndarray):
-    """Bounds of the stacked constraints [Hw; pos_w] w for state x: (lower, upper)."""
-    offset = model.pos_x @ x
+    """Bounds of the stacked constraints [Hw; box_w] w for state x: (lower, upper)."""
+    offset = model.box_x @ x
     upper = np.r_[model.h - model.Hx @ x, box_hi - offset]
     lower = np.r_[np.full(len(model.h), -np.inf), box_lo - offset]
     return lower, upper
@@ -316,7 +343,7 @@ def constraint_bounds(model: GovernorModel, x: np.ndarray, box_lo: np.ndarray, b
 def violation(model: GovernorModel, x: np.ndarray, w: np.ndarray, box_lo: np.ndarray, box_hi: np.ndarray) -> float:
     """Largest violation of P-tilde (unit rows) and of the stroke boxes [m] by plan w (<= 0: admissible)."""
     pset = model.Hx @ x + model.Hw @ w - model.h
-    y = model.pos_x @ x + model.pos_w @ w
+    y = model.box_x @ x + model.box_w @ w
     return float(max(pset.max(), (y - box_hi).max(), (box_lo - y).max()))
 
 
@@ -378,7 +405,7 @@ class FastQP:
 
     def __init__(self, model: GovernorModel, tol: Tolerances):
         self.model = model
-        self.qp = DenseQP(model.hessian, np.vstack([model.Hw, model.pos_w]), tol.solver, tol.verify)
+        self.qp = DenseQP(model.hessian, np.vstack([model.Hw, model.box_w]), tol.solver, tol.verify)
 
     def solve(self, x: np.ndarray, r: np.ndarray, box_lo: np.ndarray, box_hi: np.ndarray) -> np.ndarray | None:
         """The optimal plan w, or None if the solver did not find one."""
@@ -397,21 +424,21 @@ class ReferenceQP:
         nbar = model.nbar
         self.w = cp.Variable(nbar + 1)
         self.rhs = cp.Parameter(len(model.h))  # h - Hx x
-        self.lo = cp.Parameter(nbar + 1)  # box bounds minus the state's part
-        self.hi = cp.Parameter(nbar + 1)
+        self.lo = cp.Parameter(len(model.box_w))  # box bounds minus the state's part
+        self.hi = cp.Parameter(len(model.box_w))
         self.delta_r = cp.Parameter(nbar)
         self.r_end = cp.Parameter()
         objective = model.block_weight * cp.sum_squares(self.w[:-1] - self.delta_r) + model.end_weight * cp.square(
             self.r_end - self.w[-1]
         )
-        constraints = [model.Hw @ self.w <= self.rhs, model.pos_w @ self.w >= self.lo, model.pos_w @ self.w <= self.hi]
+        constraints = [model.Hw @ self.w <= self.rhs, model.box_w @ self.w >= self.lo, model.box_w @ self.w <= self.hi]
         self.problem = cp.Problem(cp.Minimize(objective), constraints)
         assert self.problem.is_dpp()
         self.options = {"tol_feas": tol.solver, "tol_gap_abs": tol.solver, "tol_gap_rel": tol.solver}
         self.verify_tol = tol.verify
 
     def solve(self, x: np.ndarray, r: np.ndarray, box_lo: np.ndarray, box_hi: np.ndarray) -> np.ndarray | None:
-        offset = self.model.pos_x @ x
+        offset = self.model.box_x @ x
         self.rhs.value = self.model.h - self.model.Hx @ x
         self.lo.value = box_lo - offset
         self.hi.value = box_hi - offset

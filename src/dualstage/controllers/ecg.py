@@ -60,7 +60,8 @@ def register_plan(model, hessian: np.ndarray, Fx: np.ndarray, Fr: np.ndarray, f_
     hold = np.zeros(nv)
     hold[-1] = 1.0
     return PlanModel(
-        Ax=model.Hx, Aw=model.Hw, b=model.h, pos_x=model.pos_x, pos_w=model.pos_w, hessian=hessian,
+        Ax=model.Hx, Aw=model.Hw, b=model.h, pos_x=model.pos_x, pos_w=model.pos_w,
+        box_x=model.box_x, box_w=model.box_w, hessian=hessian,
         Fx=Fx, Fr=Fr, f_last=f_last, shift=shift, command=command, hold=hold,
     )  # fmt: skip
 

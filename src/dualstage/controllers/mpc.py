@@ -6,7 +6,8 @@ directly, over the ECG's horizon and prediction model (T_p = T_s/N):
     minimise    sum_l q (y(t_k+l) - r(t_k+l))^2 + sum_i q_du (u_i - u_(i-1))^2
     subject to  z in Y at the ECG set's constrained points of every T_p interval of the horizon
                 (x(nbar N), u_(nbar-1)) in O_inf of the reference governor   (terminal set)
-                y(t_k+l) in S_k, l = 1..nbar+1                  (the bounded tracking error)
+                y in S_k at the box instants of l = 1..nbar+1   (the bounded tracking error;
+                                                                 governor.StrokeRule)
 
 with the ECG's index prediction, desired sequence (21) and stroke boxes. The
 terminal set is the admissible set of :mod:`dualstage.sets` with nbar = 0:
@@ -52,11 +53,14 @@ class MpcModel:
     g: np.ndarray
     pos_x: np.ndarray  # y(t_k+l) = pos_x[l-1] x + pos_u[l-1] u, l = 1..L
     pos_u: np.ndarray
+    box_x: np.ndarray  # the same at the stroke boxes' instants (governor.StrokeRule.stride per T_s)
+    box_u: np.ndarray
     horizon: int
 
 
 def mpc_model(cfg, params: Params, terminal) -> MpcModel:
     """Build the condensed prediction and rows from the prediction model, Y (tightened as the ECG's) and the terminal set."""
+    from ..governor import StrokeRule, box_instants
     from ..sets import bounds_at_instants, constrained_outputs, constraint_points, normalise, offset_maps, prediction_model, remove_redundant
 
     model = prediction_model(cfg)
@@ -67,7 +71,7 @@ def mpc_model(cfg, params: Params, terminal) -> MpcModel:
     maps, (_, left_limits) = offset_maps(cfg), constraint_points(cfg)
     dim = n + H
     X = np.hstack([np.eye(n), np.zeros((n, H))])  # x(sub-step) over (x0, u)
-    rows, bounds, pos = [], [], []
+    rows, bounds, at_tp = [], [], []
     for step in range(H + 1):  # the last step holds u_(H-1): it only gives the position at t_k+H+1
         E = np.zeros((1, dim))
         E[0, n + min(step, H - 1)] = 1.0
@@ -77,15 +81,16 @@ def mpc_model(cfg, params: Params, terminal) -> MpcModel:
                     rows += [Z, -Z]
                     bounds += [hi, -lo]
             X = A @ X + B @ E
-        pos.append(X[0])
+            at_tp.append(X[0])
         if step == H - 1:  # the terminal state (x(H N), u_(H-1)) in O_inf of the reference governor
             T = np.vstack([X, E])
             rows.append(terminal.H @ T)
             bounds.append(terminal.h)
     Gall, gall = normalise(np.vstack(rows), np.concatenate(bounds))
     Gall, gall = remove_redundant(Gall, gall)
-    pos = np.array(pos)
-    return MpcModel(Gx=Gall[:, :n], Gu=Gall[:, n:], g=gall, pos_x=pos[:, :n], pos_u=pos[:, n:], horizon=H)
+    at_tp = np.array(at_tp)
+    pos, box = at_tp[N - 1 :: N], box_instants(at_tp, N, StrokeRule.from_config(cfg).stride)
+    return MpcModel(Gx=Gall[:, :n], Gu=Gall[:, n:], g=gall, pos_x=pos[:, :n], pos_u=pos[:, n:], box_x=box[:, :n], box_u=box[:, n:], horizon=H)
 
 
 def tracking_terms(pos_x: np.ndarray, pos_w: np.ndarray, weight: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -114,7 +119,7 @@ def mpc_plan(m: MpcModel, params: Params) -> PlanModel:
     command = np.zeros(H)
     command[0] = 1.0
     return PlanModel(
-        Ax=m.Gx, Aw=m.Gu, b=m.g, pos_x=m.pos_x, pos_w=m.pos_u, hessian=hessian,
+        Ax=m.Gx, Aw=m.Gu, b=m.g, pos_x=m.pos_x, pos_w=m.pos_u, box_x=m.box_x, box_w=m.box_u, hessian=hessian,
         Fx=Fx, Fr=Fr, f_last=f_last, shift=shift, command=command, hold=np.ones(H),
     )  # fmt: skip
 

@@ -4,8 +4,9 @@ Each of them, per axis, re-plans a vector w every T_s with one QP
 
     minimise    0.5 w' H w + f' w,      f = F_x x + F_r r + f_last v_(k-1)
     subject to  A_x x + A_w w <= b                    (P-tilde, or the MPC's rows)
-                lo_l <= y(t_k+l) <= hi_l, l = 1..L    (stroke boxes S_k)
-                y(t_k+l) = pos_x[l-1] x + pos_w[l-1] w
+                lo_i <= y(s_i) <= hi_i                (stroke boxes S_k at the box instants s_i:
+                                                       t_k+l, or every T_p instant; governor.StrokeRule)
+                y(t_k+l) = pos_x[l-1] x + pos_w[l-1] w, y(s_i) = box_x[i-1] x + box_w[i-1] w
 
 and applies the command v = c' w. What differs between them is only the data
 of :class:`PlanModel` (what w means, the shift that carries the last plan one
@@ -43,6 +44,8 @@ class PlanModel:
     b: np.ndarray
     pos_x: np.ndarray  # y(t_k+l) = pos_x[l-1] x + pos_w[l-1] w, l = 1..L
     pos_w: np.ndarray
+    box_x: np.ndarray  # the same at the stroke boxes' instants (governor.StrokeRule.stride per T_s)
+    box_w: np.ndarray
     hessian: np.ndarray  # H of 0.5 w'Hw (constant: DAQP is set up once)
     Fx: np.ndarray  # f = Fx x + Fr r + f_last v_(k-1); r: the desired sequence r(t_k..t_k+L-1)
     Fr: np.ndarray
@@ -53,8 +56,8 @@ class PlanModel:
 
     @property
     def A(self) -> np.ndarray:
-        """The stacked constraint matrix of the QP: admissibility rows, then the positions (for S_k)."""
-        return np.vstack([self.Aw, self.pos_w])
+        """The stacked constraint matrix of the QP: admissibility rows, then the positions at the box instants (S_k)."""
+        return np.vstack([self.Aw, self.box_w])
 
 
 def row_successors(pm: PlanModel, cfg) -> np.ndarray:
@@ -63,7 +66,7 @@ def row_successors(pm: PlanModel, cfg) -> np.ndarray:
     A plan applied for T_s takes (x, w) to (x', shift w) with x' = A_N x + B_N v;
     a row a over (x', w') then reads, over (x, w), as a [[A_N, B_N c'], [0, shift]].
     Row j is row i's successor if that image of j is row i (unit rows, same
-    bound). The stroke boxes move one instant earlier. A good successor guess
+    bound). The stroke boxes move one T_s earlier. A good successor guess
     lets the QP start from the constraints that were active, in their new
     places, instead of from the same row numbers (which by then mean other instants).
     """
@@ -84,10 +87,11 @@ def row_successors(pm: PlanModel, cfg) -> np.ndarray:
     best = np.argmax(match, axis=0)
     same_bound = np.abs(pm.b[best] - pm.b / np.where(ok, norms, 1.0)) <= 1e-9 * np.maximum(1.0, np.abs(pm.b[best]))
     found = ok & (match[best, np.arange(len(best))] > 1 - 1e-10) & same_bound
-    m, L = len(pm.b), pm.pos_w.shape[0]
-    successor = np.full(m + L, -1, dtype=np.int64)
+    m, B = len(pm.b), pm.box_w.shape[0]
+    stride = B // pm.pos_w.shape[0]
+    successor = np.full(m + B, -1, dtype=np.int64)
     successor[best[found]] = np.flatnonzero(found)
-    successor[m + 1 :] = np.arange(m, m + L - 1)  # y(t_k+l) is y(t_k+1 + l-1)
+    successor[m + stride :] = np.arange(m, m + B - stride)  # y(s_i) is y(s_(i - stride)) one T_s later
     return successor
 
 
@@ -113,10 +117,11 @@ class PlanningController(Controller):
         self.qps = [governor.DenseQP(plan_model.hessian, self.A, tol.solver, tol.verify, successor) for _ in range(2)]
         self.verify_tol = tol.verify
         rule = governor.StrokeRule.from_config(self.cfg)
-        self.rule = (rule.reach, rule.half_box, rule.M)
+        self.rule = (rule.reach, rule.half_box, rule.M, rule.stride)
         self.after = getattr(self.params, "eq21", EQ21_READINGS[0]) == "interval_end"
         pm = plan_model
-        self.arrays = tuple(np.ascontiguousarray(a, dtype=float) for a in (pm.Ax, pm.b, pm.pos_x, pm.pos_w, pm.Fx, pm.Fr, pm.f_last, pm.shift))
+        self.arrays = tuple(np.ascontiguousarray(a, dtype=float) for a in (pm.Ax, pm.b, pm.box_x, pm.box_w, pm.Fx, pm.Fr, pm.f_last, pm.shift))
+        self.positions = tuple(np.ascontiguousarray(a, dtype=float) for a in (pm.pos_x, pm.pos_w))
         self._compile()  # prepare compiles the index predictor and the boxes it calls
 
     def _compile(self) -> None:
@@ -125,9 +130,9 @@ class PlanningController(Controller):
         nv, n = pm.Aw.shape[1], pm.Ax.shape[1]
         pts = np.zeros((2, 2))
         g = self.g
-        out = g.prepare(True, np.zeros((2, nv)), np.zeros((2, n)), np.zeros(2), self.arrays, pts, pts, 0, 1.0, 1.0, 1, self.after)
+        out = g.prepare(True, np.zeros((2, nv)), np.zeros((2, n)), np.zeros(2), self.arrays, pts, pts, 0, 1.0, 1.0, 1, self.rule[3], self.after)
         g.excess(self.A, np.zeros(nv), out[5][0], out[6][0])
-        g.finish(np.zeros((2, n)), np.zeros((2, nv)), self.arrays[2], self.arrays[3], np.ascontiguousarray(pm.command, dtype=float))
+        g.finish(np.zeros((2, n)), np.zeros((2, nv)), *self.positions, np.ascontiguousarray(pm.command, dtype=float))
 
     def reset(self, problem: Problem) -> None:
         self.points = np.ascontiguousarray(problem.points, dtype=float)
@@ -144,9 +149,9 @@ class PlanningController(Controller):
     def step(self, obs: Observation) -> Decision:
         g = self.g
         x = obs.x
-        reach, half, M = self.rule
+        reach, half, M, stride = self.rule
         shifted, J, r, box_lo, box_hi, lower, upper, f = g.prepare(
-            obs.k == 0, self.plan, x, self.last, self.arrays, self.points, self.c_hat, obs.j, reach, half, M, self.after
+            obs.k == 0, self.plan, x, self.last, self.arrays, self.points, self.c_hat, obs.j, reach, half, M, stride, self.after
         )
         plan = np.empty_like(shifted)
         statuses = []
@@ -156,6 +161,6 @@ class PlanningController(Controller):
             plan[a], status = g.choose(w, shifted[a], lambda p: g.excess(self.A, p, lo, up), self.verify_tol, late)
             statuses.append(status)
         self.plan = plan
-        predicted, command = g.finish(x, plan, self.arrays[2], self.arrays[3], self.command_vec)
+        predicted, command = g.finish(x, plan, *self.positions, self.command_vec)
         self.last = command
         return Decision(command=command, status=g.worst(statuses), predicted=predicted, planned=J)
