@@ -2,7 +2,7 @@
 
     nice python benchmarks/gap_table.py [--patterns ...] [--out results/gaps]
 
-Runs the ECG, the MPC and the offline plan in both machining modes (greedy,
+Runs the ECG, the tracking ECG, the MPC and the offline plan in both machining modes (greedy,
 planned) on each configured pattern, and writes gaps.csv, gaps.md (time over
 the offline plan in planned mode and over the stops bound) and gaps.png.
 """
@@ -24,7 +24,7 @@ from dualstage.patterns import make_pattern
 from dualstage.reference import minimal_motion_reference
 from dualstage.simulate import initial_state, simulate
 
-CONTROLLERS = ("ecg", "mpc", "offline")
+CONTROLLERS = ("ecg", "ecg_track", "mpc", "offline")
 MODES = ("greedy", "planned")
 
 

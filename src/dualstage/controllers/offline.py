@@ -52,7 +52,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .base import STATUS_OPTIMAL, Controller, Decision, Observation, Problem, register
+from .base import REGISTRY, STATUS_OPTIMAL, Controller, Decision, Observation, Problem, register
 
 STATUS_HOLDING = "holding"  # after the plan: its last command, held
 
@@ -62,6 +62,7 @@ class Params:
     max_rounds: int = 5000  # give up growing (or compressing) the schedule after this many LP rounds
     compress: bool = True  # phase 2 (remove and merge intervals while feasible)
     window: int = 8  # a merge is tested on a window of this many T_s intervals either side
+    warm_start: str = ""  # a configured planning controller whose schedule in planned machining starts the search ("": none)
 
     def __post_init__(self):
         if not (isinstance(self.max_rounds, int) and self.max_rounds >= 1):
@@ -70,6 +71,8 @@ class Params:
             raise ValueError(f"window: must be an integer >= 0 (got {self.window!r})")
         if not isinstance(self.compress, bool):
             raise ValueError(f"compress: must be true or false (got {self.compress!r})")
+        if not isinstance(self.warm_start, str):
+            raise ValueError(f"warm_start: must be the name of a configured controller, or empty (got {self.warm_start!r})")
 
 
 @dataclass
@@ -90,7 +93,18 @@ class Plan:
 
 
 class AxisLP:
-    """The LP of one axis for any schedule of K intervals (rows built vectorised, sparse)."""
+    """The LP of one axis for any schedule of K intervals, in HiGHS (highspy), one model per K kept and re-solved.
+
+    Variables: the commands u_0..u_(K-1), the states x(0..KN) at the T_p
+    instants, one slack per interval. Everything that depends on the schedule,
+    the start and the end -- the boxes, x(0), x(KN) or the terminal set --
+    is a bound (an empty interval's box is unbounded), so the matrix depends on
+    K alone: a model is built once per K and re-solved with new bounds from
+    the last basis (HiGHS' hot start), which is what makes the many small
+    window LPs of compression cheap.
+    """
+
+    KEEP = 64  # models kept (by K): the window sizes, and a few whole-pattern ones
 
     def __init__(self, cfg, terminal):
         from ..sets import bounds_at_instants, offset_maps, prediction_model
@@ -105,97 +119,118 @@ class AxisLP:
         self.z_lo, self.z_hi = lo + tol, hi - tol
         self.T_H, self.T_h = terminal.H, terminal.h - tol
         self.lp_tol = cfg.tolerances.solver
+        self.models: dict[int, tuple] = {}
 
-    def _state_rows(self, inst, G, K):
-        """Coefficients of G x(inst) over the state variables: (rows as (r, col, val)), constant part zero unless inst = 0."""
-        p = G.shape[0]
-        rows, cols, vals = [], [], []
-        live = inst > 0
-        for r in range(p):
-            for c in range(self.n):
-                rows.append(np.nonzero(live)[0] * p + r)
-                cols.append(K + (inst[live] - 1) * self.n + c)
-                vals.append(np.full(live.sum(), G[r, c]))
-        return np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
+    def _model(self, K: int):
+        """(HiGHS model, first box row, first terminal row) for K intervals, built once."""
+        import highspy
+        import scipy.sparse as sp
+
+        if K in self.models:
+            return self.models[K]
+        N, n = self.N, self.n
+        xcol = lambda inst, c: K + inst * n + c  # noqa: E731 - the column of state c at T_p instant inst
+        scol = K + (K * N + 1) * n
+        nvar = scol + K
+        rows, cols, vals, lo, hi = [], [], [], [], []
+        count = 0
+
+        def add(r, c, v):
+            rows.append(r), cols.append(c), vals.append(v)
+
+        # dynamics: x(i+1) - A x(i) - B u_k = 0, i = 0..KN-1
+        i = np.arange(K * N)
+        for r in range(n):
+            row = count + i * n + r
+            add(row, xcol(i + 1, r), np.ones(len(i)))
+            add(row, i // N, np.full(len(i), -self.B[r]))
+            for c in range(n):
+                add(row, xcol(i, c), np.full(len(i), -self.A[r, c]))
+        count += K * N * n
+        lo.append(np.zeros(K * N * n)), hi.append(np.zeros(K * N * n))
+
+        def outputs(inst, kk, G, g, z_lo, z_hi):
+            nonlocal count
+            p = G.shape[0]
+            for q in range(p):
+                row = count + np.arange(len(inst)) * p + q
+                for c in range(n):
+                    add(row, xcol(inst, c), np.full(len(inst), G[q, c]))
+                add(row, kk, np.full(len(inst), g[q]))
+            count += len(inst) * p
+            lo.append(np.tile(z_lo, len(inst))), hi.append(np.tile(z_hi, len(inst)))
+
+        # Y at every instant of every interval with that interval's command (N + 1 per interval: the last is
+        # the left limit at t_(k+1)), and at the set's inner points of every T_p sub-step
+        kk = np.repeat(np.arange(K), N + 1)
+        inst = kk * N + np.tile(np.arange(N + 1), K)
+        outputs(inst, kk, self.C, self.D, self.z_lo, self.z_hi)
+        k_in = np.repeat(np.arange(K), N)
+        for Gx, Gv in self.inner:
+            outputs(k_in * N + np.tile(np.arange(N), K), k_in, Gx, Gv, self.z_lo, self.z_hi)
+        # stroke boxes, elastic: y(i) - s_k <= hi_k and y(i) + s_k >= lo_k at the N + 1 instants of interval k
+        box_row = count
+        for sign in (-1.0, 1.0):
+            row = count + np.arange(len(inst))
+            add(row, xcol(inst, 0), np.ones(len(inst)))
+            add(row, scol + kk, np.full(len(inst), sign))
+            count += len(inst)
+        lo.append(np.full(2 * len(inst), -highspy.kHighsInf)), hi.append(np.full(2 * len(inst), highspy.kHighsInf))
+        # the terminal set on (x(KN), u_(K-1)) (unbounded when the end state is given)
+        term_row = count
+        for q in range(len(self.T_h)):
+            for c in range(n):
+                add(count, xcol(K * N, c), self.T_H[q, c])
+            add(count, K - 1, self.T_H[q, n])
+            count += 1
+        lo.append(np.full(len(self.T_h), -highspy.kHighsInf)), hi.append(np.full(len(self.T_h), highspy.kHighsInf))
+        A = sp.csc_matrix((np.concatenate([np.atleast_1d(v) for v in vals]),
+                           (np.concatenate([np.atleast_1d(r) for r in rows]), np.concatenate([np.atleast_1d(c) for c in cols]))),
+                          shape=(count, nvar))  # fmt: skip
+        lp = highspy.HighsLp()
+        lp.num_col_, lp.num_row_ = nvar, count
+        lp.col_cost_ = np.r_[np.zeros(scol), np.ones(K)]
+        lp.col_lower_ = np.r_[np.full(scol, -highspy.kHighsInf), np.zeros(K)]
+        lp.col_upper_ = np.full(nvar, highspy.kHighsInf)
+        lp.row_lower_, lp.row_upper_ = np.concatenate(lo), np.concatenate(hi)
+        lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+        lp.a_matrix_.start_, lp.a_matrix_.index_, lp.a_matrix_.value_ = A.indptr, A.indices, A.data
+        h = highspy.Highs()
+        for key, value in (("output_flag", False), ("primal_feasibility_tolerance", self.lp_tol), ("dual_feasibility_tolerance", self.lp_tol)):  # fmt: skip
+            h.setOptionValue(key, value)
+        h.passModel(lp)
+        if len(self.models) >= self.KEEP:
+            self.models.pop(next(iter(self.models)))
+        self.models[K] = (h, box_row, term_row)
+        return self.models[K]
 
     def solve(self, x0: np.ndarray, J: np.ndarray, box_lo: np.ndarray, box_hi: np.ndarray, x_end: np.ndarray | None = None):
         """(commands u (K,), states at the boundaries (K + 1, n), slack per interval (K,)) or None on failure.
 
         The run ends in the terminal set, or, given ``x_end``, exactly in that state (a window of a plan).
         """
-        import scipy.optimize
-        import scipy.sparse as sp
+        import highspy
 
         K, N, n = len(J) - 1, self.N, self.n
-        nx = K * N * n
-        nvar = K + nx + K
-        # dynamics: x(i+1) - A x(i) - B u_k = 0, i = 0..KN-1
-        i = np.arange(K * N)
-        k_of = i // N
-        er, ec, ev = [], [], []
-        for r in range(n):
-            er.append(i * n + r), ec.append(K + i * n + r), ev.append(np.ones(len(i)))
-            er.append(i * n + r), ec.append(k_of), ev.append(np.full(len(i), -self.B[r]))
-            for c in range(n):
-                live = i > 0
-                er.append(i[live] * n + r), ec.append(K + (i[live] - 1) * n + c), ev.append(np.full(live.sum(), -self.A[r, c]))
-        A_eq = sp.csr_matrix((np.concatenate(ev), (np.concatenate(er), np.concatenate(ec))), shape=(K * N * n, nvar))
-        b_eq = np.zeros(K * N * n)
-        b_eq[:n] = self.A @ x0
-        def outputs(inst, kk, Gx, Gv):
-            """Rows of z = Gx x(inst) + Gv u_kk over the variables, and their constant part (from x0)."""
-            p = Gx.shape[0]
-            r_, c_, v_ = self._state_rows(inst, Gx, K)
-            rows = np.concatenate([r_, np.arange(len(inst) * p)])
-            cols = np.concatenate([c_, np.repeat(kk, p)])
-            vals = np.concatenate([v_, np.tile(Gv, len(inst))])
-            Z = sp.csr_matrix((vals, (rows, cols)), shape=(len(inst) * p, nvar))
-            return Z, np.where(np.repeat(inst == 0, p), np.tile(Gx @ x0, len(inst)), 0.0)
-
-        # outputs at every instant of every interval, with that interval's command (N + 1 per interval:
-        # the last is the left limit at t_(k+1)), and at the set's inner points of every T_p sub-step
-        kk = np.repeat(np.arange(K), N + 1)
-        inst = kk * N + np.tile(np.arange(N + 1), K)
-        parts = [outputs(inst, kk, self.C, self.D)]
-        k_in = np.repeat(np.arange(K), N)
-        for Gx, Gv in self.inner:
-            parts.append(outputs(k_in * N + np.tile(np.arange(N), K), k_in, Gx, Gv))
-        Z = sp.vstack([P for P, _ in parts], format="csr")
-        z_const = np.concatenate([c for _, c in parts])
-        count = len(z_const) // len(self.z_hi)
-        z_hi = np.tile(self.z_hi, count) - z_const
-        z_lo = np.tile(self.z_lo, count) - z_const
-        # stroke boxes, elastic: y(i) - s_k <= hi_k, -y(i) - s_k <= -lo_k over the instants of boxed intervals
-        boxed = np.repeat(J[1:] > J[:-1], N + 1)
-        bi, bk = inst[boxed], kk[boxed]
-        r_, c_, v_ = self._state_rows(bi, self.C[:1], K)
-        Y = sp.csr_matrix((v_, (r_, c_)), shape=(len(bi), nvar))
-        S = sp.csr_matrix((np.ones(len(bi)), (np.arange(len(bi)), K + nx + bk)), shape=(len(bi), nvar))
-        y_const = np.where(bi == 0, x0[0], 0.0)
-        last = slice(K + (K * N - 1) * n, K + K * N * n)  # x(KN)
-        if x_end is None:  # terminal set on (x(KN), u_(K-1))
-            T = sp.lil_matrix((len(self.T_h), nvar))
-            T[:, last] = self.T_H[:, :n]
-            T[:, K - 1] = self.T_H[:, n : n + 1]
-            end_ub, end_b = T.tocsr(), self.T_h
-        else:
-            E = sp.lil_matrix((n, nvar))
-            E[:, last] = np.eye(n)
-            A_eq = sp.vstack([A_eq, E.tocsr()], format="csr")
-            b_eq = np.r_[b_eq, x_end]
-            end_ub, end_b = sp.csr_matrix((0, nvar)), np.zeros(0)
-        A_ub = sp.vstack([Z, -Z, Y - S, -Y - S, end_ub], format="csr")
-        b_ub = np.concatenate([z_hi, -z_lo, box_hi[bk] - y_const, -(box_lo[bk] - y_const), end_b])
-        c = np.r_[np.zeros(K + nx), np.ones(K)]
-        bounds = [(None, None)] * (K + nx) + [(0, None)] * K
-        res = scipy.optimize.linprog(
-            c, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=b_eq, bounds=bounds, method="highs",
-            options={"primal_feasibility_tolerance": self.lp_tol, "dual_feasibility_tolerance": self.lp_tol},
-        )  # fmt: skip
-        if res.status != 0:
+        h, box_row, term_row = self._model(K)
+        inf = highspy.kHighsInf
+        ends = np.r_[np.arange(n), K * N * n + np.arange(n)] + K
+        end_lo, end_hi = (np.full(n, -inf), np.full(n, inf)) if x_end is None else (x_end, x_end)
+        h.changeColsBounds(2 * n, ends, np.r_[x0, end_lo], np.r_[x0, end_hi])
+        boxed = J[1:] > J[:-1]  # an empty interval: no box
+        lo_k, hi_k = np.where(boxed, box_lo, -inf), np.where(boxed, box_hi, inf)
+        hi_i, lo_i = np.repeat(hi_k, N + 1), np.repeat(lo_k, N + 1)
+        B = len(hi_i)
+        h.changeRowsBounds(2 * B, np.arange(box_row, box_row + 2 * B),
+                           np.r_[np.full(B, -inf), lo_i], np.r_[hi_i, np.full(B, inf)])  # fmt: skip
+        T = len(self.T_h)
+        h.changeRowsBounds(T, np.arange(term_row, term_row + T), np.full(T, -inf), self.T_h if x_end is None else np.full(T, inf))
+        h.run()
+        if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
             return None
-        xs = res.x[K : K + nx].reshape(K * N, n)
-        return res.x[:K], np.vstack([x0, xs[N - 1 :: N]]), res.x[K + nx :]
+        x = np.asarray(h.getSolution().col_value)
+        states = x[K : K + (K * N + 1) * n].reshape(K * N + 1, n)
+        return x[:K], states[::N], x[K + (K * N + 1) * n :]
 
 
 def stroke_boxes(points: np.ndarray, J: np.ndarray, half: float) -> tuple[np.ndarray, np.ndarray]:
@@ -258,11 +293,13 @@ class Planner:
             return None
         return np.array([o[0] for o in out]), np.array([o[1] for o in out]), np.max([o[2] for o in out], axis=0)
 
-    def plan(self, points: np.ndarray, x0: np.ndarray) -> Plan:
+    def plan(self, points: np.ndarray, x0: np.ndarray, start: np.ndarray | None = None) -> Plan:
+        """Grow then compress from ``start`` (boundaries J of a schedule, e.g. an online controller's), or from the
+        optimistic schedule."""
         import time
 
         t0 = time.perf_counter()
-        J = optimistic_schedule(points, x0, self.cfg, self.span)
+        J = optimistic_schedule(points, x0, self.cfg, self.span) if start is None else np.asarray(start, dtype=np.int64)
         rounds = {"grow": 0, "compress": 0, "final": 0}
         while True:
             rounds["grow"] += 1
@@ -367,17 +404,39 @@ class OfflinePlanner(Controller):
 
     @classmethod
     def horizons(cls, cfg, params):
-        return (0,)  # the terminal set: the reference governor's
+        start = () if not params.warm_start else warm_start_spec(cfg, params.warm_start)
+        return tuple(sorted({0, *(REGISTRY[start.kind].horizons(cfg, start.params) if start else ())}))  # 0: the terminal set
 
     def __init__(self, name, params, cfg, resources):
         super().__init__(name, params, cfg, resources)
         self.planner = Planner(cfg, resources.admissible_set(0), params)
+        self.start = warm_start_spec(cfg, params.warm_start) if params.warm_start else None
 
     def reset(self, problem: Problem) -> None:
         key = (np.asarray(problem.points, dtype=float).tobytes(), np.asarray(problem.x0, dtype=float).tobytes())
         if getattr(self, "_planned_for", None) != key:  # the same problem again (another machining rule): same plan
-            self.result = self.planner.plan(np.ascontiguousarray(problem.points, dtype=float), problem.x0)
+            points = np.ascontiguousarray(problem.points, dtype=float)
+            self.result = self.planner.plan(points, problem.x0, self.warm_schedule(problem))
             self._planned_for = key
+
+    def warm_schedule(self, problem: Problem) -> np.ndarray | None:
+        """The schedule the warm-start controller machines in planned mode on the nominal plant (None: no warm start,
+        or it did not finish): a feasible assignment the planner only has to compress."""
+        if self.start is None:
+            return None
+        import dataclasses
+
+        from ..simulate import simulate
+        from . import make
+
+        sim = dataclasses.replace(self.cfg.simulation, machining="planned", mismatch=type(self.cfg.simulation.mismatch)(),
+                                  noise=type(self.cfg.simulation.noise)())  # fmt: skip
+        cfg = dataclasses.replace(self.cfg, simulation=sim)
+        ctrl = make(self.params.warm_start, self.start.kind, self.start.params, cfg, self.resources)
+        run = simulate(ctrl, problem.points, problem.reference, cfg)
+        if len(run.machined["j"]) < len(problem.points):
+            return None
+        return np.r_[run.steps["j"], len(problem.points)]
 
     def step(self, obs: Observation) -> Decision:
         p = self.result
@@ -388,3 +447,16 @@ class OfflinePlanner(Controller):
         planned = np.array([obs.j, max(obs.j, until)])
         ends = p.y[:, [min(obs.k, K), min(obs.k + 1, K)]]
         return Decision(command=p.u[:, k].copy(), status=status, predicted=ends, planned=planned)
+
+
+def warm_start_spec(cfg, name: str):
+    """The configured controller ``name`` that starts the offline search: it must plan (predict its intervals)."""
+    from .planning import PlanningController
+
+    spec = cfg.controllers.get(name)
+    if spec is None or not issubclass(REGISTRY[spec.kind], PlanningController):
+        planners = sorted(n for n, c in cfg.controllers.items() if issubclass(REGISTRY[c.kind], PlanningController))
+        from ..errors import InputError
+
+        raise InputError(f"config key 'warm_start' of an offline controller: {name!r} is not a configured planning controller (one of: {', '.join(planners)})")
+    return spec
