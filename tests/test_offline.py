@@ -84,3 +84,52 @@ def test_bad_params():
         Params(max_rounds=0)
     with pytest.raises(ValueError, match="window"):
         Params(window=-1)
+
+
+def test_warm_start_is_never_slower_than_the_planners(planned_cfg, resources, offline, small_pattern, small_reference):
+    """Warm-started from the tracking ECG's planned schedule, the plan is at least as fast as every planning
+    controller machining what it plans (their runs: planned mode, the same pattern)."""
+    from test_planning import planning_controllers
+
+    ctrl, run = offline
+    assert ctrl.params.warm_start == "ecg_track"
+    times = {}
+    for name in planning_controllers():
+        spec = planned_cfg.controllers[name]
+        times[name] = simulate(make(name, spec.kind, spec.params, planned_cfg, resources), small_pattern, small_reference, planned_cfg).machined["t"][-1]
+    assert run.machined["t"][-1] <= min(times.values()) + 1e-9, times
+
+
+def test_a_model_re_solved_with_new_bounds_agrees_with_a_fresh_one(planned_cfg, resources, offline, small_pattern):
+    """The kept HiGHS model of a K, hot-started from another schedule's basis, gives the same least slack (the L1
+    objective is unique, its argmin need not be) as a new model, for a feasible and an infeasible schedule."""
+    ctrl, _ = offline
+    plan = ctrl.result
+    J = plan.J[:13]  # a window of 12 intervals, from the plan's start to its state at t_12
+    squeezed = np.r_[J[0], J[np.minimum(np.arange(4, 15), 12)], J[-1]]  # every point three intervals earlier
+
+    def window(lp, schedule):
+        lo, hi = stroke_boxes(small_pattern, schedule, Planner(planned_cfg, resources.admissible_set(0), Params()).half)
+        return lp.solve(plan.x[0, 0], schedule, lo[:, 0], hi[:, 0], plan.x[0, 12])
+
+    kept = Planner(planned_cfg, resources.admissible_set(0), Params()).lp
+    answers = [window(kept, s) for s in (J, squeezed, J)]  # each after the other's basis
+    fresh = [window(Planner(planned_cfg, resources.admissible_set(0), Params()).lp, s) for s in (J, squeezed)]
+    assert len(kept.models) == 1  # one model for K = 12, re-solved
+    assert answers[0][2].sum() <= 1e-9 and answers[2][2].sum() <= 1e-9 and fresh[0][2].sum() <= 1e-9
+    assert answers[1][2].sum() > 1e-4  # three intervals too fast: it needs slack
+    np.testing.assert_allclose(answers[1][2].sum(), fresh[1][2].sum(), rtol=1e-6)
+    for u, states, _ in answers:  # the end state is the plan's, and the commands reach the states (T_f model)
+        np.testing.assert_allclose(states[-1], plan.x[0, 12], atol=1e-9)
+        tick = TickModel(planned_cfg)
+        X = np.array([states[0], states[0]])
+        for k in range(12):
+            X = tick.ticks(X, np.array([u[k], u[k]]))[-1]
+            np.testing.assert_allclose(X[0], states[k + 1], atol=1e-9)
+
+
+def test_warm_start_must_be_a_planning_controller(cfg, resources):
+    from dualstage.errors import InputError
+
+    with pytest.raises(InputError, match="warm_start.*'freqsplit' is not a configured planning controller"):
+        make("offline", "offline", Params(warm_start="freqsplit"), cfg, resources)
