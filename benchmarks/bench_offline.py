@@ -4,10 +4,12 @@
 
 Paper-like patterns (the default pattern's family, seed and band) whose path
 length grows with the number of points (the default density: 1.6 m per 4000
-points). For each size: wall time of each phase (growing the schedule, the
-compressing splices, the final whole-pattern LP), LP solves, intervals K and
-the plan's machining time K T_s against the stops bound; the median of
-``--repeats`` runs for the smallest size, one run for the others.
+points). For each size: wall time of each phase (the warm start's run of
+``offline.warm_start`` in planned machining, growing the schedule, the
+compressing splices, the final whole-pattern LP), LP solves, intervals K
+(warm start's, compressed) and the plan's machining time K T_s against the
+warm start's and the stops bound; the median of ``--repeats`` runs for the
+smallest size, one run for the others.
 """
 
 from __future__ import annotations
@@ -17,8 +19,9 @@ import statistics
 import time
 
 from dualstage.config import load_config
-from dualstage.controllers import Resources
-from dualstage.controllers.offline import Params, Planner
+from dualstage.controllers import Resources, make
+from dualstage.controllers.base import Problem
+from dualstage.controllers.offline import Params
 from dualstage.metrics import lower_bound
 from dualstage.patterns import make_pattern
 from dualstage.reference import minimal_motion_reference
@@ -33,24 +36,34 @@ def main() -> None:
     args = ap.parse_args()
     cfg = load_config()
     base = cfg.patterns["paper_like"].params
-    terminal = Resources(cfg).admissible_set(0)
+    res = Resources(cfg)
     spec = cfg.controllers["offline"].params
     params = Params(**{**spec.__dict__, **({"max_rounds": args.max_rounds} if args.max_rounds else {})})
-    print("| points | grow [s] | compress [s] | final LP [s] | total [s] | LP solves (grow/compress) | intervals K | plan [s] | stops bound [s] | plan / bound |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    ctrl = make("offline", "offline", params, cfg, res)
+    print(f"warm start: {params.warm_start or 'none'}")
+    print("| points | warm start [s] | grow [s] | compress [s] | final LP [s] | total [s] | LP solves (grow/compress) | intervals K (warm start) | plan [s] | warm start [s] | stops bound [s] | plan / bound |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for i, n in enumerate(args.points):
         p = {**base, "n_points": n, "path_length": base["path_length"] * n / base["n_points"]}
         pts = make_pattern("bench", "paper_like", p, cfg.reference_range)
-        x0 = initial_state(minimal_motion_reference(pts, cfg.stroke.delta - cfg.stroke.eps))
-        plans = [Planner(cfg, terminal, params).plan(pts, x0) for _ in range(args.repeats if i == 0 else 1)]
-        med = {k: statistics.median(p.seconds[k] for p in plans) for k in ("grow", "compress", "final")}
+        ref = minimal_motion_reference(pts, cfg.stroke.delta - cfg.stroke.eps)
+        x0 = initial_state(ref)
+        plans = []
+        for _ in range(args.repeats if i == 0 else 1):
+            t0 = time.perf_counter()
+            start = ctrl.warm_schedule(Problem(points=pts, reference=ref, x0=x0))
+            warm_s = time.perf_counter() - t0
+            plans.append(ctrl.planner.plan(pts, x0, start))
+            plans[-1].seconds["warm"] = warm_s
+        med = {k: statistics.median(p.seconds[k] for p in plans) for k in ("warm", "grow", "compress", "final")}
         plan = plans[0]
+        warm_K = len(start) - 1 if start is not None else 0
         K = plan.u.shape[1]
         b = lower_bound(pts, x0[:, 0], cfg.stroke.delta, cfg.limits.velocity, cfg.limits.acceleration, cfg.timing.Tf)["lower_bound_stops_s"]
         r = plan.rounds
         print(
-            f"| {n} | {med['grow']:.2f} | {med['compress']:.2f} | {med['final']:.2f} | {sum(med.values()):.2f} | {r['grow']}/{r['compress']} "
-            f"| {K} (grown {plan.grown}) | {K * cfg.timing.Ts:.2f} | {b:.2f} | {K * cfg.timing.Ts / b:.2f} |",
+            f"| {n} | {med['warm']:.2f} | {med['grow']:.2f} | {med['compress']:.2f} | {med['final']:.2f} | {sum(med.values()):.2f} | {r['grow']}/{r['compress']} "
+            f"| {K} ({warm_K}) | {K * cfg.timing.Ts:.2f} | {warm_K * cfg.timing.Ts:.2f} | {b:.2f} | {K * cfg.timing.Ts / b:.2f} |",
             flush=True,
         )
 
