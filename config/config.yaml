@@ -45,8 +45,10 @@ sets:               # constraint-admissible set P-tilde, eqs. (4), (5), (14)
   steady_state_margin: 0.001    # V' = {rho : p_min + m <= rho <= p_max - m} in int V [m]; eq. (5)
   intersample: tightened        # 'tightened': Y imposed at intersample_points points per T_p interval and
                                 # at the acceleration's left limit at block ends, shrunk by a model-derived
-                                # bound on the excursion between points (no excess on the T_f grid);
-                                # 'paper': Y at the T_p instants only, as in Sec. IV-A.1
+                                # bound on the excursion between points (no excess on the T_f grid), and
+                                # the stroke boxes at every T_p instant (no planned point out of reach);
+                                # 'paper': Y at the T_p instants only, as in Sec. IV-A.1, and the boxes
+                                # at the T_s instants only (assumption 15)
   intersample_points: 2         # constrained points per T_p interval with 'tightened' (1: the T_p instants);
                                 # our choice, docs/beyond-the-paper.md "Inter-sample constraints"
   max_steps: 2000               # give up the Gilbert-Tan recursion after this many T_p sub-steps

@@ -302,8 +302,14 @@ class StrokeRule:
         stride = 1
         if cfg.sets.intersample != "paper":
             stride = cfg.timing.N
-            half -= max(-cfg.limits.acceleration[0], cfg.limits.acceleration[1]) * cfg.timing.Tp**2 / 8
+            half -= chord_bound(cfg)
         return cls(half + tol.accept, half, cfg.timing.M, stride)
+
+
+def chord_bound(cfg: Config) -> float:
+    """a T_p^2 / 8: how far a position with |acceleration| <= a (the largest Y allows) strays from the chord between
+    two instants T_p apart (its second derivative's bound times the largest (t - t0)(t1 - t) / 2 on the interval)."""
+    return max(-cfg.limits.acceleration[0], cfg.limits.acceleration[1]) * cfg.timing.Tp**2 / 8
 
 
 def choose(candidate, shifted: np.ndarray, violation, tol: float, late: bool = False) -> tuple[np.ndarray, str]:

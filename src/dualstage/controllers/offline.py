@@ -280,8 +280,9 @@ class Planner:
     def __init__(self, cfg, terminal, params: Params):
         self.cfg, self.params = cfg, params
         self.lp = AxisLP(cfg, terminal)
-        a = max(-cfg.limits.acceleration[0], cfg.limits.acceleration[1])
-        self.half = cfg.stroke.delta - cfg.tolerances.stroke_box_margin - a * cfg.timing.Tp**2 / 8
+        from ..governor import chord_bound
+
+        self.half = cfg.stroke.delta - cfg.tolerances.stroke_box_margin - chord_bound(cfg)  # boxes at every T_p instant
         self.span = 2 * self.half - cfg.stroke.eps  # a box keeps eps of room, as the reference does (eq. 20)
         self.slack_tol = cfg.tolerances.accept
 
