@@ -45,8 +45,10 @@ sets:               # constraint-admissible set P-tilde, eqs. (4), (5), (14)
   steady_state_margin: 0.001    # V' = {rho : p_min + m <= rho <= p_max - m} in int V [m]; eq. (5)
   intersample: tightened        # 'tightened': Y imposed at intersample_points points per T_p interval and
                                 # at the acceleration's left limit at block ends, shrunk by a model-derived
-                                # bound on the excursion between points (no excess on the T_f grid);
-                                # 'paper': Y at the T_p instants only, as in Sec. IV-A.1
+                                # bound on the excursion between points (no excess on the T_f grid), and
+                                # the stroke boxes at every T_p instant (no planned point out of reach);
+                                # 'paper': Y at the T_p instants only, as in Sec. IV-A.1, and the boxes
+                                # at the T_s instants only (assumption 15)
   intersample_points: 2         # constrained points per T_p interval with 'tightened' (1: the T_p instants);
                                 # our choice, docs/beyond-the-paper.md "Inter-sample constraints"
   max_steps: 2000               # give up the Gilbert-Tan recursion after this many T_p sub-steps
@@ -157,6 +159,8 @@ controllers:        # name -> kind (a registered controller) and its parameters;
     kind: offline   # the whole pattern known in advance: one LP per axis over all of it; docs/yardstick.md
     max_rounds: 5000  # give up growing (or compressing) the schedule after this many LP solves; our choice
     compress: true  # remove and merge intervals while the LP stays feasible
+    warm_start: ecg_track  # start from this controller's schedule in planned machining (it meets the same boxes
+                    # and Y, so growing seldom splits it); our choice, the fastest online controller
     window: 8       # a merge is tested on an LP over this many T_s either side (exact splice); our
                     # choice, about the servo's settling time (0.3 s at 4 Hz, zeta 0.8)
   freqsplit:
