@@ -89,6 +89,7 @@ def test_bad_params():
         Params(window=-1)
 
 
+@pytest.mark.slow
 def test_warm_start_is_never_slower_than_the_planners(planned_cfg, resources, offline, small_pattern, small_reference):
     """Warm-started from the tracking ECG's planned schedule, the plan is at least as fast as every planning
     controller machining what it plans (their runs: planned mode, the same pattern)."""
@@ -103,6 +104,7 @@ def test_warm_start_is_never_slower_than_the_planners(planned_cfg, resources, of
     assert run.machined["t"][-1] <= min(times.values()) + 1e-9, times
 
 
+@pytest.mark.slow
 def test_a_model_re_solved_with_new_bounds_agrees_with_a_fresh_one(planned_cfg, resources, offline, small_pattern):
     """The kept HiGHS model of a K, hot-started from another schedule's basis, gives the same least slack (the L1
     objective is unique, its argmin need not be) as a new model, for a feasible and an infeasible schedule."""

@@ -13,6 +13,7 @@ from dualstage.sets import prediction_model
 from dualstage.simulate import simulate
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["ecg_track", pytest.param("mpc", marks=pytest.mark.slow)])
 def test_successor_is_the_same_constraint_one_step_later(name, cfg, resources):
     """For every matched row pair (i, j): row j at the next step, after applying the plan for T_s, is row i now."""
@@ -125,6 +126,7 @@ def turning_raster(cfg):
     return pts, minimal_motion_reference(pts, cfg.stroke.delta - cfg.stroke.eps)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", planning_controllers())
 def test_planned_machining_without_violations(name, cfg, resources, turning_raster):
     """Every planning controller, machining exactly what it planned: every point, zero stroke violations, the
