@@ -26,6 +26,7 @@ Writes ``results/mutation/{module}.sqlite`` (resumable sessions),
 from __future__ import annotations
 
 import json
+import os
 import re
 import subprocess
 import sys
@@ -38,8 +39,8 @@ BIN = Path(sys.executable).parent
 # module -> the tests that pin it (run with -x: the first failure kills the mutant)
 MODULES = {
     "reference": ["tests/test_reference.py"],
-    "metrics": ["tests/test_metrics.py", "tests/test_compare.py"],
-    "governor": ["tests/test_golden.py", "tests/test_governor.py"],
+    "metrics": ["tests/test_metrics.py"],
+    "governor": ["tests/test_golden.py", "tests/test_governor.py", "tests/test_planning.py"],
     "sets": ["tests/test_golden.py", "tests/test_sets.py"],
     "simulate": ["tests/test_golden.py", "tests/test_simulate.py"],
     "controllers/ecg": ["tests/test_golden.py", "tests/test_controllers.py"],
@@ -53,7 +54,7 @@ KEEP_COMPARISON = {
     ("GtE", "LtE"), ("Eq", "NotEq"), ("NotEq", "Eq"), ("Is", "IsNot"), ("IsNot", "Is"), ("In", "NotIn"), ("NotIn", "In"),
 }  # fmt: skip
 DROP = ("core/VariableInserter", "core/VariableReplacer", "core/RemoveDecorator")  # name swaps, and @njit removal (equivalent)
-TIMEOUT_S = 300
+TIMEOUT_S = 120  # several times the slowest test command on a loaded machine; a mutant that hangs is killed
 
 
 def excluded_operators() -> list[str]:
@@ -106,7 +107,9 @@ def run(module: str) -> dict:
         subprocess.run([BIN / "cosmic-ray", "init", cfg, db], check=True, cwd=ROOT)
         subprocess.run([BIN / "cr-filter-operators", db, cfg], check=True, cwd=ROOT)
         subprocess.run([BIN / "cr-filter-pragma", db], check=True, cwd=ROOT)
-    subprocess.run([BIN / "cosmic-ray", "exec", cfg, db], check=True, cwd=ROOT)
+    # this tree's src first, so that a copy of the project (one per parallel session) tests its own mutants
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    subprocess.run([BIN / "cosmic-ray", "exec", cfg, db], check=True, cwd=ROOT, env=env)
     dump = subprocess.run([BIN / "cosmic-ray", "dump", db], capture_output=True, text=True, check=True, cwd=ROOT).stdout
     eq = equivalent()
     counts = {"mutants": 0, "killed": 0, "survived": 0, "equivalent": 0, "incompetent": 0}

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dualstage.metrics import forced_legs, leg_time, lower_bound
+from dualstage.metrics import forced_legs, leg_time, lower_bound, stops_time
 from dualstage.simulate import GREEDY, machine
 
 SYM_V, SYM_A = (-0.1, 0.1), (-10.0, 10.0)
@@ -50,11 +50,58 @@ def test_forced_legs_and_short_legs():
     assert leg_time(np.array([1e-4]), 0.1, 10.0, 10.0)[0] == pytest.approx(2 * np.sqrt(1e-4 / 10))
 
 
+def test_no_forced_leg_takes_no_time():
+    """A pattern the stage reaches without moving (every point within the stroke of the start) forces no leg."""
+    legs = forced_legs(np.array([0.01, -0.015, 0.0]), 0.0, 0.02)
+    assert len(legs) == 0 and stops_time(legs, SYM_V, SYM_A) == 0.0
+
 def test_lower_bound_by_rate():
     points = np.zeros((1001, 2))
     b = lower_bound(points, np.zeros(2), 0.02, SYM_V, SYM_A, Tf=1e-4)
     assert b["lower_bound_s"] == pytest.approx(0.1001) and b["lower_bound_travel_s"] == 0.0
     assert b["lower_bound_stops_s"] == b["lower_bound_rate_s"]
+
+
+def test_run_metrics_reads_every_column_of_the_tables(cfg):
+    """run.json's metrics from small hand-made tables: each maximum, sum, count, median and percentile is
+    the one named, over all rows, and the ratios to the bounds use the last machining time."""
+    from dualstage.metrics import run_metrics
+    from dualstage.simulate import EXTRA_COLUMNS
+
+    rows = 5
+    base = np.arange(1.0, rows + 1)  # distinct, increasing: the maximum is the last row, the sum 15
+    steps = {name: base * (i + 2) for i, name in enumerate(EXTRA_COLUMNS)}
+    steps["violations"] = np.array([0, 1, 0, 2, 0])
+    steps["clipped"] = np.array([1, 0, 0, 0, 1])
+    steps["solve_s"] = np.array([4.0, 1.0, 3.0, 2.0, 100.0])
+    steps["status"] = np.array(["optimal", "fallback_shift", "optimal", "fallback", "optimal"], dtype=object)
+    points = np.array([[0.0, 0.0], [0.1, 0.0], [0.0, 0.05]])
+    x0 = np.zeros((2, 4))
+    t = np.array([0.5, 1.0, 7.0])
+    m = run_metrics(steps, {"j": np.arange(3), "t": t}, points, x0, cfg, machining="planned")
+    b = lower_bound(points, np.zeros(2), cfg.stroke.delta, cfg.limits.velocity, cfg.limits.acceleration, cfg.timing.Tf)
+    assert m["machining"] == "planned" and m["complete"] is True and m["n_machined"] == 3 and m["steps"] == rows
+    assert m["machining_time_s"] == 7.0
+    assert {k: m[k] for k in b} == b
+    assert m["time_over_bound"] == pytest.approx(7.0 / b["lower_bound_s"])
+    assert m["time_over_stops_bound"] == pytest.approx(7.0 / b["lower_bound_stops_s"])
+    for key, column in [("max_velocity_tf", "vel_max_tf"), ("max_acceleration_tf", "acc_max_tf"), ("max_velocity_tp", "vel_max_tp"),
+                        ("max_acceleration_tp", "acc_max_tp"), ("max_stroke_m", "stroke_max"), ("max_fast_stage_m", "fast_max"),
+                        ("max_tool_error_m", "tool_error")]:  # fmt: skip
+        assert m[key] == steps[column].max()
+    for grid in ("tf", "tp"):
+        assert m[f"max_excess_{grid}"] == {q: steps[f"excess_{q}_{grid}"].max() for q in ("pos", "vel", "acc")}
+    assert m["path_length_m"] == {"x": steps["path_x"].sum(), "y": steps["path_y"].sum()}
+    assert m["stroke_violations"] == 3 and m["clip_engaged_ticks"] == 2
+    assert m["fallbacks"] == 2 and m["statuses"] == {"fallback": 1, "fallback_shift": 1, "optimal": 3}
+    assert m["controller_time_median_s"] == 3.0 and m["controller_time_max_s"] == 100.0
+    assert m["controller_time_p99_s"] == pytest.approx(np.interp(0.99 * (rows - 1), np.arange(rows), np.sort(steps["solve_s"])))
+    # an incomplete run: the time is its last point's, but no ratio to a bound of the whole pattern
+    part = run_metrics(steps, {"j": np.arange(2), "t": t[:2]}, points, x0, cfg)
+    assert part["complete"] is False and part["machining_time_s"] == 1.0 and part["machining"] == "greedy"
+    assert np.isnan(part["time_over_bound"]) and np.isnan(part["time_over_stops_bound"])
+    none = run_metrics(steps, {"j": np.arange(0), "t": t[:0]}, points, x0, cfg)
+    assert none["n_machined"] == 0 and np.isnan(none["machining_time_s"])
 
 
 def test_dense_spot_is_achieved_exactly(cfg, resources):
@@ -133,3 +180,4 @@ def test_no_admissible_double_integrator_beats_the_bound(seed, n, spread):
 def test_runs_respect_the_bounds(ecg_run, small_pattern, cfg):
     b = lower_bound(small_pattern, small_pattern[0], cfg.stroke.delta, cfg.limits.velocity, cfg.limits.acceleration, cfg.timing.Tf)
     assert b["lower_bound_s"] <= b["lower_bound_stops_s"] <= ecg_run.machined["t"][-1]
+
