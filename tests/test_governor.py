@@ -30,6 +30,20 @@ def brute_force_indexes(points, j0, Y, M, reach):
     return np.array(J)
 
 
+def test_desired_reference_reads_eq21_as_machined_by_unless_asked():
+    """Eq. (21) by default: r(t_k+l) is c-hat at the first point not machined by t_k+l (J_l); the other
+    reading (``after``) takes J_(l+1); both stop at the last point."""
+    c_hat = np.column_stack([np.arange(6.0), -np.arange(6.0)])
+    J = np.array([0, 2, 5, 6])
+    np.testing.assert_array_equal(g.desired_reference(c_hat, J), c_hat[[0, 2, 5]].T)
+    np.testing.assert_array_equal(g.desired_reference(c_hat, J, after=True), c_hat[[2, 5, 5]].T)
+    Y = np.zeros((2, 3))  # at rest at the origin: only the points within reach of it fit
+    points = np.array([[0.0, 0.0], [0.0, 0.0], [1.0, 0.0]])
+    rule = g.StrokeRule(reach=0.1, half_box=0.1, M=5)
+    t = g.targets(points, points, 0, Y, rule)
+    np.testing.assert_array_equal(t.J, [0, 2, 2])
+    np.testing.assert_array_equal(t.r, points[[0, 2]].T)
+
 def test_predict_indexes_matches_brute_force():
     rng = np.random.default_rng(0)
     for _ in range(50):

@@ -43,6 +43,19 @@ def test_asymmetric_velocity_limits():
     assert c["lower_bound_stops_s"] == pytest.approx(rr + free)
 
 
+def test_each_leg_uses_its_own_direction_s_limits():
+    """Up, down, up (two rest-to-rest legs in opposite directions, then a free one) with asymmetric limits:
+    each leg speeds up, brakes and cruises with the limits of its own direction."""
+    points = np.array([[0.1, 0.0], [0.0, 0.0], [0.1, 0.0]])
+    v, a = (-0.05, 0.1), (-5.0, 10.0)
+    legs = forced_legs(points[:, 0], 0.0, 0.02)
+    np.testing.assert_allclose(legs, [0.08, -0.06, 0.06])
+    up_rr = 0.08 / 0.1 + 0.1 / 2 * (1 / 10 + 1 / 5)
+    down_rr = 0.06 / 0.05 + 0.05 / 2 * (1 / 5 + 1 / 10)
+    up_free = 0.06 / 0.1 + 0.1 / (2 * 10)
+    assert stops_time(legs, v, a) == pytest.approx(up_rr + down_rr + up_free)
+    assert lower_bound(points, np.zeros(2), 0.02, v, a, Tf=1e-6)["lower_bound_stops_s"] == pytest.approx(up_rr + down_rr + up_free)
+
 def test_forced_legs_and_short_legs():
     legs = forced_legs(np.array([0.0, 0.05, 0.05, 0.2, 0.0]), 0.0, 0.02)
     np.testing.assert_allclose(legs, [0.18, -0.16])  # up to 0.2 - 0.02, down to 0.02; the stop at 0.05 is no reversal
