@@ -90,9 +90,11 @@ def test_run_metrics_reads_every_column_of_the_tables(cfg):
     steps["status"] = np.array(["optimal", "fallback_shift", "optimal", "fallback", "optimal"], dtype=object)
     points = np.array([[0.0, 0.0], [0.1, 0.0], [0.0, 0.05]])
     x0 = np.zeros((2, 4))
+    x0[:, 0] = [0.06, -0.04]  # the bounds start from the initial position (the state's first entry), at rest
     t = np.array([0.5, 1.0, 7.0])
     m = run_metrics(steps, {"j": np.arange(3), "t": t}, points, x0, cfg, machining="planned")
-    b = lower_bound(points, np.zeros(2), cfg.stroke.delta, cfg.limits.velocity, cfg.limits.acceleration, cfg.timing.Tf)
+    b = lower_bound(points, x0[:, 0], cfg.stroke.delta, cfg.limits.velocity, cfg.limits.acceleration, cfg.timing.Tf)
+    assert b != lower_bound(points, np.zeros(2), cfg.stroke.delta, cfg.limits.velocity, cfg.limits.acceleration, cfg.timing.Tf)
     assert m["machining"] == "planned" and m["complete"] is True and m["n_machined"] == 3 and m["steps"] == rows
     assert m["machining_time_s"] == 7.0
     assert {k: m[k] for k in b} == b
