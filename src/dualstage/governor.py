@@ -96,13 +96,6 @@ def shift(w: np.ndarray) -> np.ndarray:
     return out
 
 
-def hold(position: float, nbar: int) -> np.ndarray:
-    """The plan that holds ``position`` (admissible at rest there when it is in V')."""
-    w = np.zeros(nbar + 1)
-    w[-1] = position
-    return w
-
-
 def predicted_positions(model: GovernorModel, x: np.ndarray, w: np.ndarray) -> np.ndarray:
     """y(t_k), y(t_k+1), ..., y(t_k+nbar+1) of one axis under plan w from state x."""
     return np.r_[x[0], model.pos_x @ x + model.pos_w @ w]
@@ -427,5 +420,3 @@ class ReferenceQP:
         w = np.array(self.w.value)
         return w if violation(self.model, x, w, box_lo, box_hi) <= self.verify_tol else None
 
-
-QP_PATHS = {"fast": FastQP, "reference": ReferenceQP}
