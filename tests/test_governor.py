@@ -44,6 +44,14 @@ def test_desired_reference_reads_eq21_as_machined_by_unless_asked():
     np.testing.assert_array_equal(t.J, [0, 2, 2])
     np.testing.assert_array_equal(t.r, points[[0, 2]].T)
 
+def test_constant_qp_data_are_values(cfg, model):
+    """The governor's constant data cannot be changed by a controller by accident."""
+    rule = g.StrokeRule.from_config(cfg)
+    t = g.targets(np.zeros((1, 2)), np.zeros((1, 2)), 0, np.zeros((2, 2)), rule)
+    for value, field in ((rule, "M"), (model, "nbar"), (t, "J")):
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            setattr(value, field, 0)
+
 def test_predict_indexes_matches_brute_force():
     rng = np.random.default_rng(0)
     for _ in range(50):

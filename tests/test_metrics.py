@@ -56,6 +56,15 @@ def test_each_leg_uses_its_own_direction_s_limits():
     assert stops_time(legs, v, a) == pytest.approx(up_rr + down_rr + up_free)
     assert lower_bound(points, np.zeros(2), 0.02, v, a, Tf=1e-6)["lower_bound_stops_s"] == pytest.approx(up_rr + down_rr + up_free)
 
+def test_leg_time_is_bang_coast_bang():
+    """At 0.1 m/s and 10 m/s^2 both ways the speed limit is reached after 0.5 mm: a 2 mm rest-to-rest move
+    takes 10 ms up to speed, 10 ms cruising (1 mm), 10 ms braking; 0.5 mm is a triangle (2 sqrt(d / a)).
+    The two formulas meet at 1 mm, where the peak speed is just v."""
+    v, a = 0.1, 10.0
+    np.testing.assert_allclose(leg_time(np.array([2e-3, 5e-4, 1e-3]), v, a, a), [0.03, 2 * np.sqrt(5e-4 / a), 0.02])
+    # from rest, end free: 10 ms up to speed (0.5 mm), then cruising; 0.2 mm is reached still accelerating
+    np.testing.assert_allclose(leg_time(np.array([1.5e-3, 2e-4]), v, a, None), [0.02, np.sqrt(2 * 2e-4 / a)])
+
 def test_forced_legs_and_short_legs():
     legs = forced_legs(np.array([0.0, 0.05, 0.05, 0.2, 0.0]), 0.0, 0.02)
     np.testing.assert_allclose(legs, [0.18, -0.16])  # up to 0.2 - 0.02, down to 0.02; the stop at 0.05 is no reversal
