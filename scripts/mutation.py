@@ -40,7 +40,7 @@ BIN = Path(sys.executable).parent
 MODULES = {
     "reference": ["tests/test_reference.py"],
     "metrics": ["tests/test_metrics.py"],
-    "governor": ["tests/test_golden.py", "tests/test_governor.py", "tests/test_planning.py"],
+    "governor": ["tests/test_governor.py", "tests/test_golden.py", "tests/test_planning.py"],  # its unit tests first: most mutants fail one
     "sets": ["tests/test_golden.py", "tests/test_sets.py"],
     "simulate": ["tests/test_golden.py", "tests/test_simulate.py"],
     "controllers/ecg": ["tests/test_golden.py", "tests/test_controllers.py"],

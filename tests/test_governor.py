@@ -30,6 +30,13 @@ def brute_force_indexes(points, j0, Y, M, reach):
     return np.array(J)
 
 
+def test_shift_moves_the_register_one_block_on():
+    """The previous plan one interval later (Sec. II's shifted sequence): blocks 2..nbar move up one,
+    the last block is zero and rho is kept."""
+    w = np.array([1.0, 2.0, 3.0, 4.0, 9.0])  # nbar = 4 blocks, then rho
+    np.testing.assert_array_equal(g.shift(w), [2.0, 3.0, 4.0, 0.0, 9.0])
+    np.testing.assert_array_equal(w, [1.0, 2.0, 3.0, 4.0, 9.0])  # a new plan, the old one kept
+
 def test_desired_reference_reads_eq21_as_machined_by_unless_asked():
     """Eq. (21) by default: r(t_k+l) is c-hat at the first point not machined by t_k+l (J_l); the other
     reading (``after``) takes J_(l+1); both stop at the last point."""
@@ -43,14 +50,6 @@ def test_desired_reference_reads_eq21_as_machined_by_unless_asked():
     t = g.targets(points, points, 0, Y, rule)
     np.testing.assert_array_equal(t.J, [0, 2, 2])
     np.testing.assert_array_equal(t.r, points[[0, 2]].T)
-
-def test_constant_qp_data_are_values(cfg, model):
-    """The governor's constant data cannot be changed by a controller by accident."""
-    rule = g.StrokeRule.from_config(cfg)
-    t = g.targets(np.zeros((1, 2)), np.zeros((1, 2)), 0, np.zeros((2, 2)), rule)
-    for value, field in ((rule, "M"), (model, "nbar"), (t, "J")):
-        with pytest.raises(dataclasses.FrozenInstanceError):
-            setattr(value, field, 0)
 
 def test_predict_indexes_matches_brute_force():
     rng = np.random.default_rng(0)
@@ -190,3 +189,12 @@ def test_steady_progress(ecg_run, cfg):
     stalled = np.convolve(gaps > 0, np.ones(window), "valid") == 0
     assert not stalled.any()
     assert (ecg_run.steps["status"] == "optimal").all()
+
+
+def test_constant_qp_data_are_values(cfg, model):
+    """The governor's constant data cannot be changed by a controller by accident."""
+    rule = g.StrokeRule.from_config(cfg)
+    t = g.targets(np.zeros((1, 2)), np.zeros((1, 2)), 0, np.zeros((2, 2)), rule)
+    for value, field in ((rule, "M"), (model, "nbar"), (t, "J")):
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            setattr(value, field, 0)
