@@ -84,6 +84,12 @@ def test_lower_bound_by_rate():
     assert b["lower_bound_stops_s"] == b["lower_bound_rate_s"]
 
 
+def test_one_point_pattern_is_bounded_on_both_axes():
+    """A single hole 0.1 m away along y: the stage still has to travel 0.08 m along y."""
+    b = lower_bound(np.array([[0.0, 0.1]]), np.zeros(2), 0.02, SYM_V, SYM_A, Tf=1e-4)
+    assert b["least_travel_m"] == {"x": 0.0, "y": pytest.approx(0.08)}
+    assert b["lower_bound_travel_s"] == pytest.approx(0.8)
+
 def test_run_metrics_reads_every_column_of_the_tables(cfg):
     """run.json's metrics from small hand-made tables: each maximum, sum, count, median and percentile is
     the one named, over all rows, and the ratios to the bounds use the last machining time."""
