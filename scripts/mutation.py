@@ -4,6 +4,7 @@ Usage (from the project root, after ``sh scripts/setup.sh``; installs cosmic-ray
 
     .venv/bin/python scripts/mutation.py                 # every module below
     .venv/bin/python scripts/mutation.py reference metrics
+    .venv/bin/python scripts/mutation.py --report governor   # the scores so far of a stopped session, no run
 
 Why cosmic-ray (not mutmut): it mutates the real source files one mutant at a
 time and runs an ordinary test command, so numba-compiled functions (the index
@@ -100,23 +101,29 @@ def original_line(diff: str) -> str:
     return next((d[1:].strip() for d in diff.splitlines() if d.startswith("-") and not d.startswith("---")), "")
 
 
-def run(module: str) -> dict:
+def run(module: str, execute: bool = True) -> dict:
     cfg = config(module)
     db = OUT / f"{module.replace('/', '.')}.sqlite"
+    if not db.exists() and not execute:
+        raise SystemExit(f"mutation.py: {db}: no session to report on (run the module first)")
     if not db.exists():
         subprocess.run([BIN / "cosmic-ray", "init", cfg, db], check=True, cwd=ROOT)
         subprocess.run([BIN / "cr-filter-operators", db, cfg], check=True, cwd=ROOT)
         subprocess.run([BIN / "cr-filter-pragma", db], check=True, cwd=ROOT)
     # this tree's src first, so that a copy of the project (one per parallel session) tests its own mutants
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
-    subprocess.run([BIN / "cosmic-ray", "exec", cfg, db], check=True, cwd=ROOT, env=env)
+    if execute:
+        subprocess.run([BIN / "cosmic-ray", "exec", cfg, db], check=True, cwd=ROOT, env=env)
     dump = subprocess.run([BIN / "cosmic-ray", "dump", db], capture_output=True, text=True, check=True, cwd=ROOT).stdout
     eq = equivalent()
-    counts = {"mutants": 0, "killed": 0, "survived": 0, "equivalent": 0, "incompetent": 0}
+    counts = {"mutants": 0, "killed": 0, "survived": 0, "equivalent": 0, "incompetent": 0, "not_run": 0}
     survivors = []
     for line in dump.splitlines():
         item, result = json.loads(line)
-        if result is None or result.get("worker_outcome") == "skipped":
+        if result is None:
+            counts["not_run"] += 1  # a stopped session: the score is of the mutants run so far
+            continue
+        if result.get("worker_outcome") == "skipped":
             continue
         mutation = item["mutations"][0]
         key = (module, mutation["operator_name"], original_line(result.get("diff") or ""))
@@ -140,16 +147,17 @@ def main(argv: list[str]) -> int:
     if not (BIN / "cosmic-ray").exists():
         subprocess.run([BIN / "python", "-m", "pip", "install", "-q", "-c", ROOT / "requirements.lock", "cosmic-ray"], check=True)
     OUT.mkdir(parents=True, exist_ok=True)
-    modules = argv or list(MODULES)
+    execute = "--report" not in argv
+    modules = [a for a in argv if a != "--report"] or list(MODULES)
     unknown = sorted(set(modules) - set(MODULES))
     if unknown:
         print(f"mutation.py: unknown module {unknown[0]!r} (known: {', '.join(MODULES)})", file=sys.stderr)
         return 2
-    rows = ["| module | mutants | killed | no-run | survived | equivalent | score |", "|---|---:|---:|---:|---:|---:|---:|"]
+    rows = ["| module | mutants run | not run yet | killed | no-run | survived | equivalent | score |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
     for module in modules:
-        c = run(module)
+        c = run(module, execute)
         rows.append(
-            f"| {module} | {c['mutants']} | {c['killed']} | {c['incompetent']} | {c['survived']} | {c['equivalent']} | {c['score']:.0%} |"
+            f"| {module} | {c['mutants']} | {c['not_run']} | {c['killed']} | {c['incompetent']} | {c['survived']} | {c['equivalent']} | {c['score']:.0%} |"
         )
         print(rows[-1], flush=True)
     (OUT / "summary.md").write_text("\n".join(rows) + "\n")

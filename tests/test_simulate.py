@@ -109,6 +109,8 @@ def check_on_fine_grid(cfg, run, pattern):
     ticks = np.round(machined["t"] / Tf).astype(int) - 1
     gap = np.abs(small_pattern[machined["j"]] - tick_pos[ticks]).max()
     assert gap <= cfg.stroke.delta
+    # the logged strokes are the signed c_j - y_s of each axis at the machining tick
+    np.testing.assert_allclose(np.column_stack([machined["ex"], machined["ey"]]), small_pattern[machined["j"]] - tick_pos[ticks], rtol=0, atol=1e-9)
     assert len(np.unique(ticks)) == len(ticks)  # one point per tick
     assert np.array_equal(machined["j"], np.arange(len(small_pattern)))  # all, in order
 
