@@ -121,6 +121,13 @@ def test_time_limit_reports_incomplete(cfg, small_pattern, small_reference):
     run = simulate(Replay([small_reference[0]]), small_pattern, small_reference, short)
     assert len(run.steps["k"]) == int(1.0 / cfg.timing.Ts) + 1
     assert 0 < len(run.machined["j"]) < len(small_pattern)
+    # each step's largest stroke is over the points it machined: those in reach at the start, then none
+    step_of = np.floor(run.machined["t"] / cfg.timing.Ts - 1e-9).astype(int)
+    strokes = np.abs(np.column_stack([run.machined["ex"], run.machined["ey"]])).max(axis=1)
+    want = np.zeros(len(run.steps["k"]))
+    np.maximum.at(want, step_of, strokes)
+    assert want[-1] == 0.0
+    np.testing.assert_array_equal(run.steps["stroke_max"], want)
 
 
 def test_ecg_run_summary(ecg_run, small_pattern, cfg):
