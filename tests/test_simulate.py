@@ -130,6 +130,15 @@ def test_time_limit_reports_incomplete(cfg, small_pattern, small_reference):
     np.testing.assert_array_equal(run.steps["stroke_max"], want)
 
 
+def test_progress_bar_only_when_asked_and_erased_at_the_end(cfg, small_pattern, small_reference, capsys):
+    """Silent by default; with ``progress`` a "machining" bar on stderr that is cleared when the run ends."""
+    short = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, time_limit_s=5 * cfg.timing.Ts))
+    simulate(Replay([small_reference[0]]), small_pattern, small_reference, short)
+    assert capsys.readouterr().err == ""
+    simulate(Replay([small_reference[0]]), small_pattern, small_reference, short, progress=True)
+    err = capsys.readouterr().err
+    assert "machining" in err and not err.endswith("\n")  # leave=False: the last write blanks the line
+
 def test_ecg_run_summary(ecg_run, small_pattern, cfg):
     assert len(ecg_run.machined["j"]) == len(small_pattern)
     assert ecg_run.machining == "greedy"
