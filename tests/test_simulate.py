@@ -144,6 +144,9 @@ def test_ecg_run_summary(ecg_run, small_pattern, cfg):
     assert ecg_run.machining == "greedy"
     assert ecg_run.steps["tool_error"].max() < 1e-4  # fast stage settles within a tick
     assert ecg_run.steps["excess_vel_tp"].max() <= 0 and ecg_run.steps["excess_acc_tp"].max() <= 0
+    # the logged maxima are of the quantity named: the speed within its limit, the fast stage within its stroke
+    assert 0 < ecg_run.steps["vel_max_tp"].max() <= max(-cfg.limits.velocity[0], cfg.limits.velocity[1])
+    assert 0 < ecg_run.steps["fast_max"].max() <= cfg.stroke.delta * (1 + 1e-12)  # a convex mix of commands within it, to rounding
     assert np.all(np.diff(ecg_run.machined["t"]) > 0)
 
 

@@ -232,7 +232,7 @@ def simulate(controller: Controller, points: np.ndarray, reference: np.ndarray, 
     steps["status"] = np.asarray(statuses, dtype=object)
     steps.update({name: np.frombuffer(values, dtype=float).copy() for name, values in extra.items()})
     sample_arr = np.vstack(samples)
-    strokes_all = np.vstack(machined_e) if machined_e else np.zeros((0, 2))
+    strokes_all = np.vstack(machined_e)  # one (count, 2) array a step, and a run has at least one step
     sample_cols = ["t"] + [f"{q}{a}" for a in "xy" for q in ("y", "yd", "ydd")]
     return RunResult(
         steps=steps,
