@@ -4,6 +4,7 @@ Usage (from the project root, after ``sh scripts/setup.sh``; installs cosmic-ray
 
     .venv/bin/python scripts/mutation.py                 # every module below
     .venv/bin/python scripts/mutation.py reference metrics
+    .venv/bin/python scripts/mutation.py --report governor   # the scores so far of a stopped session, no run
 
 Why cosmic-ray (not mutmut): it mutates the real source files one mutant at a
 time and runs an ordinary test command, so numba-compiled functions (the index
@@ -26,6 +27,7 @@ Writes ``results/mutation/{module}.sqlite`` (resumable sessions),
 from __future__ import annotations
 
 import json
+import os
 import re
 import subprocess
 import sys
@@ -38,8 +40,8 @@ BIN = Path(sys.executable).parent
 # module -> the tests that pin it (run with -x: the first failure kills the mutant)
 MODULES = {
     "reference": ["tests/test_reference.py"],
-    "metrics": ["tests/test_metrics.py", "tests/test_compare.py"],
-    "governor": ["tests/test_golden.py", "tests/test_governor.py"],
+    "metrics": ["tests/test_metrics.py"],
+    "governor": ["tests/test_governor.py", "tests/test_golden.py", "tests/test_planning.py"],  # its unit tests first: most mutants fail one
     "sets": ["tests/test_golden.py", "tests/test_sets.py"],
     "simulate": ["tests/test_golden.py", "tests/test_simulate.py"],
     "controllers/ecg": ["tests/test_golden.py", "tests/test_controllers.py"],
@@ -53,7 +55,7 @@ KEEP_COMPARISON = {
     ("GtE", "LtE"), ("Eq", "NotEq"), ("NotEq", "Eq"), ("Is", "IsNot"), ("IsNot", "Is"), ("In", "NotIn"), ("NotIn", "In"),
 }  # fmt: skip
 DROP = ("core/VariableInserter", "core/VariableReplacer", "core/RemoveDecorator")  # name swaps, and @njit removal (equivalent)
-TIMEOUT_S = 300
+TIMEOUT_S = 120  # several times the slowest test command on a loaded machine; a mutant that hangs is killed
 
 
 def excluded_operators() -> list[str]:
@@ -99,21 +101,29 @@ def original_line(diff: str) -> str:
     return next((d[1:].strip() for d in diff.splitlines() if d.startswith("-") and not d.startswith("---")), "")
 
 
-def run(module: str) -> dict:
+def run(module: str, execute: bool = True) -> dict:
     cfg = config(module)
     db = OUT / f"{module.replace('/', '.')}.sqlite"
+    if not db.exists() and not execute:
+        raise SystemExit(f"mutation.py: {db}: no session to report on (run the module first)")
     if not db.exists():
         subprocess.run([BIN / "cosmic-ray", "init", cfg, db], check=True, cwd=ROOT)
         subprocess.run([BIN / "cr-filter-operators", db, cfg], check=True, cwd=ROOT)
         subprocess.run([BIN / "cr-filter-pragma", db], check=True, cwd=ROOT)
-    subprocess.run([BIN / "cosmic-ray", "exec", cfg, db], check=True, cwd=ROOT)
+    # this tree's src first, so that a copy of the project (one per parallel session) tests its own mutants
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    if execute:
+        subprocess.run([BIN / "cosmic-ray", "exec", cfg, db], check=True, cwd=ROOT, env=env)
     dump = subprocess.run([BIN / "cosmic-ray", "dump", db], capture_output=True, text=True, check=True, cwd=ROOT).stdout
     eq = equivalent()
-    counts = {"mutants": 0, "killed": 0, "survived": 0, "equivalent": 0, "incompetent": 0}
+    counts = {"mutants": 0, "killed": 0, "survived": 0, "equivalent": 0, "incompetent": 0, "not_run": 0}
     survivors = []
     for line in dump.splitlines():
         item, result = json.loads(line)
-        if result is None or result.get("worker_outcome") == "skipped":
+        if result is None:
+            counts["not_run"] += 1  # a stopped session: the score is of the mutants run so far
+            continue
+        if result.get("worker_outcome") == "skipped":
             continue
         mutation = item["mutations"][0]
         key = (module, mutation["operator_name"], original_line(result.get("diff") or ""))
@@ -137,16 +147,17 @@ def main(argv: list[str]) -> int:
     if not (BIN / "cosmic-ray").exists():
         subprocess.run([BIN / "python", "-m", "pip", "install", "-q", "-c", ROOT / "requirements.lock", "cosmic-ray"], check=True)
     OUT.mkdir(parents=True, exist_ok=True)
-    modules = argv or list(MODULES)
+    execute = "--report" not in argv
+    modules = [a for a in argv if a != "--report"] or list(MODULES)
     unknown = sorted(set(modules) - set(MODULES))
     if unknown:
         print(f"mutation.py: unknown module {unknown[0]!r} (known: {', '.join(MODULES)})", file=sys.stderr)
         return 2
-    rows = ["| module | mutants | killed | no-run | survived | equivalent | score |", "|---|---:|---:|---:|---:|---:|---:|"]
+    rows = ["| module | mutants run | not run yet | killed | no-run | survived | equivalent | score |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
     for module in modules:
-        c = run(module)
+        c = run(module, execute)
         rows.append(
-            f"| {module} | {c['mutants']} | {c['killed']} | {c['incompetent']} | {c['survived']} | {c['equivalent']} | {c['score']:.0%} |"
+            f"| {module} | {c['mutants']} | {c['not_run']} | {c['killed']} | {c['incompetent']} | {c['survived']} | {c['equivalent']} | {c['score']:.0%} |"
         )
         print(rows[-1], flush=True)
     (OUT / "summary.md").write_text("\n".join(rows) + "\n")

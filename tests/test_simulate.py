@@ -109,6 +109,8 @@ def check_on_fine_grid(cfg, run, pattern):
     ticks = np.round(machined["t"] / Tf).astype(int) - 1
     gap = np.abs(small_pattern[machined["j"]] - tick_pos[ticks]).max()
     assert gap <= cfg.stroke.delta
+    # the logged strokes are the signed c_j - y_s of each axis at the machining tick
+    np.testing.assert_allclose(np.column_stack([machined["ex"], machined["ey"]]), small_pattern[machined["j"]] - tick_pos[ticks], rtol=0, atol=1e-9)
     assert len(np.unique(ticks)) == len(ticks)  # one point per tick
     assert np.array_equal(machined["j"], np.arange(len(small_pattern)))  # all, in order
 
@@ -119,13 +121,32 @@ def test_time_limit_reports_incomplete(cfg, small_pattern, small_reference):
     run = simulate(Replay([small_reference[0]]), small_pattern, small_reference, short)
     assert len(run.steps["k"]) == int(1.0 / cfg.timing.Ts) + 1
     assert 0 < len(run.machined["j"]) < len(small_pattern)
+    # each step's largest stroke is over the points it machined: those in reach at the start, then none
+    step_of = np.floor(run.machined["t"] / cfg.timing.Ts - 1e-9).astype(int)
+    strokes = np.abs(np.column_stack([run.machined["ex"], run.machined["ey"]])).max(axis=1)
+    want = np.zeros(len(run.steps["k"]))
+    np.maximum.at(want, step_of, strokes)
+    assert want[-1] == 0.0
+    np.testing.assert_array_equal(run.steps["stroke_max"], want)
 
+
+def test_progress_bar_only_when_asked_and_erased_at_the_end(cfg, small_pattern, small_reference, capsys):
+    """Silent by default; with ``progress`` a "machining" bar on stderr that is cleared when the run ends."""
+    short = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, time_limit_s=5 * cfg.timing.Ts))
+    simulate(Replay([small_reference[0]]), small_pattern, small_reference, short)
+    assert capsys.readouterr().err == ""
+    simulate(Replay([small_reference[0]]), small_pattern, small_reference, short, progress=True)
+    err = capsys.readouterr().err
+    assert "machining" in err and not err.endswith("\n")  # leave=False: the last write blanks the line
 
 def test_ecg_run_summary(ecg_run, small_pattern, cfg):
     assert len(ecg_run.machined["j"]) == len(small_pattern)
     assert ecg_run.machining == "greedy"
     assert ecg_run.steps["tool_error"].max() < 1e-4  # fast stage settles within a tick
     assert ecg_run.steps["excess_vel_tp"].max() <= 0 and ecg_run.steps["excess_acc_tp"].max() <= 0
+    # the logged maxima are of the quantity named: the speed within its limit, the fast stage within its stroke
+    assert 0 < ecg_run.steps["vel_max_tp"].max() <= max(-cfg.limits.velocity[0], cfg.limits.velocity[1])
+    assert 0 < ecg_run.steps["fast_max"].max() <= cfg.stroke.delta * (1 + 1e-12)  # a convex mix of commands within it, to rounding
     assert np.all(np.diff(ecg_run.machined["t"]) > 0)
 
 
