@@ -78,7 +78,7 @@ def config(module: str) -> Path:
         f'module-path = "src/dualstage/{module}.py"\n'
         f"timeout = {TIMEOUT_S}\n"
         "excluded-modules = []\n"
-        f'test-command = "{BIN / "python"} -m pytest -x -q -p no:cacheprovider -m \\"not slow\\" {tests}"\n'
+        f'test-command = "{BIN / "python"} -m pytest -x -q -p no:cacheprovider {tests}"\n'
         '[cosmic-ray.distributor]\nname = "local"\n'
         f"[cosmic-ray.filters.operators-filter]\nexclude-operators = [\n    {exclude}\n]\n"
     )
