@@ -15,6 +15,10 @@ rule reference_figures:
         sig=lambda w: dw.signature(CFG, "stroke", "limits"),
         dualstage=DUALSTAGE,
         config=CONFIG_FILE,
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=10,
     log:
         "results/logs/reference_figures.log",
     shell:

@@ -11,6 +11,11 @@ rule pattern:
         sig=lambda w: dw.signature(CFG, f"patterns.{w.pattern}", "limits.position", "sets.steady_state_margin"),
         dualstage=DUALSTAGE,
         config=CONFIG_FILE,
+    threads: 1
+    resources:
+        mem_mb=500,
+        runtime=5,
+    group: "prepare"
     log:
         "results/logs/pattern/{pattern}.log",
     shell:

@@ -11,6 +11,11 @@ rule reference:
         sig=lambda w: dw.signature(CFG, "stroke", "limits.position", "sets.steady_state_margin"),
         dualstage=DUALSTAGE,
         config=CONFIG_FILE,
+    threads: 1
+    resources:
+        mem_mb=500,
+        runtime=5,
+    group: "prepare"
     log:
         "results/logs/reference/{pattern}.log",
     shell:
@@ -28,6 +33,10 @@ rule reference_table:
         patterns=lambda w, input: " ".join(f"--pattern {p}" for p in input),
         dualstage=DUALSTAGE,
         config=CONFIG_FILE,
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=15,
     log:
         "results/logs/reference_table.log",
     shell:

@@ -20,6 +20,11 @@ rule run:
         allow=lambda w: "" if w.controller == CFG.default_controller else "--allow-incomplete",
         dualstage=DUALSTAGE,
         config=CONFIG_FILE,
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=30,
+    group: "runs"
     log:
         "results/logs/run/{pattern}/{controller}.log",
     shell:
@@ -40,6 +45,10 @@ rule run_figures:
     params:
         sig=lambda w: dw.signature(CFG),
         dualstage=DUALSTAGE,
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=10,
     log:
         "results/logs/run_figures.log",
     shell:
@@ -63,6 +72,10 @@ rule compare:
         sig=lambda w: dw.signature(CFG),
         runs=lambda w, input: " ".join(f"--run {d}" for d in input),
         dualstage=DUALSTAGE,
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=20,
     log:
         "results/logs/compare.log",
     shell:
@@ -82,6 +95,10 @@ rule study:
         sig=lambda w: dw.signature(CFG, *RUN_KEYS, "study", f"controllers.{CFG.study.controller}"),
         dualstage=DUALSTAGE,
         config=CONFIG_FILE,
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=60,
     log:
         "results/logs/study.log",
     shell:

@@ -15,6 +15,10 @@ rule admissible_set:
         sig=lambda w: dw.signature(CFG, *SET_KEYS),
         dualstage=DUALSTAGE,
         config=CONFIG_FILE,
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=30,
     log:
         "results/logs/sets/nbar{nbar}.log",
     shell:
@@ -31,6 +35,10 @@ rule set_figure:
         sig=lambda w: dw.signature(CFG, *SET_KEYS, "governor.nbar"),
         dualstage=DUALSTAGE,
         config=CONFIG_FILE,
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=10,
     log:
         "results/logs/sets/figure.log",
     shell:
