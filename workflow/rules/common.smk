@@ -1,4 +1,8 @@
 # Input functions shared by the rules (Snakemake's convention: functions here, rules in their own files).
+#
+# Each rule declares threads (all are single-threaded), mem_mb (about twice the peak memory measured)
+# and runtime [min], a scheduler's time limit well above the time measured (docs/cluster.md has both);
+# `group:` puts small jobs in one scheduler job (profiles/slurm says how many). Only a cluster uses them.
 
 
 def pattern_source(wildcards):

@@ -22,7 +22,7 @@ rule run:
         config=CONFIG_FILE,
     threads: 1
     resources:
-        mem_mb=2000,
+        mem_mb=1000,
         runtime=30,
     group: "runs"
     log:
