@@ -1,7 +1,8 @@
 #!/bin/sh
 # Stop the single-node SLURM cluster that scripts/slurm_up.sh started: cancel what is left, shut the
-# daemons down, stop munged by its pid, remove the /etc/slurm/slurm.conf link. Safe to run when
-# nothing is up (.ci/run's trap calls it whatever failed); stops only the daemons of that cluster.
+# daemons down, stop munged by its pid if slurm_up.sh started it, remove the /etc/slurm/slurm.conf
+# link. Safe to run when nothing is up (.ci/run's trap calls it whatever failed); stops only the
+# daemons of that cluster.
 set -u
 D=${SLURM_DIR:-${TMPDIR:-/tmp}/dualstage-slurm}
 CONF=/etc/slurm/slurm.conf
@@ -24,8 +25,8 @@ for pid in $pids; do  # give them 10 s to write their state and go, then insist
     while kill -0 "$pid" 2>/dev/null && [ "$i" -lt 20 ]; do sleep 0.5; i=$((i + 1)); done
     kill -0 "$pid" 2>/dev/null && kill -KILL "$pid" 2>/dev/null
 done
-if [ -s /run/munge/munged.pid ]; then
-    kill "$(cat /run/munge/munged.pid)" 2>/dev/null || true
+if [ -s "$D/state/munged.pid" ]; then  # only the munged slurm_up.sh started
+    kill "$(cat "$D/state/munged.pid")" 2>/dev/null || true
 fi
 rm -f "$CONF"
 echo "slurm_down: stopped (logs kept in $D/log)"

@@ -22,7 +22,8 @@ if ! command -v slurmctld >/dev/null 2>&1 || [ ! -x /usr/sbin/munged ]; then
     apt-get update -qq
     apt-get install -y -qq --no-install-recommends slurmctld slurmd slurm-client munge >/dev/null
 fi
-if [ -e "$CONF" ] && [ "$(readlink "$CONF" || true)" != "$D/etc/slurm.conf" ]; then
+MARK="# written by dualstage's scripts/slurm_up.sh"
+if [ -e "$CONF" ] && ! grep -qF "$MARK" "$CONF"; then
     echo "slurm_up: $CONF exists and is not this script's; refusing to replace a real cluster's configuration" >&2
     exit 2
 fi
@@ -37,7 +38,7 @@ mem_mb=$(awk '/^MemTotal:/ { printf "%d", $2 / 1024 * 0.9 }' /proc/meminfo)
 rm -rf "$D"
 mkdir -p "$D/etc" "$D/state" "$D/spool/slurmd-$NODE" "$D/log" /etc/slurm
 cat > "$D/etc/slurm.conf" <<EOF
-# written by dualstage's scripts/slurm_up.sh: one node, one partition, no accounting
+$MARK: one node, one partition, no accounting
 ClusterName=dualstage-ci
 SlurmctldHost=$NODE(127.0.0.1)
 SlurmUser=root
@@ -72,9 +73,12 @@ if [ ! -s /etc/munge/munge.key ]; then
     chown munge:munge /etc/munge/munge.key
     chmod 400 /etc/munge/munge.key
 fi
-install -d -o munge -g munge -m 755 /run/munge
-runuser -u munge -- /usr/sbin/munged   # its pid in /run/munge/munged.pid, for slurm_down.sh
-munge -n | unmunge >/dev/null
+if ! munge -n 2>/dev/null | unmunge >/dev/null 2>&1; then  # a munged already running is used as it is
+    install -d -o munge -g munge -m 755 /run/munge
+    runuser -u munge -- /usr/sbin/munged   # its pid in /run/munge/munged.pid
+    cp /run/munge/munged.pid "$D/state/munged.pid"   # ours: slurm_down.sh stops it
+    munge -n | unmunge >/dev/null
+fi
 
 slurmctld
 slurmd
