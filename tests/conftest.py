@@ -35,7 +35,7 @@ def small_pattern(cfg):
 def small_reference(cfg, small_pattern):
     from dualstage.reference import minimal_motion_reference
 
-    return minimal_motion_reference(small_pattern, cfg.stroke.delta - cfg.stroke.eps)
+    return minimal_motion_reference(small_pattern, cfg.stroke.half_width)
 
 
 @pytest.fixture(scope="session")
@@ -48,9 +48,7 @@ def resources(cfg):
 
 @pytest.fixture(scope="session")
 def ecg_run(cfg, small_pattern, small_reference, resources):
-    """One ECG run on the small pattern (fast QP path)."""
-    from dualstage.controllers import make
-    from dualstage.simulate import simulate
+    """One ECG run on the small pattern (fast QP path), by the experiment entry point: a rundir.Run, not written."""
+    from dualstage import experiment
 
-    spec = cfg.controllers["ecg"]
-    return simulate(make("ecg", spec.kind, spec.params, cfg, resources), small_pattern, small_reference, cfg)
+    return experiment.run(cfg, small_pattern, "ecg", source="small.csv", reference=small_reference, resources=resources)

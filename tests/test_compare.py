@@ -6,12 +6,10 @@ import numpy as np
 import pandas as pd
 
 from dualstage import compare, rundir
-from dualstage.simulate import initial_state
 
 
-def test_table_figure_and_notes(tmp_path, cfg, ecg_run, small_pattern, small_reference):
-    x0 = initial_state(small_reference)
-    run = rundir.assemble(ecg_run, small_pattern, small_reference, x0, cfg, "ecg", "s.csv", "small")
+def test_table_figure_and_notes(tmp_path, cfg, ecg_run, small_pattern):
+    run = ecg_run
     stuck = rundir.Run(
         {**run.info, "controller": "zz", "metrics": {**run.metrics, "complete": False, "n_machined": 10}},
         run.steps, run.machined.iloc[:10], run.samples, run.pattern, run.reference,

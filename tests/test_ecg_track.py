@@ -10,7 +10,6 @@ from dualstage import governor as g
 from dualstage.controllers import make
 from dualstage.controllers.ecg_track import Params
 from dualstage.plant import rest_state, slow_stage
-from dualstage.simulate import simulate
 
 
 @pytest.fixture(scope="module")
@@ -101,8 +100,9 @@ def test_params_validated():
 
 
 def test_faster_than_the_paper_ecg_on_the_small_pattern(cfg, resources, small_pattern, small_reference, ecg_run):
-    spec = cfg.controllers["ecg_track"]
-    run = simulate(make("ecg_track", spec.kind, spec.params, cfg, resources), small_pattern, small_reference, cfg)
-    assert len(run.machined["j"]) == len(small_pattern)
-    assert run.machined["t"][-1] < 0.9 * ecg_run.machined["t"][-1]
+    from dualstage import experiment
+
+    run = experiment.run(cfg, small_pattern, "ecg_track", reference=small_reference, resources=resources)
+    assert run.metrics["complete"]
+    assert run.metrics["machining_time_s"] < 0.9 * ecg_run.metrics["machining_time_s"]
     assert (run.steps["status"] == "optimal").all()

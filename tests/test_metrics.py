@@ -132,4 +132,4 @@ def test_no_admissible_double_integrator_beats_the_bound(seed, n, spread):
 
 def test_runs_respect_the_bounds(ecg_run, small_pattern, cfg):
     b = lower_bound(small_pattern, small_pattern[0], cfg.stroke.delta, cfg.limits.velocity, cfg.limits.acceleration, cfg.timing.Tf)
-    assert b["lower_bound_s"] <= b["lower_bound_stops_s"] <= ecg_run.machined["t"][-1]
+    assert b["lower_bound_s"] <= b["lower_bound_stops_s"] <= ecg_run.metrics["machining_time_s"]

@@ -5,14 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dualstage import palette, plots, rundir
-from dualstage.simulate import initial_state
+from dualstage import palette, plots
 
 
 @pytest.fixture
-def run(cfg, ecg_run, small_pattern, small_reference):
-    x0 = initial_state(small_reference)
-    return rundir.assemble(ecg_run, small_pattern, small_reference, x0, cfg, "ecg", "small.csv", "small")
+def run(ecg_run):
+    return ecg_run
 
 
 @pytest.fixture

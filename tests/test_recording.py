@@ -7,12 +7,11 @@ import pytest
 from rerun.chunk import RrdReader
 
 from dualstage import recording, rundir
-from dualstage.simulate import initial_state
 
 
 @pytest.fixture(scope="module")
-def rrd(tmp_path_factory, cfg, ecg_run, small_pattern, small_reference):
-    run = rundir.assemble(ecg_run, small_pattern, small_reference, initial_state(small_reference), cfg, "ecg", "s.csv", "small")
+def rrd(tmp_path_factory, ecg_run):
+    run = ecg_run
     out = rundir.write(run, tmp_path_factory.mktemp("rec") / "run")
     return out / "recording.rrd", run
 

@@ -9,13 +9,11 @@ import pytest
 
 from dualstage import rundir
 from dualstage.errors import InputError
-from dualstage.simulate import initial_state
 
 
 @pytest.fixture(scope="module")
-def run(cfg, ecg_run, small_pattern, small_reference):
-    x0 = initial_state(small_reference)
-    return rundir.assemble(ecg_run, small_pattern, small_reference, x0, cfg, "ecg", "small.csv", "small")
+def run(ecg_run):
+    return ecg_run
 
 
 def test_round_trip(tmp_path, run):

@@ -123,7 +123,7 @@ def test_time_limit_reports_incomplete(cfg, small_pattern, small_reference):
 
 def test_ecg_run_summary(ecg_run, small_pattern, cfg):
     assert len(ecg_run.machined["j"]) == len(small_pattern)
-    assert ecg_run.machining == "greedy"
+    assert ecg_run.metrics["machining"] == "greedy"
     assert ecg_run.steps["tool_error"].max() < 1e-4  # fast stage settles within a tick
     assert ecg_run.steps["excess_vel_tp"].max() <= 0 and ecg_run.steps["excess_acc_tp"].max() <= 0
     assert np.all(np.diff(ecg_run.machined["t"]) > 0)

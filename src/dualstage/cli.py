@@ -109,7 +109,7 @@ def cmd_reference(args: argparse.Namespace) -> None:
     from .patterns import write_csv
     from .reference import minimal_motion_reference, total_variation
 
-    half_width = cfg.stroke.delta - cfg.stroke.eps
+    half_width = cfg.stroke.half_width
     ref = minimal_motion_reference(points, half_width, args.method)
     write_csv(args.out, ref)
     tv = ", ".join(f"{total_variation(ref[:, i]):.6g}" for i in range(2))
@@ -124,7 +124,7 @@ def cmd_reference_table(args: argparse.Namespace) -> None:
 
     from .reference import minimal_motion_axis, total_variation
 
-    half_width = cfg.stroke.delta - cfg.stroke.eps
+    half_width = cfg.stroke.half_width
     rows = []
     for path, points in patterns.items():
         for i, axis in enumerate("xy"):
@@ -248,38 +248,19 @@ def cmd_run(args: argparse.Namespace) -> None:
     points = _read_pattern(args.pattern, cfg)
     check_writable(args.out)  # fail before the work, not after it
     # the heavy modules (python-control, cvxpy, numba) only now, after every check: bad input fails fast
-    from . import rundir
-    from .controllers import Resources, make
-    from .reference import minimal_motion_reference
-    from .simulate import initial_state, simulate
+    from . import experiment
+    from .controllers import Resources
 
     spec = cfg.controllers[args.controller]
-    resources = Resources(cfg, args.set_file or [])
-    controller = make(spec.name, spec.kind, spec.params, cfg, resources)
+    resources = Resources(cfg, args.set_file or [])  # a stale or foreign set artifact is refused before the run
     log.info("machining %d points of %s with %s (%s)", len(points), args.pattern, spec.name, spec.kind)
     log.debug("controller parameters: %s", dataclasses.asdict(spec.params))
-    reference = minimal_motion_reference(points, cfg.stroke.delta - cfg.stroke.eps)
-    tuning = None
-    if getattr(spec.params, "bisect", False):
-        from .controllers.freqsplit import point_rate
-        from .tuning import fastest_completing
-
-        hi = point_rate(spec.params, cfg)
-        best, history = fastest_completing(spec, points, reference, cfg, resources, hi)
-        rate = best if best is not None else history[-1]["rate"]
-        tuning = {"parameter": "rate", "value": rate, "completes": best is not None, "history": history}
-        controller = make(spec.name, spec.kind, dataclasses.replace(spec.params, rate=rate, bisect=False), cfg, resources)
     progress = sys.stderr.isatty() if args.progress is None else args.progress
-    t0 = time.perf_counter()
-    result = simulate(controller, points, reference, cfg, progress=progress)
-    wall = time.perf_counter() - t0
-    x0 = initial_state(reference)
-    run = rundir.assemble(result, points, reference, x0, cfg, spec.name, args.pattern, Path(args.pattern).stem)
-    run.info["metrics"]["wall_time_s"] = wall
-    run.info["params"] = dataclasses.asdict(spec.params)
-    if tuning:
-        run.info["tuning"] = tuning
-    rundir.write(run, args.out, recording=not args.no_recording)
+    run = experiment.run(
+        cfg, points, spec.name, args.out, source=args.pattern, resources=resources, progress=progress,
+        recording=not args.no_recording,
+    )  # fmt: skip
+    wall = run.metrics["wall_time_s"]
     m = run.metrics
     n, total = m["n_machined"], run.info["n_points"]
     if m["complete"]:

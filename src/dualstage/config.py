@@ -1,24 +1,28 @@
 """The one typed configuration: validated YAML turned into frozen dataclasses.
 
-Nothing else in the package reads the raw dictionary. :func:`load_config`
-validates against the JSON schema (``schema/config.schema.yaml``, also used by
-the Snakemake workflow), then checks what a schema cannot say (lower < upper,
+The dataclasses are the one source of truth: the mapping is read once, and
+what a run records (run.json, a set's parameters, the workflow's signatures)
+is :meth:`Config.to_dict`, derived from them -- so a variant made with
+``dataclasses.replace`` records its own values. :func:`load_config` validates
+against the JSON schema (``schema/config.schema.yaml``, also used by the
+Snakemake workflow), then checks what a schema cannot say (lower < upper,
 eps < delta, ...), and raises :class:`~dualstage.errors.ConfigError` with a
-one-line message naming the key.
+one-line message naming the key. Why dataclasses and a schema rather than
+pydantic: docs/design.md "Configuration".
 """
 
 from __future__ import annotations
 
 import copy
+import dataclasses
 import hashlib
-import json
 import logging
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import cache
 from importlib import resources
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, Mapping
+from typing import Any, Mapping, get_type_hints
 
 import jsonschema
 import numpy as np
@@ -67,13 +71,6 @@ class Limits:
         """Upper bounds of z = (y, dy/dt, d2y/dt2)."""
         return np.array([self.position[1], self.velocity[1], self.acceleration[1]])
 
-    def as_dict(self) -> dict[str, list[float]]:
-        return {
-            "position": list(self.position),
-            "velocity": list(self.velocity),
-            "acceleration": list(self.acceleration),
-        }
-
 
 @dataclass(frozen=True)
 class Stroke:
@@ -82,6 +79,11 @@ class Stroke:
     delta: float
     eps: float
 
+    @property
+    def half_width(self) -> float:
+        """delta - eps: the half width of the reference's tube |c-hat_j - c_j| <= delta - eps, eq. (20)."""
+        return self.delta - self.eps
+
 
 @dataclass(frozen=True)
 class SlowStage:
@@ -89,6 +91,9 @@ class SlowStage:
 
     natural_frequency_hz: float
     damping: float
+
+    def as_config(self) -> dict[str, Any]:
+        return {"model": "second_order", "natural_frequency_hz": self.natural_frequency_hz, "damping": self.damping}
 
 
 Matrix = tuple[tuple[float, ...], ...]
@@ -99,7 +104,8 @@ class LTIStage:
     """Any other slow-stage model, as configured (``form``) and as its checked minimal realisation.
 
     Command to position, y = C x + D u, stable, unit DC gain, relative degree
-    >= 2 (so D = 0); ``notes`` says what was reduced or scaled to get there.
+    >= 2 (so D = 0); ``notes`` says what was reduced or scaled to get there;
+    ``given`` is the model as configured (what is recorded and signed).
     """
 
     form: str
@@ -107,7 +113,11 @@ class LTIStage:
     B: Matrix
     C: Matrix
     D: Matrix
+    given: Mapping[str, Any]
     notes: tuple[str, ...] = ()
+
+    def as_config(self) -> Mapping[str, Any]:
+        return self.given
 
     @property
     def order(self) -> int:
@@ -133,6 +143,9 @@ class Plant:
     def slow_axis(self, axis: int) -> SlowModel:
         """The slow-stage model of axis 0 (x) or 1 (y)."""
         return self.slow_y if axis == 1 and self.slow_y is not None else self.slow
+
+    def as_config(self) -> dict[str, Any]:
+        return {"slow": self.slow, "fast": self.fast, **({"slow_y": self.slow_y} if self.slow_y is not None else {})}
 
 
 @dataclass(frozen=True)
@@ -220,6 +233,9 @@ class PatternSpec:
     family: str
     params: Mapping[str, Any]
 
+    def as_config(self) -> dict[str, Any]:
+        return {"family": self.family, **self.params}
+
 
 @dataclass(frozen=True)
 class ControllerSpec:
@@ -228,6 +244,9 @@ class ControllerSpec:
     name: str
     kind: str
     params: Any
+
+    def as_config(self) -> dict[str, Any]:
+        return {"kind": self.kind, **plain(self.params)}
 
 
 @dataclass(frozen=True)
@@ -273,7 +292,6 @@ class Config:
     default_pattern: str
     default_controller: str
     reference: Reference
-    raw: Mapping[str, Any] = field(repr=False, compare=False)
 
     @property
     def reference_range(self) -> tuple[float, float]:
@@ -281,9 +299,29 @@ class Config:
         m = self.sets.steady_state_margin
         return (self.limits.position[0] + m, self.limits.position[1] - m)
 
+    @property
+    def box_half_width(self) -> float:
+        """delta - stroke_box_margin: the half width of the stroke boxes S_k, |y_s - c_j| <= delta - margin; (15)."""
+        return self.stroke.delta - self.tolerances.stroke_box_margin
+
     def to_dict(self) -> dict[str, Any]:
-        """The validated configuration as plain data (for artifacts and run.json)."""
-        return json.loads(json.dumps(_thaw(self.raw)))
+        """The configuration as plain data, in the layout of config.yaml (for artifacts, run.json, signatures)."""
+        return plain(self)
+
+
+def plain(value: Any) -> Any:
+    """Dataclasses (through ``as_config`` where they have one), mappings and tuples as JSON-ready dicts and lists."""
+    if hasattr(value, "as_config"):
+        return plain(value.as_config())
+    if dataclasses.is_dataclass(value):
+        return {f.name: plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, Mapping):
+        return {k: plain(v) for k, v in value.items()}
+    if isinstance(value, (tuple, list)):
+        return [plain(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
 
 
 @cache
@@ -418,39 +456,50 @@ def _interval(data: Mapping[str, Any], key: str, *, straddle_zero: bool = False)
     return lo, hi
 
 
+def _typed(hint: Any, value: Any) -> Any:
+    """``value`` (schema-valid) as the field type ``hint``: a nested dataclass, a tuple, a float, an int, a str."""
+    if dataclasses.is_dataclass(hint):
+        return _section(hint, value)
+    if getattr(hint, "__origin__", None) is tuple:
+        args = hint.__args__
+        items = [args[0]] * len(value) if args[-1] is Ellipsis else args  # tuple[float, ...] or tuple[float, float]
+        return tuple(_typed(a, v) for a, v in zip(items, value))
+    return hint(value) if hint in (float, int, str) else value
+
+
+def _section(cls: type, data: Mapping[str, Any]) -> Any:
+    """A configuration section's dataclass from its (schema-valid) mapping; absent keys take the defaults."""
+    hints = get_type_hints(cls)
+    return cls(**{f.name: _typed(hints[f.name], data[f.name]) for f in dataclasses.fields(cls) if f.name in data})
+
+
 def _build(data: Mapping[str, Any]) -> Config:
     from .patterns import validate_params  # patterns know their own parameters
 
-    t = data["timing"]
-    timing = Timing(Ts=float(t["Ts"]), M=int(t["M"]), N=int(t["N"]))
+    timing = _section(Timing, data["timing"])
     lim = data["limits"]
     limits = Limits(
         position=_interval(lim, "limits.position"),
         velocity=_interval(lim, "limits.velocity", straddle_zero=True),
         acceleration=_interval(lim, "limits.acceleration", straddle_zero=True),
     )
-    s = data["stroke"]
-    stroke = Stroke(delta=float(s["delta"]), eps=float(s["eps"]))
+    stroke = _section(Stroke, data["stroke"])
     if stroke.eps >= stroke.delta:
         raise ConfigError(f"config key 'stroke.eps': must be < stroke.delta = {stroke.delta} (got {stroke.eps})")
     p = data["plant"]
     plant = Plant(
         slow=_slow_model(p["slow"], "plant.slow"),
-        fast=FastStage(float(p["fast"]["time_constant_s"])),
+        fast=_section(FastStage, p["fast"]),
         slow_y=_slow_model(p["slow_y"], "plant.slow_y") if "slow_y" in p else None,
     )
-    g = data["governor"]
-    governor = Governor(nbar=int(g["nbar"]), Q=float(g["Q"]), R=float(g["R"]))
-    st = data["sets"]
-    sets = Sets(float(st["steady_state_margin"]), str(st["intersample"]), int(st["max_steps"]), int(st["intersample_points"]))
+    sets = _section(Sets, data["sets"])
     span = limits.position[1] - limits.position[0]
     if not sets.steady_state_margin < span / 2:
         raise ConfigError(
             f"config key 'sets.steady_state_margin': must be < half the position range = {span / 2} "
             f"(got {sets.steady_state_margin})"
         )
-    tol = data["tolerances"]
-    tolerances = Tolerances(float(tol["solver"]), float(tol["verify"]), float(tol["accept"]), float(tol["stroke_box_margin"]))
+    tolerances = _section(Tolerances, data["tolerances"])
     if not tolerances.stroke_box_margin < stroke.eps:
         raise ConfigError(
             f"config key 'tolerances.stroke_box_margin': must be < stroke.eps = {stroke.eps} so the reference "
@@ -466,30 +515,14 @@ def _build(data: Mapping[str, Any]) -> Config:
             f"config key 'tolerances.accept': must be <= tolerances.verify = {tolerances.verify}, so that a plan "
             f"the predictor accepted verifies (got {tolerances.accept})"
         )
-    sim = data["simulation"]
-    simulation = Simulation(
-        float(sim["time_limit_s"]),
-        str(sim["initial_state"]),
-        str(sim["machining"]),
-        Mismatch(float(sim["mismatch"]["natural_frequency"]), float(sim["mismatch"]["damping"])),
-        Noise(float(sim["noise"]["position"]), float(sim["noise"]["velocity"]), int(sim["noise"]["seed"])),
-    )
-    robust = Robust(**{k: float(v) for k, v in data["robust"].items()})
-    st_ = data["study"]
-    study = Study(
-        pattern=str(st_["pattern"]),
-        controller=str(st_["controller"]),
-        natural_frequency=tuple(map(float, st_["natural_frequency"])),
-        damping=tuple(map(float, st_["damping"])),
-        noise_position=tuple(map(float, st_["noise_position"])),
-        robust_bound=Robust(**{k: float(v) for k, v in st_["robust_bound"].items()}),
-    )
+    simulation = _section(Simulation, data["simulation"])
+    robust = _section(Robust, data["robust"])
+    study = _section(Study, data["study"])
     patterns = {
         name: PatternSpec(name, spec["family"], MappingProxyType(validate_params(name, spec)))
         for name, spec in data["patterns"].items()
     }
-    ext = data["extensions"]
-    extensions = Extensions(tuple(ext["controller_modules"]), tuple(ext["rules"]), tuple(ext["runs"]))
+    extensions = _section(Extensions, data["extensions"])
     for i, module in enumerate(extensions.controller_modules):
         _import_controller_module(module, f"extensions.controller_modules.{i}")
     controllers = {name: _controller(name, spec) for name, spec in data["controllers"].items()}
@@ -514,13 +547,13 @@ def _build(data: Mapping[str, Any]) -> Config:
         raise ConfigError(
             f"config key 'default_controller': must be one of {', '.join(controllers)} (got {default_controller!r})"
         )
-    reference = Reference(tuple(data["reference"]["methods"]))
+    reference = _section(Reference, data["reference"])
     return Config(
         timing=timing,
         limits=limits,
         stroke=stroke,
         plant=plant,
-        governor=governor,
+        governor=_section(Governor, data["governor"]),
         sets=sets,
         tolerances=tolerances,
         simulation=simulation,
@@ -533,7 +566,6 @@ def _build(data: Mapping[str, Any]) -> Config:
         default_pattern=default_pattern,
         default_controller=default_controller,
         reference=reference,
-        raw=_freeze(data),
     )
 
 
@@ -544,11 +576,11 @@ def _slow_model(spec: Mapping[str, Any], key: str) -> SlowModel:
     form = str(spec.get("model", DEFAULT_FORM))
     r = realise(spec, key)
     if form == DEFAULT_FORM:
-        return SlowStage(float(spec["natural_frequency_hz"]), float(spec["damping"]))
+        return _section(SlowStage, spec)
     for note in r.notes:
         log.warning(note)
     matrix = lambda m: tuple(tuple(float(v) for v in row) for row in m)  # noqa: E731
-    return LTIStage(form, matrix(r.A), matrix(r.B), matrix(r.C), matrix(r.D), r.notes)
+    return LTIStage(form, matrix(r.A), matrix(r.B), matrix(r.C), matrix(r.D), MappingProxyType(copy.deepcopy(dict(spec))), r.notes)
 
 
 def _selection(value: Any, names: Mapping[str, Any], key: str) -> tuple[str, ...]:
@@ -592,19 +624,3 @@ def _controller(name: str, spec: Mapping[str, Any]) -> ControllerSpec:
 
     given = {k: v for k, v in spec.items() if k != "kind"}
     return ControllerSpec(name, str(spec["kind"]), params_from(str(spec["kind"]), given, error))
-
-
-def _freeze(value: Any) -> Any:
-    if isinstance(value, Mapping):
-        return MappingProxyType({k: _freeze(v) for k, v in value.items()})
-    if isinstance(value, list):
-        return tuple(_freeze(v) for v in value)
-    return value
-
-
-def _thaw(value: Any) -> Any:
-    if isinstance(value, Mapping):
-        return {k: _thaw(v) for k, v in value.items()}
-    if isinstance(value, tuple):
-        return [_thaw(v) for v in value]
-    return value

@@ -113,6 +113,7 @@ def read(path: str | Path) -> Run:
 
 def assemble(result, points: np.ndarray, reference: np.ndarray, x0: np.ndarray, cfg, controller: str, source: str, name: str) -> Run:
     """A :class:`Run` from a simulation result: tables, metrics and run.json."""
+    from .config import plain
     from .metrics import run_metrics
     from .plant import as_matrices, perturbed, slow_stage
 
@@ -127,7 +128,7 @@ def assemble(result, points: np.ndarray, reference: np.ndarray, x0: np.ndarray, 
         "M": cfg.timing.M,
         "N": cfg.timing.N,
         "delta": cfg.stroke.delta,
-        "limits": cfg.limits.as_dict(),
+        "limits": plain(cfg.limits),
         "plant": as_matrices(slow_stage(cfg.plant.slow)),
         "simulated_plant": as_matrices(slow_stage(perturbed(cfg.plant.slow, cfg.simulation.mismatch.natural_frequency, cfg.simulation.mismatch.damping))),
         "x0": {"x": x0[0].tolist(), "y": x0[1].tolist()},

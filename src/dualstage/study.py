@@ -21,12 +21,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from . import io
+from . import experiment, io
 from .config import Config, Mismatch, Noise
-from .controllers import Resources, make
+from .controllers import Resources
+from .controllers.base import STATUS_UNVERIFIED
 from .reference import minimal_motion_reference
 from .sets import robust_margins
-from .simulate import simulate
 
 log = logging.getLogger(__name__)
 STEADY_STATE_FACTOR = 2.0  # V' keeps this multiple of the robust position margin from the limits
@@ -49,21 +49,19 @@ def n_settings(cfg: Config) -> int:
 def sweep(cfg: Config, points: np.ndarray) -> pd.DataFrame:
     """Run the study's controller on ``points`` at every setting, nominal and robust."""
     st = cfg.study
-    spec = cfg.controllers[st.controller]
     variants = {"nominal": cfg, "robust": robust_config(cfg)}
     resources = {name: Resources(c) for name, c in variants.items()}
-    reference = minimal_motion_reference(points, cfg.stroke.delta - cfg.stroke.eps)  # the same in every setting
+    reference = minimal_motion_reference(points, cfg.stroke.half_width)  # the same in every setting
     rows = []
     cases = list(itertools.product(itertools.product(st.natural_frequency, st.damping, st.noise_position), variants.items()))
     for case, ((fw, fz, noise), (variant, vcfg)) in enumerate(cases, start=1):
         t0 = time.perf_counter()
         sim = dataclasses.replace(vcfg.simulation, mismatch=Mismatch(fw, fz), noise=Noise(noise, 0.0, 0))
         run_cfg = dataclasses.replace(vcfg, simulation=sim)
-        run = simulate(make(spec.name, spec.kind, spec.params, run_cfg, resources[variant]), points, reference, run_cfg)
-        s = run.steps
-        status = np.asarray(s["status"]).astype(str)
+        run = experiment.run(run_cfg, points, st.controller, source="study", reference=reference, resources=resources[variant])
+        m = run.metrics
         excess = {
-            q: float(np.max(s[f"excess_{q}_tf"])) / lim
+            q: m["max_excess_tf"][q] / lim
             for q, lim in (("pos", cfg.limits.position[1] - cfg.limits.position[0]), ("vel", cfg.limits.velocity[1]), ("acc", cfg.limits.acceleration[1]))
         }
         rows.append(
@@ -72,14 +70,14 @@ def sweep(cfg: Config, points: np.ndarray) -> pd.DataFrame:
                 "damping_error": fz,
                 "noise_position_m": noise,
                 "set": variant,
-                "complete": len(run.machined["j"]) == len(points),
-                "machined": len(run.machined["j"]),
-                "machining_time_s": float(run.machined["t"][-1]) if len(run.machined["t"]) else float("nan"),
+                "complete": m["complete"],
+                "machined": m["n_machined"],
+                "machining_time_s": m["machining_time_s"],
                 "max_excess_rel": max(0.0, *excess.values()),
                 "velocity_excess_rel": max(0.0, excess["vel"]),
                 "acceleration_excess_rel": max(0.0, excess["acc"]),
-                "fallbacks": int(np.sum(np.char.startswith(status, "fallback"))),
-                "unverified": int(np.sum(status == "fallback_unverified")),
+                "fallbacks": m["fallbacks"],
+                "unverified": m["statuses"].get(STATUS_UNVERIFIED, 0),
             }
         )
         r = rows[-1]

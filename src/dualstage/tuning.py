@@ -1,10 +1,13 @@
 """The fastest setting at which a controller completes a pattern: by bisection on a rate parameter, or over a list.
 
-Used for the frequency-split baseline (``bisect: true``): its point rate is
-searched between the slowest rate that fits the time limit and the
-configured one. Each candidate is a full run of the shared simulator;
-completion need not be monotone in the rate, so the answer is the fastest
-completing rate the bisection found, with its history.
+Used by the frequency split's pre-run searches (:meth:`Controller.tune
+<dualstage.controllers.base.Controller.tune>`): ``bisect: true`` searches its
+point rate between the slowest rate that fits the time limit and the
+configured one; ``freqsplit_tuned`` tries a list of settings. Each candidate
+is a full run of the shared experiment (:func:`dualstage.experiment.run`),
+cut off when it can no longer matter; completion need not be monotone in the
+rate, so the answer is the fastest completing rate the bisection found, with
+its history.
 """
 
 from __future__ import annotations
@@ -12,18 +15,32 @@ from __future__ import annotations
 import dataclasses
 import logging
 import time
+from typing import Any
 
 import numpy as np
 
-from .controllers import make
-from .simulate import simulate
+from .config import Config, ControllerSpec
 
 log = logging.getLogger(__name__)
 SETTLE_S = 2.0  # after the open-loop command ends, the slow stage settles within this long (4 Hz servo)
+TRIAL = "tuning"  # the name a trial run goes by
 
 
-def fastest_completing(spec, points, reference, cfg, resources, hi: float, rel_tol: float = 0.02, max_runs: int = 14):
-    """Bisect the ``rate`` of controller ``spec`` between J / (0.9 T_limit) and ``hi``.
+def trial(cfg: Config, problem, kind: str, params, resources, time_limit_s: float) -> dict[str, Any]:
+    """The metrics of one closed-loop trial of controller ``kind`` with ``params``, cut off at ``time_limit_s``."""
+    from .experiment import run
+
+    short = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, time_limit_s=time_limit_s))
+    spec = ControllerSpec(TRIAL, kind, params)
+    return run(short, problem.points, spec, source=TRIAL, reference=problem.reference, resources=resources).metrics
+
+
+def _time(m: dict[str, Any]) -> float | None:
+    return m["machining_time_s"] if m["n_machined"] else None
+
+
+def fastest_completing(kind: str, params, problem, cfg: Config, resources, hi: float, rel_tol: float = 0.02, max_runs: int = 14):
+    """Bisect the ``rate`` of controller ``kind`` with ``params`` between J / (0.9 T_limit) and ``hi``.
 
     Returns
     -------
@@ -31,23 +48,20 @@ def fastest_completing(spec, points, reference, cfg, resources, hi: float, rel_t
         The fastest completing rate found (None if even the slowest fails) and
         every candidate tried: rate, complete, machining time.
     """
-    J = len(points)
+    J = len(problem.points)
     lo = J / (0.9 * cfg.simulation.time_limit_s)
     history = []
 
     def completes(rate: float) -> bool:
         t0 = time.perf_counter()
-        params = dataclasses.replace(spec.params, rate=rate, bisect=False)
         limit = min(cfg.simulation.time_limit_s, J / rate + SETTLE_S)  # nothing changes once the command ends
-        short = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, time_limit_s=limit))
-        run = simulate(make(spec.name, spec.kind, params, short, resources), points, reference, short)
-        done = len(run.machined["j"]) == J
-        history.append({"rate": rate, "complete": done, "machining_time_s": float(run.machined["t"][-1]) if len(run.machined["t"]) else None})
+        m = trial(cfg, problem, kind, dataclasses.replace(params, rate=rate, bisect=False), resources, limit)
+        history.append({"rate": rate, "complete": m["complete"], "machining_time_s": _time(m)})
         log.info(
             "rate search, run %d (at most %d): %.4g points/s %s (%.1f s)", len(history), max_runs, rate,
-            "completes" if done else f"stops after point {len(run.machined['j'])} of {J}", time.perf_counter() - t0,
+            "completes" if m["complete"] else f"stops after point {m['n_machined']} of {J}", time.perf_counter() - t0,
         )  # fmt: skip
-        return done
+        return m["complete"]
 
     if completes(hi):
         return hi, history
@@ -62,25 +76,23 @@ def fastest_completing(spec, points, reference, cfg, resources, hi: float, rel_t
     return lo, history
 
 
-def fastest_setting(cls, candidates, problem, cfg, resources):
-    """The candidate Params of controller class ``cls`` that machines ``problem`` fastest within every limit.
+def fastest_setting(kind: str, candidates, problem, cfg: Config, resources):
+    """The candidate Params of controller ``kind`` that machines ``problem`` fastest within every limit.
 
-    Each candidate is a closed-loop run of the shared simulator, cut off at
-    the best machining time found so far (it could not win); a run counts if
-    it machines every point with no excess over the limits on the T_f grid.
-    Returns (the best Params, or the one that machined most if none counts;
-    the search record: every candidate's parameters, completion, time).
+    Each candidate is a closed-loop run, cut off at the best machining time
+    found so far (it could not win); a run counts if it machines every point
+    with no excess over the limits on the T_f grid. Returns (the best Params,
+    or the one that machined most if none counts; the search record: every
+    candidate's parameters, completion, time).
     """
     best, best_time, record = None, cfg.simulation.time_limit_s, []
     most = (-1, candidates[0])
     for params in candidates:
-        short = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, time_limit_s=best_time))
-        run = simulate(cls("tuning", params, short, resources), problem.points, problem.reference, short)
-        done = len(run.machined["j"]) == len(problem.points)
-        within = all(run.steps[f"excess_{q}_tf"].max() <= 0 for q in ("pos", "vel", "acc"))
-        t = float(run.machined["t"][-1]) if len(run.machined["t"]) else None
-        record.append({**dataclasses.asdict(params), "complete": done, "within_limits": within, "machining_time_s": t})
-        if done and within and t < best_time:
+        m = trial(cfg, problem, kind, params, resources, best_time)
+        within = all(v <= 0 for v in m["max_excess_tf"].values())
+        t = _time(m)
+        record.append({**dataclasses.asdict(params), "complete": m["complete"], "within_limits": within, "machining_time_s": t})
+        if m["complete"] and within and t < best_time:
             best, best_time = params, t
-        most = max(most, (len(run.machined["j"]), params), key=lambda m: m[0])
+        most = max(most, (m["n_machined"], params), key=lambda c: c[0])
     return (best if best is not None else most[1]), {"completes": best is not None, "machining_time_s": best_time, "history": record}

@@ -9,7 +9,8 @@ every controller.
 
 A new controller is one module in this package that defines a subclass with
 a ``kind`` and a frozen ``Params`` dataclass, plus one entry under
-``controllers`` in the configuration (``kind`` and parameters). Modules here
+``controllers`` in the configuration (``kind`` and parameters); one that
+searches its parameters before the run overrides :meth:`Controller.tune`. Modules here
 are discovered automatically. Keep heavy imports (solvers) inside methods:
 the configuration is validated by importing these modules.
 """
@@ -76,6 +77,16 @@ class Controller(abc.ABC):
     def horizons(cls, cfg, params) -> tuple[int, ...]:
         """The horizons nbar whose admissible sets this controller uses (the workflow builds them)."""
         return ()
+
+    def tune(self, problem: Problem) -> dict[str, Any] | None:
+        """A pre-run search of this controller's own parameters on ``problem`` (closed-loop trials), or nothing.
+
+        :func:`dualstage.experiment.run` calls it once, before :meth:`reset`. A controller that
+        searches (the frequency split's rate) settles its parameters here and returns the search's
+        record, written to run.json as ``tuning``: ``parameter``, ``value``, ``completes``,
+        ``history`` (one entry per trial). The default searches nothing and returns None.
+        """
+        return None
 
     @abc.abstractmethod
     def reset(self, problem: Problem) -> None:

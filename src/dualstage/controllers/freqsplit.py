@@ -10,7 +10,8 @@ remainder, and (the shared machining rule) can machine a point only when it
 is within stroke. Open loop: nothing here checks that the stroke is kept, so
 at a high point rate the slow stage falls behind and the machine can get
 stuck on a point it has passed. ``bisect`` searches the fastest rate at which
-the run completes (see :mod:`dualstage.tuning`).
+the run completes, before the run (:meth:`FrequencySplit.tune`, by
+:func:`dualstage.tuning.fastest_completing`).
 
 ``pause`` (beyond the paper's baseline, what a practitioner would add): the
 point clock that runs the time parametrisation stops while the next point to
@@ -19,14 +20,17 @@ slow stage is sent to that point meanwhile, so no point is stranded.
 
 ``freqsplit_tuned`` (our strengthening): the pausing split with its cut-off,
 order and point rate tuned per pattern, by closed-loop runs before the real
-one (:func:`dualstage.tuning.fastest_setting`), with the saturation derated
+one (its :meth:`~TunedFrequencySplit.tune`, by
+:func:`dualstage.tuning.fastest_setting`), with the saturation derated
 (the servo overshoots a saturated command): the fastest completing setting
 that keeps every limit on the T_f grid.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -110,6 +114,17 @@ class FrequencySplit(Controller):
     kind = "freqsplit"
     Params = Params
 
+    def tune(self, problem: Problem) -> dict[str, Any] | None:
+        """With ``bisect``: the fastest completing point rate up to the configured one becomes the rate."""
+        if not self.params.bisect:
+            return None
+        from ..tuning import fastest_completing
+
+        best, history = fastest_completing(self.kind, self.params, problem, self.cfg, self.resources, point_rate(self.params, self.cfg))
+        rate = best if best is not None else history[-1]["rate"]
+        self.params = dataclasses.replace(self.params, rate=rate, bisect=False)
+        return {"parameter": "rate", "value": rate, "completes": best is not None, "history": history}
+
     def reset(self, problem: Problem) -> None:
         self.rate = point_rate(self.params, self.cfg)
         self.points = problem.points
@@ -158,8 +173,10 @@ class TunedFrequencySplit(Controller):
 
     kind = "freqsplit_tuned"
     Params = TunedParams
+    chosen: Params | None = None  # the setting tune() found
 
-    def reset(self, problem: Problem) -> None:
+    def tune(self, problem: Problem) -> dict[str, Any]:
+        """The fastest completing setting within every limit, over the configured grid (closed-loop trials)."""
         from ..tuning import fastest_setting
 
         p = self.params
@@ -168,7 +185,12 @@ class TunedFrequencySplit(Controller):
             Params(rate=float(rate), cutoff_hz=float(c), order=int(o), pause=p.pause, derate=float(d))
             for d in sorted(p.derates, reverse=True) for rate in np.geomspace(hi, lo, p.rates) for c in p.cutoffs_hz for o in p.orders
         ]  # fmt: skip
-        self.chosen, self.tuning = fastest_setting(FrequencySplit, candidates, problem, self.cfg, self.resources)
+        self.chosen, found = fastest_setting(FrequencySplit.kind, candidates, problem, self.cfg, self.resources)
+        return {"parameter": "rate", "value": self.chosen.rate, "setting": dataclasses.asdict(self.chosen), **found}
+
+    def reset(self, problem: Problem) -> None:
+        if self.chosen is None:  # made without dualstage.experiment: search now, nothing to run without it
+            self.tune(problem)
         self.inner = FrequencySplit(self.name, self.chosen, self.cfg, self.resources)
         self.inner.reset(problem)
 

@@ -155,6 +155,7 @@ properties:
           natural_frequency: {type: number, minimum: 0, exclusiveMaximum: 1}
           damping: {type: number, minimum: 0, exclusiveMaximum: 1}
           noise_position: {type: number, minimum: 0}
+          noise_velocity: {type: number, minimum: 0}
   patterns:
     type: object
     minProperties: 1
