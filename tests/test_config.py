@@ -134,3 +134,26 @@ def test_shipped_resonant_stage_example_loads():
     mode = poles[np.argmax(np.abs(poles))]
     assert abs(mode) / (2 * np.pi) == pytest.approx(25.0, rel=1e-9) and -mode.real / abs(mode) == pytest.approx(0.05, rel=1e-9)
     assert cfg.plant.slow_axis(1) == SlowStage(6.0, 0.7)
+
+
+@pytest.mark.parametrize("source", [None, Path(__file__).resolve().parents[1] / "config" / "examples" / "resonant_stage.yaml"])
+def test_to_dict_is_derived_from_the_dataclasses_and_loads_back(source):
+    """What is recorded (run.json, set params, signatures) reads back as the same configuration."""
+    cfg = load_config(source)
+    data = cfg.to_dict()
+    assert load_config(data) == cfg
+    assert load_config(yaml.safe_load(yaml.safe_dump(data))) == cfg  # as the workflow's effective config file
+
+
+def test_a_replaced_variant_records_its_own_values(cfg):
+    """dataclasses.replace gives a configuration that records, and reloads as, its own values."""
+    variant = dataclasses.replace(cfg, stroke=dataclasses.replace(cfg.stroke, delta=0.02), governor=dataclasses.replace(cfg.governor, nbar=7))
+    data = variant.to_dict()
+    assert data["stroke"]["delta"] == 0.02 and data["governor"]["nbar"] == 7
+    assert load_config(data) == variant
+
+
+def test_derived_quantities(cfg):
+    assert cfg.stroke.half_width == pytest.approx(cfg.stroke.delta - cfg.stroke.eps)
+    assert cfg.box_half_width == pytest.approx(cfg.stroke.delta - cfg.tolerances.stroke_box_margin)
+    assert cfg.stroke.half_width < cfg.box_half_width  # the reference's tube lies strictly inside the stroke boxes

@@ -7,10 +7,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from dualstage.config import load_config
+from dualstage import experiment
+from dualstage.config import ControllerSpec, load_config
 from dualstage.controllers import REGISTRY, Decision, Observation, Problem, make, params_from
 from dualstage.errors import ConfigError
-from dualstage.simulate import initial_state, simulate
+from dualstage.simulate import initial_state
 
 
 def configured(cfg, kind):
@@ -26,7 +27,10 @@ def test_step_contract(kind, cfg, resources, small_pattern, small_reference):
     name, params = configured(cfg, kind)
     ctrl = make(name, kind, params, cfg, resources)
     x0 = initial_state(small_reference)
-    ctrl.reset(Problem(points=small_pattern, reference=small_reference, x0=x0))
+    problem = Problem(points=small_pattern, reference=small_reference, x0=x0)
+    record = ctrl.tune(problem)  # the pre-run hook, in the order dualstage.experiment calls it
+    assert record is None or {"parameter", "value", "completes", "history"} <= set(record)
+    ctrl.reset(problem)
     d = ctrl.step(Observation(k=0, t=0.0, x=x0.copy(), j=0))
     assert isinstance(d, Decision) and isinstance(d.status, str)
     assert np.asarray(d.command).shape == (2,) and np.all(np.isfinite(d.command))
@@ -36,15 +40,13 @@ def test_step_contract(kind, cfg, resources, small_pattern, small_reference):
 def test_runs_the_small_pattern(kind, cfg, resources, small_pattern, small_reference):
     """Every controller makes progress; one that claims to enforce the constraints completes within them."""
     name, params = configured(cfg, kind)
-    ctrl = make(name, kind, params, cfg, resources)
-    run = simulate(ctrl, small_pattern, small_reference, cfg)
+    run = experiment.run(cfg, small_pattern, ControllerSpec(name, kind, params), reference=small_reference, resources=resources)
     assert set(run.steps) >= {"k", "t", "vx", "vy", "yx", "yy", "j", "solve_s", "status"}
-    assert len(run.machined["j"]) > 0
-    if ctrl.enforces_constraints:
-        assert len(run.machined["j"]) == len(small_pattern)
-        for q in ("pos", "vel", "acc"):
-            assert run.steps[f"excess_{q}_tf"].max() <= 0.0
-        assert not np.char.startswith(run.steps["status"].astype(str), "fallback").any()
+    assert run.info["controller"] == name and run.metrics["n_machined"] > 0
+    if REGISTRY[kind].enforces_constraints:
+        assert run.metrics["complete"]
+        assert max(run.metrics["max_excess_tf"].values()) <= 0.0
+        assert run.metrics["fallbacks"] == 0
 
 
 def test_unknown_kind_and_parameter():
@@ -89,14 +91,11 @@ def test_beyond_the_paper_keeps_every_limit_on_every_pattern(name, cfg, resource
     from test_simulate import check_on_fine_grid
 
     from dualstage.patterns import make_pattern
-    from dualstage.reference import minimal_motion_reference
 
     spec = cfg.controllers[name]
     for pattern in cfg.patterns.values():
         points = make_pattern(pattern.name, pattern.family, pattern.params, cfg.reference_range)
-        reference = minimal_motion_reference(points, cfg.stroke.delta - cfg.stroke.eps)
-        ctrl = make(name, spec.kind, spec.params, cfg, resources)
-        run = simulate(ctrl, points, reference, cfg)
-        if ctrl.enforces_constraints:
+        run = experiment.run(cfg, points, name, resources=resources)
+        if REGISTRY[spec.kind].enforces_constraints:
             assert (run.steps["status"] == "optimal").all(), pattern.name
         check_on_fine_grid(cfg, run, points)

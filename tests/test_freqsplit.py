@@ -7,9 +7,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from dualstage.controllers import make
+from dualstage import experiment
+from dualstage.controllers import Problem, make
 from dualstage.controllers.freqsplit import Params, point_rate, saturate
-from dualstage.simulate import simulate
+from dualstage.simulate import initial_state, simulate
 from dualstage.tuning import fastest_completing
 
 
@@ -38,8 +39,9 @@ def test_slow_rate_completes_a_line_and_full_rate_gets_stuck(cfg, resources):
 
 
 def test_bisection_finds_the_edge(cfg, resources, small_pattern, small_reference):
-    spec = dataclasses.replace(cfg.controllers["freqsplit_fastest"], name="f")
-    best, history = fastest_completing(spec, small_pattern, small_reference, cfg, resources, hi=1 / cfg.timing.Tf)
+    problem = Problem(small_pattern, small_reference, initial_state(small_reference))
+    params = cfg.controllers["freqsplit_fastest"].params
+    best, history = fastest_completing("freqsplit", params, problem, cfg, resources, hi=1 / cfg.timing.Tf)
     assert best is not None and any(h["complete"] and h["rate"] == best for h in history)
     faster = [h for h in history if h["rate"] > best]
     assert faster and not any(h["complete"] for h in faster)  # everything faster that was tried failed
@@ -57,11 +59,25 @@ def test_pause_fetches_a_stranded_point(cfg, resources, small_pattern, small_ref
 def test_tuned_split_picks_the_fastest_setting_within_limits(cfg, resources, small_pattern, small_reference):
     """freqsplit_tuned runs the setting its search found fastest among those completing within every limit."""
     spec = cfg.controllers["freqsplit_tuned"]
-    ctrl = make("t", spec.kind, spec.params, cfg, resources)
-    run = simulate(ctrl, small_pattern, small_reference, cfg)
-    history = ctrl.tuning["history"]
-    assert ctrl.tuning["completes"] and len(history) == len(spec.params.cutoffs_hz) * len(spec.params.orders) * spec.params.rates * len(spec.params.derates)
+    run = experiment.run(cfg, small_pattern, spec.name, reference=small_reference, resources=resources)
+    tuning, m = run.info["tuning"], run.metrics
+    history = tuning["history"]
+    assert tuning["completes"] and len(history) == len(spec.params.cutoffs_hz) * len(spec.params.orders) * spec.params.rates * len(spec.params.derates)
     valid = [h for h in history if h["complete"] and h["within_limits"]]
-    assert min(h["machining_time_s"] for h in valid) == pytest.approx(run.machined["t"][-1])
-    assert len(run.machined["j"]) == len(small_pattern)
-    assert max(run.steps[f"excess_{q}_tf"].max() for q in ("pos", "vel", "acc")) <= 0
+    fastest = min(valid, key=lambda h: h["machining_time_s"])
+    assert fastest["machining_time_s"] == pytest.approx(m["machining_time_s"])
+    assert tuning["value"] == fastest["rate"] and tuning["setting"]["cutoff_hz"] == fastest["cutoff_hz"]
+    assert m["complete"] and max(m["max_excess_tf"].values()) <= 0
+    assert run.info["params"] == dataclasses.asdict(spec.params)  # the configured parameters; the choice is under tuning
+
+
+def test_rate_search_is_the_controllers_own_hook(cfg, resources, small_pattern, small_reference):
+    """freqsplit_fastest searches its rate in tune() (no caller-specific branch): the run is at the rate found."""
+    run = experiment.run(cfg, small_pattern, "freqsplit_fastest", reference=small_reference, resources=resources)
+    tuning = run.info["tuning"]
+    assert tuning["parameter"] == "rate" and tuning["completes"] and run.metrics["complete"]
+    at_best = [h for h in tuning["history"] if h["rate"] == tuning["value"]]
+    assert at_best and at_best[0]["machining_time_s"] == pytest.approx(run.metrics["machining_time_s"])
+    assert run.info["params"]["bisect"] is True  # run.json keeps the configured parameters
+    plain = experiment.run(cfg, small_pattern, "freqsplit", reference=small_reference, resources=resources)
+    assert "tuning" not in plain.info  # a controller that searches nothing records nothing

@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from dualstage import sets, study
+from dualstage import experiment, sets, study, workflow
 from dualstage.config import Mismatch, Study
 from dualstage.controllers import make
 from dualstage.simulate import simulate
@@ -42,3 +42,19 @@ def test_sweep_nominal_against_robust(cfg, small_pattern):
     assert table.complete.all()
     md = study.markdown(table)
     assert "| +20% | -20% | 0 | robust | yes |" in md and "| noise [µm] |" in md
+
+
+def test_the_robust_variant_records_its_own_values(cfg, small_pattern):
+    """The robust option is a dataclasses.replace variant: run.json, the set's params and the workflow's
+    signature carry its bound and its V', not the nominal ones (they once recorded the nominal ``robust``)."""
+    robust = study.robust_config(cfg)
+    bound = dataclasses.asdict(cfg.study.robust_bound)
+    assert robust.robust != cfg.robust and robust.sets.steady_state_margin > cfg.sets.steady_state_margin
+    assert sets.set_params(robust)["robust"] == bound != sets.set_params(cfg)["robust"]
+    assert sets.set_params(robust)["sets"]["steady_state_margin"] == robust.sets.steady_state_margin
+    assert workflow.signature(robust, "robust", "sets") != workflow.signature(cfg, "robust", "sets")
+    short = dataclasses.replace(robust, simulation=dataclasses.replace(robust.simulation, time_limit_s=0.2))
+    run = experiment.run(short, small_pattern, cfg.study.controller)
+    assert run.info["config"]["robust"] == bound
+    assert run.info["config"]["sets"]["steady_state_margin"] == robust.sets.steady_state_margin
+    assert run.info["config"]["simulation"]["time_limit_s"] == 0.2
