@@ -21,12 +21,12 @@ import time
 
 import numpy as np
 
+from dualstage import experiment
 from dualstage.config import load_config
 from dualstage.controllers import Resources, make
 from dualstage.controllers.ecg import Params
 from dualstage.patterns import make_pattern, read_csv
 from dualstage.reference import minimal_motion_reference
-from dualstage.simulate import simulate
 
 
 class Timed:
@@ -81,7 +81,7 @@ def main():
     else:
         spec = cfg.patterns[cfg.default_pattern]
         points = make_pattern(spec.name, spec.family, spec.params, cfg.reference_range)
-    reference = minimal_motion_reference(points, cfg.stroke.delta - cfg.stroke.eps)
+    reference = minimal_motion_reference(points, cfg.stroke.half_width)
     resources = Resources(cfg)
     resources.admissible_set(cfg.governor.nbar)
     resources.admissible_set(0)
@@ -101,9 +101,8 @@ def main():
         for _ in range(repeats):
             ctrl = make(label, kind, params, cfg, resources)
             per_step = instrument(ctrl)
-            t0 = time.perf_counter()
-            run = simulate(ctrl, points, reference, cfg)
-            walls.append(time.perf_counter() - t0)
+            run = experiment.run(cfg, points, ctrl, reference=reference, resources=resources)
+            walls.append(run.metrics["wall_time_s"])  # the simulation's wall time
             steps.append(run.steps["solve_s"])
             qps.append(per_step)
         s, q = np.concatenate(steps), np.concatenate(qps)
@@ -112,7 +111,7 @@ def main():
         print(
             f"| {label} | {len(run.steps['k'])} | {med * 1e3:.3f} | {p99 * 1e3:.3f} | {p99 / med:.2f} | {np.median(q) * 1e3:.3f} | "
             f"{np.median(q) / med:.0%} | {np.median(1 - q / s):.0%} | {Ts / p99:,.0f} | {statistics.median(walls):.2f} | "
-            f"{run.machined['t'][-1]:.3f} |",
+            f"{run.metrics['machining_time_s']:.3f} |",
             flush=True,
         )
     print(f"\ntracking ECG median / paper ECG median: {medians['ecg_track'] / medians['ecg (fast)']:.2f}")

@@ -16,12 +16,11 @@ import time
 
 import numpy as np
 
-from dualstage import sets
+from dualstage import experiment, sets
 from dualstage.config import load_config
-from dualstage.controllers import Resources, make
+from dualstage.controllers import Resources
 from dualstage.patterns import make_pattern
 from dualstage.reference import minimal_motion_reference
-from dualstage.simulate import simulate
 
 
 def main():
@@ -34,7 +33,7 @@ def main():
     problems = {}
     for name, spec in base.patterns.items():
         points = make_pattern(spec.name, spec.family, spec.params, base.reference_range)
-        problems[name] = (points, minimal_motion_reference(points, base.stroke.delta - base.stroke.eps))
+        problems[name] = (points, minimal_motion_reference(points, base.stroke.half_width))
     totals = {}
     print("| Y imposed | points per T_p | velocity margin [% of v_max] | set rows | set build [s] | controller | " + " | ".join(problems) + " | largest excess on T_f |")
     print("|---|---:|---:|---:|---:|---|" + "---:|" * len(problems) + "---|")
@@ -47,14 +46,12 @@ def main():
         resources = Resources(cfg)
         resources._sets[aset.nbar] = aset
         for cname in args.controllers:
-            spec = cfg.controllers[cname]
             cells, worst = [], -np.inf
             for pname, (points, reference) in problems.items():
-                run = simulate(make(cname, spec.kind, spec.params, cfg, resources), points, reference, cfg)
-                done = len(run.machined["j"]) == len(points)
-                t = float(run.machined["t"][-1])
+                m = experiment.run(cfg, points, cname, reference=reference, resources=resources).metrics
+                done, t = m["complete"], m["machining_time_s"]
                 totals[mode, q, cname, pname] = t
-                worst = max(worst, *(run.steps[f"excess_{k}_tf"].max() for k in ("pos", "vel", "acc")))
+                worst = max(worst, *m["max_excess_tf"].values())
                 cells.append(f"{t:.3f}" + ("" if done else " (incomplete)"))
             excess = "none" if worst <= 0 else f"{worst:.3g}"
             print(f"| {mode} | {q} | {margin:.2f} | {aset.rows_after} | {build:.2f} | {cname} | " + " | ".join(cells) + f" | {excess} |", flush=True)

@@ -14,11 +14,11 @@ from __future__ import annotations
 
 import argparse
 
+from dualstage import experiment
 from dualstage.config import load_config
-from dualstage.controllers import Resources, make
+from dualstage.controllers import Resources
 from dualstage.patterns import make_pattern
 from dualstage.reference import minimal_motion_reference
-from dualstage.simulate import simulate
 
 
 def main():
@@ -36,14 +36,11 @@ def main():
     for pname in patterns:
         spec = cfg.patterns[pname]
         points = make_pattern(spec.name, spec.family, spec.params, cfg.reference_range)
-        reference = minimal_motion_reference(points, cfg.stroke.delta - cfg.stroke.eps)
+        reference = minimal_motion_reference(points, cfg.stroke.half_width)
         cells = []
         for name in names:
-            c = cfg.controllers[name]
-            run = simulate(make(name, c.kind, c.params, cfg, resources), points, reference, cfg)
-            done = len(run.machined["j"]) == len(points)
-            worst = max(run.steps[f"excess_{q}_tf"].max() for q in ("pos", "vel", "acc"))
-            t = float(run.machined["t"][-1])
+            m = experiment.run(cfg, points, name, reference=reference, resources=resources).metrics
+            done, worst, t = m["complete"], max(m["max_excess_tf"].values()), m["machining_time_s"]
             times[pname, name] = t if done else float("nan")
             cells.append(f"{t:.3f}" + ("" if done else " (incomplete)") + ("" if worst <= 0 else f" (excess {worst:.3g})"))
         print(f"| {pname} | " + " | ".join(cells) + " |", flush=True)

@@ -36,7 +36,7 @@ def main():
     ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 10000, 100000])
     args = ap.parse_args()
     cfg = load_config()
-    w = cfg.stroke.delta - cfg.stroke.eps
+    w = cfg.stroke.half_width
     spec = cfg.patterns["paper_like"]
     minimal_motion_axis(np.zeros(3), w, "taut")  # compile once, outside the timings
     print("| points | LP median [s] | taut string median [s] | LP / taut | travel LP [m] | travel taut [m] |")

@@ -17,12 +17,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from dualstage import experiment
 from dualstage.config import load_config
 from dualstage.controllers import Resources, make
-from dualstage.metrics import run_metrics
 from dualstage.patterns import make_pattern
 from dualstage.reference import minimal_motion_reference
-from dualstage.simulate import initial_state, simulate
 
 CONTROLLERS = ("ecg", "mpc", "offline")
 MODES = ("greedy", "planned")
@@ -44,8 +43,7 @@ def main() -> None:
     for pat in args.patterns:
         spec = cfg.patterns[pat]
         pts = make_pattern(pat, spec.family, spec.params, cfg.reference_range)
-        ref = minimal_motion_reference(pts, cfg.stroke.delta - cfg.stroke.eps)
-        x0 = initial_state(ref)
+        ref = minimal_motion_reference(pts, cfg.stroke.half_width)
         for name in CONTROLLERS:
             c_spec = cfg.controllers[name]
             ctrl = None
@@ -54,8 +52,7 @@ def main() -> None:
                 if ctrl is None or name != "offline":  # the offline plan does not depend on the mode: planned once
                     ctrl = make(name, c_spec.kind, c_spec.params, c, res)
                 t0 = time.perf_counter()
-                run = simulate(ctrl, pts, ref, c)
-                m = run_metrics(run.steps, run.machined, pts, x0, c, run.machining)
+                m = experiment.run(c, pts, ctrl, reference=ref, resources=res).metrics
                 rows.append({
                     "pattern": pat, "points": len(pts), "controller": name, "machining": mode,
                     "time_s": m["machining_time_s"] if m["complete"] else float("nan"), "complete": m["complete"],

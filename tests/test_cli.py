@@ -94,7 +94,7 @@ def test_pattern_and_reference(tmp_path, cfg):
         assert main(["reference", "--pattern", str(pat), "--out", str(ref), "--method", method]) == 0
         c_hat = read_csv(ref)
         assert c_hat.shape == points.shape
-        assert np.abs(c_hat - points).max() <= cfg.stroke.delta - cfg.stroke.eps + 1e-12
+        assert np.abs(c_hat - points).max() <= cfg.stroke.half_width + 1e-12
 
 
 def test_named_pattern_with_override(tmp_path):

@@ -62,7 +62,7 @@ def test_plan_checked_by_exact_resimulation(planned_cfg, offline, small_pattern)
             worst = max(worst, gap)
         X = states[-1]
         np.testing.assert_allclose(X, plan.x[:, k + 1], atol=1e-9)
-    assert worst <= planned_cfg.stroke.delta - planned_cfg.tolerances.stroke_box_margin
+    assert worst <= planned_cfg.box_half_width
 
 
 def test_plan_is_bounded_below_and_compression_helps(planned_cfg, resources, offline, small_pattern, small_reference):

@@ -447,13 +447,12 @@ def _describe(err: jsonschema.ValidationError) -> str:
     return err.message.splitlines()[0]
 
 
-def _interval(data: Mapping[str, Any], key: str, *, straddle_zero: bool = False) -> tuple[float, float]:
-    lo, hi = (float(v) for v in data[key.split(".")[-1]])
+def _interval(pair: tuple[float, float], key: str, *, straddle_zero: bool = False) -> None:
+    lo, hi = pair
     if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
         raise ConfigError(f"config key '{key}': must be [lower, upper] with lower < upper (got [{lo}, {hi}])")
     if straddle_zero and not (lo < 0.0 < hi):
         raise ConfigError(f"config key '{key}': must satisfy lower < 0 < upper (got [{lo}, {hi}])")
-    return lo, hi
 
 
 def _typed(hint: Any, value: Any) -> Any:
@@ -473,56 +472,55 @@ def _section(cls: type, data: Mapping[str, Any]) -> Any:
     return cls(**{f.name: _typed(hints[f.name], data[f.name]) for f in dataclasses.fields(cls) if f.name in data})
 
 
+def _one_of(value: str, names: Mapping[str, Any], key: str) -> None:
+    if value not in names:
+        raise ConfigError(f"config key '{key}': must be one of {', '.join(names)} (got {value!r})")
+
+
+OWN_BUILDERS = ("plant", "patterns", "controllers", "select")  # sections built by hand below; the rest by type
+
+
 def _build(data: Mapping[str, Any]) -> Config:
     from .patterns import validate_params  # patterns know their own parameters
 
-    timing = _section(Timing, data["timing"])
-    lim = data["limits"]
-    limits = Limits(
-        position=_interval(lim, "limits.position"),
-        velocity=_interval(lim, "limits.velocity", straddle_zero=True),
-        acceleration=_interval(lim, "limits.acceleration", straddle_zero=True),
-    )
-    stroke = _section(Stroke, data["stroke"])
+    hints = get_type_hints(Config)
+    c = {f.name: _typed(hints[f.name], data[f.name]) for f in dataclasses.fields(Config) if f.name not in OWN_BUILDERS}
+    limits, stroke, sets, tol = c["limits"], c["stroke"], c["sets"], c["tolerances"]
+    for q in ("position", "velocity", "acceleration"):
+        _interval(getattr(limits, q), f"limits.{q}", straddle_zero=q != "position")
     if stroke.eps >= stroke.delta:
         raise ConfigError(f"config key 'stroke.eps': must be < stroke.delta = {stroke.delta} (got {stroke.eps})")
-    p = data["plant"]
-    plant = Plant(
-        slow=_slow_model(p["slow"], "plant.slow"),
-        fast=_section(FastStage, p["fast"]),
-        slow_y=_slow_model(p["slow_y"], "plant.slow_y") if "slow_y" in p else None,
-    )
-    sets = _section(Sets, data["sets"])
     span = limits.position[1] - limits.position[0]
     if not sets.steady_state_margin < span / 2:
         raise ConfigError(
             f"config key 'sets.steady_state_margin': must be < half the position range = {span / 2} "
             f"(got {sets.steady_state_margin})"
         )
-    tolerances = _section(Tolerances, data["tolerances"])
-    if not tolerances.stroke_box_margin < stroke.eps:
+    if not tol.stroke_box_margin < stroke.eps:
         raise ConfigError(
             f"config key 'tolerances.stroke_box_margin': must be < stroke.eps = {stroke.eps} so the reference "
-            f"lies strictly inside the stroke boxes (got {tolerances.stroke_box_margin})"
+            f"lies strictly inside the stroke boxes (got {tol.stroke_box_margin})"
         )
-    if not tolerances.accept < tolerances.stroke_box_margin:
+    if not tol.accept < tol.stroke_box_margin:
         raise ConfigError(
-            f"config key 'tolerances.accept': must be < tolerances.stroke_box_margin = "
-            f"{tolerances.stroke_box_margin} (got {tolerances.accept})"
+            f"config key 'tolerances.accept': must be < tolerances.stroke_box_margin = {tol.stroke_box_margin} (got {tol.accept})"
         )
-    if not tolerances.accept <= tolerances.verify:
+    if not tol.accept <= tol.verify:
         raise ConfigError(
-            f"config key 'tolerances.accept': must be <= tolerances.verify = {tolerances.verify}, so that a plan "
-            f"the predictor accepted verifies (got {tolerances.accept})"
+            f"config key 'tolerances.accept': must be <= tolerances.verify = {tol.verify}, so that a plan "
+            f"the predictor accepted verifies (got {tol.accept})"
         )
-    simulation = _section(Simulation, data["simulation"])
-    robust = _section(Robust, data["robust"])
-    study = _section(Study, data["study"])
+    p = data["plant"]
+    plant = Plant(
+        slow=_slow_model(p["slow"], "plant.slow"),
+        fast=_section(FastStage, p["fast"]),
+        slow_y=_slow_model(p["slow_y"], "plant.slow_y") if "slow_y" in p else None,
+    )
     patterns = {
         name: PatternSpec(name, spec["family"], MappingProxyType(validate_params(name, spec)))
         for name, spec in data["patterns"].items()
     }
-    extensions = _section(Extensions, data["extensions"])
+    extensions = c["extensions"]
     for i, module in enumerate(extensions.controller_modules):
         _import_controller_module(module, f"extensions.controller_modules.{i}")
     controllers = {name: _controller(name, spec) for name, spec in data["controllers"].items()}
@@ -533,39 +531,12 @@ def _build(data: Mapping[str, Any]) -> Config:
     clash = sorted(set(extensions.runs) & set(controllers))
     if clash:
         raise ConfigError(f"config key 'extensions.runs': {clash[0]!r} is also a configured controller; names must differ")
-    default_pattern = str(data["default_pattern"])
-    if default_pattern not in patterns:
-        raise ConfigError(
-            f"config key 'default_pattern': must be one of {', '.join(patterns)} (got {default_pattern!r})"
-        )
-    if study.pattern not in patterns:
-        raise ConfigError(f"config key 'study.pattern': must be one of {', '.join(patterns)} (got {study.pattern!r})")
-    if study.controller not in controllers:
-        raise ConfigError(f"config key 'study.controller': must be one of {', '.join(controllers)} (got {study.controller!r})")
-    default_controller = str(data["default_controller"])
-    if default_controller not in controllers:
-        raise ConfigError(
-            f"config key 'default_controller': must be one of {', '.join(controllers)} (got {default_controller!r})"
-        )
-    reference = _section(Reference, data["reference"])
+    _one_of(c["default_pattern"], patterns, "default_pattern")
+    _one_of(c["study"].pattern, patterns, "study.pattern")
+    _one_of(c["study"].controller, controllers, "study.controller")
+    _one_of(c["default_controller"], controllers, "default_controller")
     return Config(
-        timing=timing,
-        limits=limits,
-        stroke=stroke,
-        plant=plant,
-        governor=_section(Governor, data["governor"]),
-        sets=sets,
-        tolerances=tolerances,
-        simulation=simulation,
-        robust=robust,
-        study=study,
-        patterns=MappingProxyType(patterns),
-        controllers=MappingProxyType(controllers),
-        select=select,
-        extensions=extensions,
-        default_pattern=default_pattern,
-        default_controller=default_controller,
-        reference=reference,
+        **c, plant=plant, patterns=MappingProxyType(patterns), controllers=MappingProxyType(controllers), select=select
     )
 
 

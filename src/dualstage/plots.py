@@ -66,7 +66,7 @@ def fig2_targets(points: np.ndarray, path: Path) -> Path:
 
 def fig_reference_axis(points: np.ndarray, ref: np.ndarray, axis: int, cfg: Config, figure: int, path: Path) -> Path:
     """Figs. 4-5: the reference sequence of one axis inside its tube |c-hat_j - c_j| <= delta - eps."""
-    half = cfg.stroke.delta - cfg.stroke.eps
+    half = cfg.stroke.half_width
     j = np.arange(1, len(points) + 1)
     c = points[:, axis]
     fig, ax = plt.subplots(figsize=(8, 3.6))
