@@ -145,6 +145,19 @@ def test_run_writes_a_run_directory(tmp_path, small_pattern):
     assert r.returncode == 0, r.stderr
     assert {"run.json", "steps.parquet", "machined.parquet", "pattern.csv"} <= {p.name for p in out.iterdir()}
     assert "machined 120/120 points" in r.stdout
+    assert "machining:" not in r.stderr  # no progress bar: stderr is not a terminal
+
+
+def test_progress_bar_on_request(tmp_path, small_pattern):
+    """--progress draws the bar (points machined) on stderr even when it is not a terminal; stdout keeps the summary."""
+    pat = tmp_path / "p.csv"
+    write_csv(pat, small_pattern[:120])
+    args = ("--controller", "freqsplit", "--set", "simulation.time_limit_s=2", "--allow-incomplete", "--no-recording")
+    r = run("run", "--pattern", str(pat), *args, "--out", str(tmp_path / "r"), "--progress")
+    assert r.returncode == 0, r.stderr
+    assert "machining:" in r.stderr and "pt" in r.stderr and "machining:" not in r.stdout
+    quiet = run("run", "--pattern", str(pat), *args, "--out", str(tmp_path / "q"), "--no-progress")
+    assert quiet.returncode == 0 and "machining:" not in quiet.stderr
 
 
 @pytest.mark.parametrize(

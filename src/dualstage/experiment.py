@@ -12,13 +12,14 @@ call :func:`run`::
     from dualstage.config import load_config
 
     cfg = load_config(overrides={"stroke.delta": 0.02})
-    run = experiment.run(cfg, "results/patterns/paper_like.csv", "ecg", out="runs/paper_like/ecg")
+    run = experiment.run(cfg, "data/excellon/hackrf-one.drl", "ecg", out="runs/hackrf/ecg")
     run.metrics["machining_time_s"]
 
 A variant of the configuration (``dataclasses.replace``) or of a controller's
 parameters (a :class:`~dualstage.config.ControllerSpec`) runs and records
 its own values. Runs that share sets share one
-:class:`~dualstage.controllers.Resources` (``resources=``).
+:class:`~dualstage.controllers.Resources` (``resources=``). More in
+docs/design.md "One experiment entry point".
 """
 
 from __future__ import annotations
