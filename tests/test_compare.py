@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
+import pytest
 
 from dualstage import compare, rundir
 
 
+@pytest.mark.slow
 def test_table_figure_and_notes(tmp_path, cfg, ecg_run, small_pattern):
     run = ecg_run
     stuck = rundir.Run(
