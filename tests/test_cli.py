@@ -149,6 +149,7 @@ def test_run_writes_a_run_directory(tmp_path, small_pattern):
     assert "machining:" not in r.stderr  # no progress bar: stderr is not a terminal
 
 
+@pytest.mark.slow
 def test_progress_bar_on_request(tmp_path, small_pattern):
     """--progress draws the bar (points machined) on stderr even when it is not a terminal; stdout keeps the summary."""
     pat = tmp_path / "p.csv"

@@ -73,6 +73,7 @@ def test_tuned_split_picks_the_fastest_setting_within_limits(cfg, resources, sma
     assert run.info["params"] == dataclasses.asdict(spec.params)  # the configured parameters; the choice is under tuning
 
 
+@pytest.mark.slow
 def test_rate_search_is_the_controllers_own_hook(cfg, resources, small_pattern, small_reference):
     """freqsplit_fastest searches its rate in tune() (no caller-specific branch): the run is at the rate found."""
     run = experiment.run(cfg, small_pattern, "freqsplit_fastest", reference=small_reference, resources=resources)

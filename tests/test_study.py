@@ -54,7 +54,10 @@ def test_the_robust_variant_records_its_own_values(cfg, small_pattern):
     assert sets.set_params(robust)["robust"] == bound != sets.set_params(cfg)["robust"]
     assert sets.set_params(robust)["sets"]["steady_state_margin"] == robust.sets.steady_state_margin
     assert workflow.signature(robust, "robust", "sets") != workflow.signature(cfg, "robust", "sets")
-    short = dataclasses.replace(robust, simulation=dataclasses.replace(robust.simulation, time_limit_s=0.2))
+    # a short run on a short horizon (a quick set): what run.json records
+    short = dataclasses.replace(
+        robust, governor=dataclasses.replace(robust.governor, nbar=3), simulation=dataclasses.replace(robust.simulation, time_limit_s=0.2)
+    )
     run = experiment.run(short, small_pattern, cfg.study.controller)
     assert run.info["config"]["robust"] == bound
     assert run.info["config"]["sets"]["steady_state_margin"] == robust.sets.steady_state_margin
