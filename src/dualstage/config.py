@@ -16,6 +16,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import hashlib
+import json
 import logging
 from dataclasses import dataclass
 from functools import cache
@@ -105,7 +106,8 @@ class LTIStage:
 
     Command to position, y = C x + D u, stable, unit DC gain, relative degree
     >= 2 (so D = 0); ``notes`` says what was reduced or scaled to get there;
-    ``given`` is the model as configured (what is recorded and signed).
+    ``given`` is the model as configured, as JSON text (what is recorded and
+    signed; text keeps the model hashable).
     """
 
     form: str
@@ -113,11 +115,11 @@ class LTIStage:
     B: Matrix
     C: Matrix
     D: Matrix
-    given: Mapping[str, Any]
+    given: str
     notes: tuple[str, ...] = ()
 
-    def as_config(self) -> Mapping[str, Any]:
-        return self.given
+    def as_config(self) -> dict[str, Any]:
+        return json.loads(self.given)
 
     @property
     def order(self) -> int:
@@ -551,7 +553,7 @@ def _slow_model(spec: Mapping[str, Any], key: str) -> SlowModel:
     for note in r.notes:
         log.warning(note)
     matrix = lambda m: tuple(tuple(float(v) for v in row) for row in m)  # noqa: E731
-    return LTIStage(form, matrix(r.A), matrix(r.B), matrix(r.C), matrix(r.D), MappingProxyType(copy.deepcopy(dict(spec))), r.notes)
+    return LTIStage(form, matrix(r.A), matrix(r.B), matrix(r.C), matrix(r.D), json.dumps(spec), r.notes)
 
 
 def _selection(value: Any, names: Mapping[str, Any], key: str) -> tuple[str, ...]:

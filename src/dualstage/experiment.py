@@ -37,11 +37,6 @@ if TYPE_CHECKING:
     from .rundir import Run
 
 
-def controller_spec(cfg: Config, controller: str | ControllerSpec) -> ControllerSpec:
-    """The spec of a configured controller name, or ``controller`` itself if it is a spec already."""
-    return cfg.controllers[controller] if isinstance(controller, str) else controller
-
-
 def run(
     cfg: Config,
     pattern: str | Path | np.ndarray,
@@ -102,13 +97,14 @@ def run(
     if isinstance(controller, Controller):
         ctrl, params = controller, controller.params
     else:
-        spec = controller_spec(cfg, controller)
+        spec = cfg.controllers[controller] if isinstance(controller, str) else controller
         ctrl, params = make(spec.name, spec.kind, spec.params, cfg, resources), spec.params
-    tuning = ctrl.tune(Problem(points=points, reference=reference, x0=initial_state(reference)))
+    x0 = initial_state(reference)
+    tuning = ctrl.tune(Problem(points=points, reference=reference, x0=x0))
     t0 = time.perf_counter()
     result = simulate(ctrl, points, reference, cfg, progress=progress)
     wall = time.perf_counter() - t0
-    run = rundir.assemble(result, points, reference, initial_state(reference), cfg, ctrl.name, source, Path(source).stem)
+    run = rundir.assemble(result, points, reference, x0, cfg, ctrl.name, source, Path(source).stem)
     run.info["metrics"]["wall_time_s"] = wall
     run.info["params"] = plain(params)
     if tuning:
