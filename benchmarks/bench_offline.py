@@ -41,7 +41,7 @@ def main() -> None:
     for i, n in enumerate(args.points):
         p = {**base, "n_points": n, "path_length": base["path_length"] * n / base["n_points"]}
         pts = make_pattern("bench", "paper_like", p, cfg.reference_range)
-        x0 = initial_state(minimal_motion_reference(pts, cfg.stroke.half_width))
+        x0 = initial_state(minimal_motion_reference(pts, cfg.stroke.delta - cfg.stroke.eps))
         plans = [Planner(cfg, terminal, params).plan(pts, x0) for _ in range(args.repeats if i == 0 else 1)]
         med = {k: statistics.median(p.seconds[k] for p in plans) for k in ("grow", "compress", "final")}
         plan = plans[0]

@@ -275,7 +275,8 @@ class StrokeRule:
 
     @classmethod
     def from_config(cls, cfg: Config) -> "StrokeRule":
-        return cls(cfg.box_half_width + cfg.tolerances.accept, cfg.box_half_width, cfg.timing.M)
+        tol = cfg.tolerances
+        return cls(cfg.stroke.delta - tol.stroke_box_margin + tol.accept, cfg.stroke.delta - tol.stroke_box_margin, cfg.timing.M)
 
 
 def choose(candidate, shifted: np.ndarray, violation, tol: float, late: bool = False) -> tuple[np.ndarray, str]:

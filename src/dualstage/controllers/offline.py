@@ -246,7 +246,7 @@ class Planner:
         self.cfg, self.params = cfg, params
         self.lp = AxisLP(cfg, terminal)
         a = max(-cfg.limits.acceleration[0], cfg.limits.acceleration[1])
-        self.half = cfg.box_half_width - a * cfg.timing.Tp**2 / 8
+        self.half = cfg.stroke.delta - cfg.tolerances.stroke_box_margin - a * cfg.timing.Tp**2 / 8
         self.span = 2 * self.half - cfg.stroke.eps  # a box keeps eps of room, as the reference does (eq. 20)
         self.slack_tol = cfg.tolerances.accept
 
