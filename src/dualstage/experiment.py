@@ -106,7 +106,8 @@ def run(
     wall = time.perf_counter() - t0
     run = rundir.assemble(result, points, reference, x0, cfg, ctrl.name, source, Path(source).stem)
     run.info["metrics"]["wall_time_s"] = wall
-    run.info["params"] = plain(params)
+    if params is not None:  # an external controller may have none (run.json then has no params, as before)
+        run.info["params"] = plain(params)
     if tuning:
         run.info["tuning"] = tuning
     if out is not None:
