@@ -141,7 +141,7 @@ def test_progress_bar_only_when_asked_and_erased_at_the_end(cfg, small_pattern, 
 
 def test_ecg_run_summary(ecg_run, small_pattern, cfg):
     assert len(ecg_run.machined["j"]) == len(small_pattern)
-    assert ecg_run.machining == "greedy"
+    assert ecg_run.metrics["machining"] == "greedy"
     assert ecg_run.steps["tool_error"].max() < 1e-4  # fast stage settles within a tick
     assert ecg_run.steps["excess_vel_tp"].max() <= 0 and ecg_run.steps["excess_acc_tp"].max() <= 0
     # the logged maxima are of the quantity named: the speed within its limit, the fast stage within its stroke
