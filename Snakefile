@@ -3,6 +3,7 @@
 #   snakemake -j2                       everything into results/
 #   snakemake -j2 --config 'stroke={delta: 0.02}'   one value (Snakemake refuses dotted keys)
 #   snakemake -j2 --configfile my.yaml              your keys merged over config/config.yaml
+#   snakemake -j2 --configfile config/sweeps/delta.yaml results/sweeps/delta/table.csv   a sweep
 #
 # Rules are thin: each calls the `dualstage` CLI of the environment Snakemake
 # runs in. See README.md and workflow/rules/.
@@ -45,6 +46,7 @@ include: "workflow/rules/reference.smk"
 include: "workflow/rules/figures.smk"
 include: "workflow/rules/sets.smk"
 include: "workflow/rules/runs.smk"
+include: "workflow/rules/sweeps.smk"
 
 
 for extra_rules in CFG.extensions.rules:

@@ -193,3 +193,7 @@ default_controller: ecg       # and the controller
 
 reference:
   methods: [taut, lp]         # minimal-motion reference (20): taut string (exact, O(N)) and LP
+
+sweeps: {}          # named parameter sweeps; each gives patterns, controllers and a grid or samples of
+                    # dotted keys; `snakemake -j2 results/sweeps/NAME/table.csv`. Our addition (not in the
+                    # paper); shipped ones in config/sweeps/, see docs/sweeps.md

@@ -300,6 +300,67 @@ def cmd_run(args: argparse.Namespace) -> None:
                             f"--allow-incomplete accepts this)")
 
 
+def cmd_sweep_point(args: argparse.Namespace) -> None:
+    """Write one sweep point's configuration: the base with the swept values, validated, without sweeps."""
+    import json
+
+    from . import sweeps
+
+    cfg = _config(args)
+    try:
+        values = json.loads(args.point)
+    except json.JSONDecodeError as err:
+        raise InputError(f"--point: not a JSON object of dotted keys ({err.msg})") from None
+    if not isinstance(values, dict):
+        raise InputError(f"--point: must be a JSON object of dotted keys (got {args.point!r})")
+    point = sweeps.point_config(sweeps.base_config(cfg), values)
+    data = sweeps.base_config(point)
+    with atomic_file(args.out) as tmp:
+        tmp.write_text(yaml.safe_dump(data, sort_keys=False))
+    _say(f"{args.out}: {sweeps.point_id(values)} ({', '.join(f'{k}={v}' for k, v in values.items())})")
+
+
+def _sweep(args: argparse.Namespace):
+    cfg = _config(args)
+    if args.sweep not in cfg.sweeps:
+        raise InputError(
+            f"--sweep: unknown sweep {args.sweep!r} (configured: {', '.join(cfg.sweeps) or 'none'}"
+            f"{did_you_mean(args.sweep, cfg.sweeps)})"
+        )
+    from . import sweeps
+
+    return sweeps.expand(cfg, args.sweep)
+
+
+def cmd_sweep_plan(args: argparse.Namespace) -> None:
+    """Validate a sweep's points and say how many runs, sets and patterns it needs."""
+    from . import sweeps
+
+    expansion = _sweep(args)
+    _say(expansion.summary())
+    for point in expansion.points:
+        _say(f"  {point.id}: {point.label()}  -> {sweeps.point_path(args.sweep, point.id)}")
+
+
+def cmd_sweep_table(args: argparse.Namespace) -> None:
+    """Collect a finished sweep: table.csv and .parquet, its figure and one recording of all its runs."""
+    from . import recording, rundir, sweeps
+
+    expansion = _sweep(args)
+    runs = [rundir.read(spec.path) for spec in expansion.runs]
+    table = sweeps.table(expansion, runs)
+    out = Path(args.out_dir)
+    written = sweeps.write_table(table, out)
+    written.append(sweeps.figure(table, expansion.sweep, out / "figure.png"))
+    with atomic_file(out / "recording.rrd") as tmp:
+        roots = [f"/{s.pattern}/{s.point.id}/{s.controller}" for s in expansion.runs]
+        recording.write_comparison(runs, tmp, roots=roots, name=f"sweep {args.sweep}")
+    written.append(out / "recording.rrd")
+    _say(expansion.summary())
+    for path in written:
+        _say(path)
+
+
 def cmd_identify(args: argparse.Namespace) -> None:
     """Fit a slow-stage model to a measured command/position record; write a config snippet and a figure."""
     from . import identify
@@ -344,6 +405,9 @@ EXAMPLES = {
     "study": "dualstage study --pattern results/patterns/paper_like.csv --out-dir tables/ --figure robustness.png",
     "sets": "dualstage sets --nbar 40 --out results/sets/nbar40.npz",
     "set-figure": "dualstage set-figure --set-file results/sets/nbar40.npz --out set_slices.png",
+    "sweep-point": "dualstage sweep-point --point '{\"stroke.delta\": 0.02}' --out results/sweeps/delta/points/p1.yaml",
+    "sweep-plan": "dualstage sweep-plan --config config/sweeps/delta.yaml --sweep delta",
+    "sweep-table": "dualstage sweep-table --config results/config.effective.yaml --sweep delta --out-dir results/sweeps/delta",
     "identify": "dualstage identify --data config/examples/resonant_stage_response.csv --order 4 --out plant.yaml",
 }
 EXIT_CODES = (
@@ -487,6 +551,26 @@ def build_parser() -> argparse.ArgumentParser:
              "limits drawn.", cmd_set_figure)  # fmt: skip
     p.add_argument("--set-file", required=True, metavar="FILE.npz", help="a set artifact from `dualstage sets`")
     p.add_argument("--out", required=True, metavar="FIG.png")
+    _common(p)
+
+    p = _add(sub, "sweep-point", "write one sweep point's configuration",
+             "The configuration with a point's swept values (dotted keys, as JSON) applied, validated and\n"
+             "written without its sweeps section; the workflow runs the point with --config on it.", cmd_sweep_point)  # fmt: skip
+    p.add_argument("--point", required=True, metavar="JSON", help='the swept values, e.g. \'{"stroke.delta": 0.02}\'')
+    p.add_argument("--out", required=True, metavar="POINT.yaml")
+    _common(p)
+
+    p = _add(sub, "sweep-plan", "validate a sweep and count its points, runs, sets and patterns",
+             "Expands a configured sweep (config 'sweeps'), validates every point like a configuration and\n"
+             "lists the points with the files the workflow writes for them.", cmd_sweep_plan)  # fmt: skip
+    p.add_argument("--sweep", required=True, help="a sweep configured under 'sweeps'")
+    _common(p)
+
+    p = _add(sub, "sweep-table", "collect a finished sweep: table (CSV, Parquet), figure, recording",
+             "One row per (point, pattern, controller) from the run directories and set artifacts the\n"
+             "workflow wrote, the metrics against each swept key, and one recording of every run.", cmd_sweep_table)  # fmt: skip
+    p.add_argument("--sweep", required=True, help="a sweep configured under 'sweeps'")
+    p.add_argument("--out-dir", required=True, metavar="DIR", help="for table.csv, table.parquet, figure.png, recording.rrd")
     _common(p)
 
     p = _add(sub, "identify", "fit a slow-stage model to a measured response; write a config snippet",

@@ -274,6 +274,7 @@ class Config:
     default_controller: str
     reference: Reference
     raw: Mapping[str, Any] = field(repr=False, compare=False)
+    sweeps: Mapping[str, Any] = field(default_factory=dict)  # name -> dualstage.sweeps.Sweep
 
     @property
     def reference_range(self) -> tuple[float, float]:
@@ -515,6 +516,17 @@ def _build(data: Mapping[str, Any]) -> Config:
             f"config key 'default_controller': must be one of {', '.join(controllers)} (got {default_controller!r})"
         )
     reference = Reference(tuple(data["reference"]["methods"]))
+    from .sweeps import from_spec  # sweeps know their own form
+
+    sweeps = {
+        name: from_spec(
+            name,
+            spec,
+            _selection(spec["patterns"], patterns, f"sweeps.{name}.patterns"),
+            _selection(spec["controllers"], controllers, f"sweeps.{name}.controllers"),
+        )
+        for name, spec in data.get("sweeps", {}).items()
+    }
     return Config(
         timing=timing,
         limits=limits,
@@ -534,6 +546,7 @@ def _build(data: Mapping[str, Any]) -> Config:
         default_controller=default_controller,
         reference=reference,
         raw=_freeze(data),
+        sweeps=MappingProxyType(sweeps),
     )
 
 

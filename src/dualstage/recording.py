@@ -50,7 +50,8 @@ def _ns(t) -> np.ndarray:
 def blueprint(roots: Iterable[str] = ("",)):
     """One 2-D view of the pattern and the stage, time series of each axis, progress and controller time.
 
-    Runs under roots ``/{pattern}/{controller}`` get one tab per pattern, holding that pattern's runs.
+    Runs under roots ``/{pattern}/{controller}`` get one tab per pattern, holding that pattern's runs
+    (one tab per ``/{pattern}/{point}`` for a sweep's roots).
     """
     import rerun.blueprint as rrb
 
@@ -173,14 +174,18 @@ def write_recording(run, path: str | Path) -> None:
     rec.disconnect()
 
 
-def write_comparison(runs, path: str | Path) -> None:
-    """One recording with each run under its own root (``/<pattern>/<controller>``), scrubbed side by side."""
+def write_comparison(runs, path: str | Path, roots: list[str] | None = None, name: str = "comparison") -> None:
+    """One recording with each run under its own root (default ``/<pattern>/<controller>``), scrubbed side by side.
+
+    The blueprint has a tab for each group of roots that differ only in their last part (a sweep
+    passes ``/<pattern>/<point>/<controller>``: a tab per pattern and point).
+    """
     import rerun as rr
 
-    roots = [f"/{r.info['pattern_name']}/{r.info['controller']}" for r in runs]
-    rec = rr.RecordingStream(APP_ID, recording_id="comparison")
+    roots = roots or [f"/{r.info['pattern_name']}/{r.info['controller']}" for r in runs]
+    rec = rr.RecordingStream(APP_ID, recording_id=name)
     rec.save(str(path), default_blueprint=blueprint(roots))
-    rec.send_recording_name("comparison")
+    rec.send_recording_name(name)
     for run, root in zip(runs, roots):
         log_run(rec, run, root)
     rec.flush()

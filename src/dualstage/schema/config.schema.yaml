@@ -207,3 +207,32 @@ properties:
         minItems: 1
         uniqueItems: true
         items: {enum: [taut, lp]}
+  sweeps:
+    type: object
+    description: "named parameter sweeps (dualstage.sweeps): results/sweeps/NAME/table.csv"
+    propertyNames: {pattern: "^[A-Za-z0-9_-]+$"}
+    additionalProperties:
+      type: object
+      additionalProperties: false
+      required: [patterns, controllers]
+      properties:
+        patterns: {oneOf: [{const: all}, {type: array, minItems: 1, uniqueItems: true, items: {type: string}}]}
+        controllers: {oneOf: [{const: all}, {type: array, minItems: 1, uniqueItems: true, items: {type: string}}]}
+        grid:
+          type: object
+          description: "dotted config key -> the values it takes; the points are their Cartesian product"
+          minProperties: 1
+          additionalProperties: {type: array, minItems: 1, uniqueItems: true}
+        samples:
+          type: object
+          additionalProperties: false
+          required: [n, seed, ranges]
+          properties:
+            n: {type: integer, minimum: 1}
+            seed: {type: integer, minimum: 0}
+            method: {enum: [lhs, uniform], description: "Latin hypercube (scipy.stats.qmc) or independent uniform draws"}
+            ranges:
+              type: object
+              description: "dotted config key -> [lower, upper]"
+              minProperties: 1
+              additionalProperties: {$ref: "#/$defs/interval"}

@@ -1,0 +1,421 @@
+"""Parameter sweeps: named grids or samples of configuration keys, each point a validated configuration.
+
+A sweep (config ``sweeps.NAME``) names patterns, controllers and either a
+``grid`` (the Cartesian product of value lists, one per dotted key) or
+``samples`` (``n`` points drawn with ``seed`` from a range per key, by a Latin
+hypercube or uniformly). :func:`expand` validates every point like a normal
+configuration before any work starts, and says which artifacts the sweep
+needs: one run per (point, pattern, controller), one admissible set per
+distinct set signature (a sweep over delta needs one set, a sweep over nbar
+one per value) and one pattern file per distinct pattern signature.
+
+Files (all under ``results/``)::
+
+    sweeps/{name}/points/{point}.yaml              the point's configuration (written by `dualstage sweep-point`)
+    sweeps/{name}/runs/{point}/{pattern}/{controller}/   its run directories
+    sets/sig-{signature}.npz                       admissible sets, shared by every sweep
+    patterns/sig-{signature}/{pattern}.csv         patterns, shared by every sweep
+    sweeps/{name}/table.csv, table.parquet, figure.png, recording.rrd
+
+A point is named by a hash of its values, so adding values to a grid reruns
+only the new points.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any, Iterable, Mapping
+
+import numpy as np
+
+from .errors import ConfigError
+
+RESULTS = Path("results")
+METHODS = ("lhs", "uniform")
+# the values a pattern file depends on (as the workflow's `pattern` rule)
+PATTERN_KEYS = ("limits.position", "sets.steady_state_margin")
+# one row per (point, pattern, controller): the swept keys first (by dotted name), then these
+COLUMNS = (
+    "pattern", "controller", "machining_time_s", "complete", "n_machined", "n_points", "lower_bound_s",
+    "time_over_bound", "velocity_excess_tf", "acceleration_excess_tf", "controller_median_ms", "controller_p99_ms",
+    "fallbacks", "set_rows", "set_s", "run_dir",
+)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Samples:
+    """``n`` points drawn with ``seed`` from [lo, hi] per key (integers where the configured value is one)."""
+
+    n: int
+    seed: int
+    method: str
+    ranges: Mapping[str, tuple[float, float]]
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"n": self.n, "seed": self.seed, "method": self.method, "ranges": {k: list(v) for k, v in self.ranges.items()}}
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """One configured sweep: patterns x controllers x points (a grid or samples)."""
+
+    name: str
+    patterns: tuple[str, ...]
+    controllers: tuple[str, ...]
+    grid: Mapping[str, tuple[Any, ...]] | None
+    samples: Samples | None
+
+    @property
+    def keys(self) -> tuple[str, ...]:
+        """The swept dotted keys, in the order configured."""
+        return tuple(self.grid if self.grid is not None else self.samples.ranges)
+
+    def as_dict(self) -> dict[str, Any]:
+        """The sweep as configured (for the effective configuration and signatures)."""
+        out: dict[str, Any] = {"patterns": list(self.patterns), "controllers": list(self.controllers)}
+        if self.grid is not None:
+            out["grid"] = {k: list(v) for k, v in self.grid.items()}
+        else:
+            out["samples"] = self.samples.as_dict()
+        return out
+
+
+def from_spec(name: str, spec: Mapping[str, Any], patterns: tuple[str, ...], controllers: tuple[str, ...]) -> Sweep:
+    """A :class:`Sweep` from its schema-checked mapping (``patterns``, ``controllers``: checked names)."""
+    where = f"sweeps.{name}"
+    if ("grid" in spec) == ("samples" in spec):
+        raise ConfigError(f"config key '{where}': give either grid or samples (got {'both' if 'grid' in spec else 'neither'})")
+    keys = list(spec["grid"] if "grid" in spec else spec["samples"]["ranges"])
+    for key in keys:
+        if key == "sweeps" or key.startswith("sweeps."):
+            raise ConfigError(f"config key '{where}': a sweep cannot sweep '{key}'")
+    if "grid" in spec:
+        return Sweep(name, patterns, controllers, MappingProxyType({k: tuple(v) for k, v in spec["grid"].items()}), None)
+    s = spec["samples"]
+    ranges = {}
+    for key, (lo, hi) in s["ranges"].items():
+        if not lo < hi:
+            raise ConfigError(f"config key '{where}.samples.ranges.{key}': must be [lower, upper] with lower < upper (got [{lo}, {hi}])")
+        ranges[key] = (lo, hi)
+    samples = Samples(int(s["n"]), int(s["seed"]), str(s.get("method", "lhs")), MappingProxyType(ranges))
+    return Sweep(name, patterns, controllers, None, samples)
+
+
+def value_at(data: Mapping[str, Any], key: str, default: Any = None) -> Any:
+    """The value at a dotted ``key`` of a nested mapping (``default`` if a part is missing)."""
+    node: Any = data
+    for part in key.split("."):
+        if not isinstance(node, Mapping) or part not in node:
+            return default
+        node = node[part]
+    return node
+
+
+def point_values(sweep: Sweep, base: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """The swept values of every point, in order: the grid's product, or the seeded draw.
+
+    A sampled key whose configured value in ``base`` is an integer is drawn as
+    an integer from lo..hi (inclusive); any other as a float in [lo, hi).
+    """
+    if sweep.grid is not None:
+        keys = list(sweep.grid)
+        return [dict(zip(keys, combo)) for combo in itertools.product(*sweep.grid.values())]
+    s = sweep.samples
+    keys = list(s.ranges)
+    if s.method == "lhs":
+        from scipy.stats import qmc
+
+        unit = qmc.LatinHypercube(d=len(keys), rng=np.random.default_rng(s.seed)).random(s.n)
+    else:
+        unit = np.random.default_rng(s.seed).random((s.n, len(keys)))
+    points = []
+    for row in unit:
+        values = {}
+        for key, u in zip(keys, row):
+            lo, hi = s.ranges[key]
+            configured = value_at(base, key)
+            if isinstance(configured, int) and not isinstance(configured, bool):
+                values[key] = int(min(np.floor(lo + u * (hi - lo + 1)), hi))
+            else:
+                values[key] = float(lo + u * (hi - lo))
+        points.append(values)
+    return points
+
+
+def point_id(values: Mapping[str, Any]) -> str:
+    """A point's name: a hash of its values (stable when other points are added or removed)."""
+    return "p" + hashlib.sha256(json.dumps(dict(values), sort_keys=True).encode()).hexdigest()[:12]
+
+
+def point_json(values: Mapping[str, Any]) -> str:
+    """A point's values as JSON (what `dualstage sweep-point --point` reads; exact for floats)."""
+    return json.dumps(dict(values), sort_keys=False)
+
+
+@dataclass(frozen=True)
+class Point:
+    """One point of a sweep: its swept values and its validated configuration."""
+
+    sweep: str
+    id: str
+    values: Mapping[str, Any]
+    cfg: Any  # dualstage.config.Config
+
+    @property
+    def path(self) -> Path:
+        """Its configuration file."""
+        return point_path(self.sweep, self.id)
+
+    def label(self) -> str:
+        return ", ".join(f"{k}={v:.6g}" if isinstance(v, float) else f"{k}={v}" for k, v in self.values.items())
+
+
+@dataclass(frozen=True)
+class SetNeed:
+    """An admissible set a run needs: its signature (the artifact's name) and horizon."""
+
+    signature: str
+    nbar: int
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of a sweep: a point, a pattern and a controller, with the artifacts it reads."""
+
+    point: Point
+    pattern: str
+    controller: str
+    pattern_signature: str
+    sets: tuple[SetNeed, ...]
+
+    @property
+    def path(self) -> Path:
+        return run_path(self.point.sweep, self.point.id, self.pattern, self.controller)
+
+    @property
+    def pattern_file(self) -> Path:
+        return pattern_path(self.pattern_signature, self.pattern)
+
+    @property
+    def set_files(self) -> tuple[Path, ...]:
+        return tuple(set_path(s.signature) for s in self.sets)
+
+
+@dataclass(frozen=True)
+class Expansion:
+    """A sweep's points and runs, and the distinct sets and patterns they share."""
+
+    sweep: Sweep
+    points: tuple[Point, ...]
+    runs: tuple[RunSpec, ...]
+
+    def point(self, pid: str) -> Point:
+        return next(p for p in self.points if p.id == pid)
+
+    def sets(self) -> dict[str, tuple[Point, int]]:
+        """Distinct admissible sets: signature -> (a point whose configuration builds it, nbar)."""
+        out: dict[str, tuple[Point, int]] = {}
+        for run in self.runs:
+            for need in run.sets:
+                out.setdefault(need.signature, (run.point, need.nbar))
+        return out
+
+    def patterns(self) -> dict[tuple[str, str], Point]:
+        """Distinct pattern files: (signature, pattern) -> a point whose configuration builds it."""
+        out: dict[tuple[str, str], Point] = {}
+        for run in self.runs:
+            out.setdefault((run.pattern_signature, run.pattern), run.point)
+        return out
+
+    def summary(self) -> str:
+        return (
+            f"sweep '{self.sweep.name}': {len(self.points)} points x {len(self.sweep.patterns)} patterns x "
+            f"{len(self.sweep.controllers)} controllers = {len(self.runs)} runs; {len(self.sets())} distinct "
+            f"admissible sets, {len(self.patterns())} distinct pattern files"
+        )
+
+
+def point_path(sweep: str, pid: str) -> Path:
+    return RESULTS / "sweeps" / sweep / "points" / f"{pid}.yaml"
+
+
+def run_path(sweep: str, pid: str, pattern: str, controller: str) -> Path:
+    return RESULTS / "sweeps" / sweep / "runs" / pid / pattern / controller
+
+
+def set_path(signature: str) -> Path:
+    return RESULTS / "sets" / f"sig-{signature}.npz"
+
+
+def pattern_path(signature: str, pattern: str) -> Path:
+    return RESULTS / "patterns" / f"sig-{signature}" / f"{pattern}.csv"
+
+
+def base_config(cfg) -> dict[str, Any]:
+    """The configuration a point starts from: ``cfg`` as plain data, without its sweeps."""
+    data = cfg.to_dict()
+    data.pop("sweeps", None)
+    return data
+
+
+def point_config(base: Mapping[str, Any], values: Mapping[str, Any]):
+    """The validated configuration of one point (a :class:`~dualstage.config.Config`)."""
+    from .config import load_config
+
+    return load_config(base, overrides=dict(values))
+
+
+def expand(cfg, name: str) -> Expansion:
+    """Every point of sweep ``name`` validated, and its runs with the set and pattern files they read.
+
+    Raises
+    ------
+    ConfigError
+        Naming the sweep, the point's values and what is wrong, at the first
+        bad point (nothing has been written).
+    """
+    from .sets import params_signature, set_params
+    from .workflow import horizons
+
+    sweep = cfg.sweeps[name]
+    base = base_config(cfg)
+    points, runs = [], []
+    for values in point_values(sweep, base):
+        pid = point_id(values)
+        label = ", ".join(f"{k}={v!r}" for k, v in values.items())
+        try:
+            pcfg = point_config(base, values)
+        except ConfigError as err:
+            raise ConfigError(f"sweep '{name}', point {label}: {err}") from None
+        point = Point(name, pid, MappingProxyType(dict(values)), pcfg)
+        points.append(point)
+        data = pcfg.to_dict()
+        for pattern in sweep.patterns:
+            picked = {"pattern": data["patterns"][pattern], **{k: value_at(data, k) for k in PATTERN_KEYS}}
+            psig = hashlib.sha256(json.dumps(picked, sort_keys=True).encode()).hexdigest()[:16]
+            for controller in sweep.controllers:
+                needs = tuple(SetNeed(params_signature(set_params(pcfg, n)), n) for n in horizons(pcfg, controller))
+                runs.append(RunSpec(point, pattern, controller, psig, needs))
+    if len({p.id for p in points}) < len(points):
+        raise ConfigError(f"config key 'sweeps.{name}': two points have the same values")
+    return Expansion(sweep, tuple(points), tuple(runs))
+
+
+# -- the table -------------------------------------------------------------------------------
+
+
+def row(run, spec: RunSpec, keys: Iterable[str], set_info: Mapping[str, Mapping[str, float]]) -> dict[str, Any]:
+    """The table row of one finished run: the swept values as the run recorded them, then :data:`COLUMNS`."""
+    from .compare import row as comparison_row
+
+    m, info = run.metrics, run.info
+    shown = comparison_row(run)
+    out = {key: value_at(info["config"], key) for key in keys}
+    out.update(
+        pattern=info["pattern_name"],
+        controller=info["controller"],
+        machining_time_s=m["machining_time_s"],
+        complete=m["complete"],
+        n_machined=m["n_machined"],
+        n_points=info["n_points"],
+        lower_bound_s=m["lower_bound_s"],
+        time_over_bound=m["time_over_bound"],
+        velocity_excess_tf=shown["velocity_excess_tf"],
+        acceleration_excess_tf=shown["acceleration_excess_tf"],
+        controller_median_ms=shown["controller_median_ms"],
+        controller_p99_ms=shown["controller_p99_ms"],
+        fallbacks=m["fallbacks"],
+        set_rows=sum(set_info[s.signature]["rows"] for s in spec.sets),
+        set_s=sum(set_info[s.signature]["seconds"] for s in spec.sets),
+        run_dir=str(spec.path),
+    )
+    return out
+
+
+def set_summary(signatures: Iterable[str]) -> dict[str, dict[str, float]]:
+    """Irredundant rows and compute time [s] of each set artifact, by signature."""
+    from .sets import load
+
+    out = {}
+    for sig in signatures:
+        aset = load(set_path(sig))
+        out[sig] = {"rows": aset.rows_after, "seconds": aset.timings["total_s"]}
+    return out
+
+
+def table(expansion: Expansion, runs) -> "pd.DataFrame":  # noqa: F821
+    """One row per (point, pattern, controller), in the sweep's order; ``runs`` read in the same order."""
+    import pandas as pd
+
+    set_info = set_summary(expansion.sets())
+    keys = expansion.sweep.keys
+    rows = [row(run, spec, keys, set_info) for run, spec in zip(runs, expansion.runs)]
+    return pd.DataFrame(rows, columns=[*keys, *COLUMNS])
+
+
+def write_table(df, out_dir: Path) -> list[Path]:
+    """``table.csv`` and ``table.parquet`` in ``out_dir`` (atomically)."""
+    from .io import atomic_file
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    csv, parquet = out_dir / "table.csv", out_dir / "table.parquet"
+    with atomic_file(csv) as tmp:
+        df.to_csv(tmp, index=False, float_format="%.9g")
+    with atomic_file(parquet) as tmp:
+        df.to_parquet(tmp, index=False)
+    return [csv, parquet]
+
+
+# rows of the figure: (column, axis label, scale, companion column drawn dashed or None)
+FIGURE_ROWS = (
+    ("machining_time_s", "machining time [s]\n(dashed: lower bound)", 1.0, "lower_bound_s"),
+    ("controller_median_ms", "controller step [ms]\n(median; dotted: p99)", 1.0, "controller_p99_ms"),
+    ("set_s", "admissible set(s) [s]", 1.0, None),
+)
+
+
+def figure(df, sweep: Sweep, path: Path) -> Path:
+    """Each metric of :data:`FIGURE_ROWS` against each swept key: one line per controller (and pattern).
+
+    With several keys, the other keys' values make separate lines of the same
+    colour (lighter for later values); sampled sweeps are drawn as points.
+    """
+    from .palette import REFERENCE, colour
+    from .plots import plt, save
+
+    keys = list(sweep.keys)
+    markers = dict(zip(sweep.patterns, "os^vDP*X"))
+    fig, axes = plt.subplots(len(FIGURE_ROWS), len(keys), figsize=(5.2 * len(keys), 3.1 * len(FIGURE_ROWS)), squeeze=False, sharex="col")
+    for c, key in enumerate(keys):
+        others = [k for k in keys if k != key]
+        for r, (metric, ylabel, scale, companion) in enumerate(FIGURE_ROWS):
+            ax = axes[r, c]
+            for (pattern, controller), group in df.groupby(["pattern", "controller"], sort=False):
+                subsets = list(group.groupby(others, sort=True)) if others and sweep.grid is not None else [((), group)]
+                for i, (other, lines) in enumerate(subsets):
+                    lines = lines.sort_values(key)
+                    alpha = 1.0 - 0.6 * i / max(len(subsets) - 1, 1)
+                    other = other if isinstance(other, tuple) else (other,)
+                    tag = ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in zip(others, other))
+                    label = f"{controller} on {pattern}" + (f" ({tag})" if tag else "")
+                    style = dict(color=colour(controller), marker=markers[pattern], ms=4, alpha=alpha)
+                    y = lines[metric].where(lines["complete"] | (metric != "machining_time_s"))  # a stuck run has no time
+                    ax.plot(lines[key], y * scale, ls="-" if sweep.grid is not None else "none", label=label, **style)
+                    if companion == "lower_bound_s" and i == 0:
+                        ax.plot(lines[key], lines[companion], ls="--", color=REFERENCE, lw=0.8, marker=markers[pattern], ms=2)
+                    elif companion:
+                        ax.plot(lines[key], lines[companion] * scale, ls=":", lw=0.9, color=colour(controller), alpha=alpha)
+            ax.set_ylabel(ylabel, fontsize=8)
+            ax.grid(alpha=0.3)
+            if r == len(FIGURE_ROWS) - 1:
+                ax.set_xlabel(key)
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 4), fontsize=7, frameon=False)
+    fig.suptitle(f"sweep {sweep.name}: {len(df)} runs")
+    fig.tight_layout(rect=(0, 0.04 + 0.018 * ((len(labels) + 3) // 4), 1, 1))
+    return save(fig, path)

@@ -1,0 +1,127 @@
+# Parameter sweeps (config `sweeps`, dualstage.sweeps): every point a validated configuration file,
+# each run of a point the ordinary `dualstage run` on it. Admissible sets and patterns are named by
+# the signature of what they depend on, so runs that share a set share one artifact (a delta sweep
+# builds one set, an nbar sweep one per value), across sweeps too.
+
+from dualstage import sweeps as ds
+
+try:  # every point of every sweep validated before any work
+    SWEEPS = {name: ds.expand(CFG, name) for name in CFG.sweeps}
+except ConfigError as err:
+    sys.exit(f"dualstage: error: {err}")
+SWEEP_SETS = {sig: need for e in SWEEPS.values() for sig, need in e.sets().items()}  # sig -> (point, nbar)
+SWEEP_PATTERNS = {key: point for e in SWEEPS.values() for key, point in e.patterns().items()}  # (sig, pattern) -> point
+SWEEP_RUNS = {str(r.path): r for e in SWEEPS.values() for r in e.runs}
+# a point's configuration depends on every section a run reads, not on the other sweeps
+POINT_SIG = dw.signature(CFG, *RUN_KEYS, "patterns", "controllers", "extensions")
+
+
+def sweep_run(w):
+    return SWEEP_RUNS[f"results/sweeps/{w.sweep}/runs/{w.point}/{w.pattern}/{w.controller}"]
+
+
+def sweep_pattern_source(w):
+    """A file-based pattern depends on its file."""
+    params = SWEEP_PATTERNS[(w.psig, w.pattern)].cfg.patterns[w.pattern].params
+    return [params["path"]] if "path" in params else []
+
+
+wildcard_constraints:
+    sweep="|".join(SWEEPS) or "(?!)",
+    point=r"p[0-9a-f]{12}",
+    psig=r"[0-9a-f]{16}",
+    ssig=r"[0-9a-f]{16}",
+
+
+rule sweeps:
+    """Every configured sweep's table, figure and recording."""
+    input:
+        expand("results/sweeps/{sweep}/table.csv", sweep=SWEEPS),
+
+
+rule sweep_point:
+    """One sweep point's configuration: the effective configuration with the point's values, validated."""
+    output:
+        "results/sweeps/{sweep}/points/{point}.yaml",
+    localrule: True
+    params:
+        sig=POINT_SIG,
+        values=lambda w: ds.point_json(SWEEPS[w.sweep].point(w.point).values),
+        dualstage=DUALSTAGE,
+        config=CONFIG_FILE,
+    log:
+        "results/logs/sweeps/{sweep}/points/{point}.log",
+    shell:
+        "{params.dualstage} sweep-point --config {params.config} --point {params.values:q} --out {output} > {log} 2>&1"
+
+
+rule sweep_pattern:
+    """A pattern as a sweep point configures it, shared by every point with the same pattern signature."""
+    input:
+        config=lambda w: str(SWEEP_PATTERNS[(w.psig, w.pattern)].path),
+        source=sweep_pattern_source,
+    output:
+        "results/patterns/sig-{psig}/{pattern}.csv",
+    params:
+        code=dw.code_signature(),
+        dualstage=DUALSTAGE,
+    log:
+        "results/logs/pattern/sig-{psig}/{pattern}.log",
+    shell:
+        "{params.dualstage} pattern --name {wildcards.pattern} --config {input.config} --out {output} > {log} 2>&1"
+
+
+rule sweep_set:
+    """An admissible set (eqs. 4, 5, 14) as a sweep point configures it, shared by every run with its signature."""
+    input:
+        lambda w: str(SWEEP_SETS[w.ssig][0].path),
+    output:
+        "results/sets/sig-{ssig}.npz",
+    params:
+        nbar=lambda w: SWEEP_SETS[w.ssig][1],
+        code=dw.code_signature(),
+        dualstage=DUALSTAGE,
+    log:
+        "results/logs/sets/sig-{ssig}.log",
+    shell:
+        "{params.dualstage} sets --nbar {params.nbar} --config {input} --out {output} > {log} 2>&1"
+
+
+rule sweep_run:
+    """One run of a sweep: a point's configuration, a pattern, a controller (stuck runs are results here)."""
+    input:
+        config=lambda w: str(sweep_run(w).point.path),
+        pattern=lambda w: str(sweep_run(w).pattern_file),
+        sets=lambda w: [str(f) for f in sweep_run(w).set_files],
+    output:
+        directory("results/sweeps/{sweep}/runs/{point}/{pattern}/{controller}"),
+    params:
+        code=dw.code_signature(),
+        sets=lambda w, input: " ".join(f"--set-file {f}" for f in input.sets),
+        dualstage=DUALSTAGE,
+    log:
+        "results/logs/sweeps/{sweep}/runs/{point}/{pattern}/{controller}.log",
+    shell:
+        "{params.dualstage} run --pattern {input.pattern} --controller {wildcards.controller} {params.sets}"
+        " --config {input.config} --no-progress --no-recording --allow-incomplete --out {output} > {log} 2>&1"
+
+
+rule sweep_table:
+    """A sweep's table (one row per point x pattern x controller), its figure and one recording of its runs."""
+    input:
+        runs=lambda w: [str(r.path) for r in SWEEPS[w.sweep].runs],
+        sets=lambda w: [str(ds.set_path(s)) for s in SWEEPS[w.sweep].sets()],
+    output:
+        table="results/sweeps/{sweep}/table.csv",
+        parquet="results/sweeps/{sweep}/table.parquet",
+        figure=report("results/sweeps/{sweep}/figure.png", caption="../report/sweep.rst", category="Sweeps"),
+        recording="results/sweeps/{sweep}/recording.rrd",
+    params:
+        sig=lambda w: dw.signature(CFG, f"sweeps.{w.sweep}"),
+        dualstage=DUALSTAGE,
+        config=CONFIG_FILE,
+    log:
+        "results/logs/sweeps/{sweep}/table.log",
+    shell:
+        "{params.dualstage} sweep-table --config {params.config} --sweep {wildcards.sweep}"
+        " --out-dir results/sweeps/{wildcards.sweep} > {log} 2>&1"
