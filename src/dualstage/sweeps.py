@@ -371,11 +371,11 @@ def write_table(df, out_dir: Path) -> list[Path]:
     return [csv, parquet]
 
 
-# rows of the figure: (column, axis label, scale, companion column drawn dashed or None)
+# rows of the figure: (column, axis label, companion column or None, log scale)
 FIGURE_ROWS = (
-    ("machining_time_s", "machining time [s]\n(dashed: lower bound)", 1.0, "lower_bound_s"),
-    ("controller_median_ms", "controller step [ms]\n(median; dotted: p99)", 1.0, "controller_p99_ms"),
-    ("set_s", "admissible set(s) [s]", 1.0, None),
+    ("machining_time_s", "machining time [s]\n(dashed black: lower bound)", "lower_bound_s", False),
+    ("controller_median_ms", "controller step [ms]\n(median; dotted: p99)", "controller_p99_ms", True),
+    ("set_s", "admissible set(s) [s]", None, False),
 )
 
 
@@ -383,39 +383,44 @@ def figure(df, sweep: Sweep, path: Path) -> Path:
     """Each metric of :data:`FIGURE_ROWS` against each swept key: one line per controller (and pattern).
 
     With several keys, the other keys' values make separate lines of the same
-    colour (lighter for later values); sampled sweeps are drawn as points.
+    colour (lighter for later values); sampled sweeps are drawn as points. A
+    stuck run has no machining time: its point is left out.
     """
     from .palette import REFERENCE, colour
     from .plots import plt, save
 
     keys = list(sweep.keys)
     markers = dict(zip(sweep.patterns, "os^vDP*X"))
-    fig, axes = plt.subplots(len(FIGURE_ROWS), len(keys), figsize=(5.2 * len(keys), 3.1 * len(FIGURE_ROWS)), squeeze=False, sharex="col")
+    line = "-" if sweep.grid is not None else "none"
+    fig, axes = plt.subplots(len(FIGURE_ROWS), len(keys), figsize=(5.6 * len(keys), 3.2 * len(FIGURE_ROWS)), squeeze=False, sharex="col")
     for c, key in enumerate(keys):
         others = [k for k in keys if k != key]
-        for r, (metric, ylabel, scale, companion) in enumerate(FIGURE_ROWS):
-            ax = axes[r, c]
-            for (pattern, controller), group in df.groupby(["pattern", "controller"], sort=False):
-                subsets = list(group.groupby(others, sort=True)) if others and sweep.grid is not None else [((), group)]
-                for i, (other, lines) in enumerate(subsets):
-                    lines = lines.sort_values(key)
-                    alpha = 1.0 - 0.6 * i / max(len(subsets) - 1, 1)
-                    other = other if isinstance(other, tuple) else (other,)
-                    tag = ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in zip(others, other))
-                    label = f"{controller} on {pattern}" + (f" ({tag})" if tag else "")
-                    style = dict(color=colour(controller), marker=markers[pattern], ms=4, alpha=alpha)
-                    y = lines[metric].where(lines["complete"] | (metric != "machining_time_s"))  # a stuck run has no time
-                    ax.plot(lines[key], y * scale, ls="-" if sweep.grid is not None else "none", label=label, **style)
-                    if companion == "lower_bound_s" and i == 0:
-                        ax.plot(lines[key], lines[companion], ls="--", color=REFERENCE, lw=0.8, marker=markers[pattern], ms=2)
+        for (pattern, controller), group in df.groupby(["pattern", "controller"], sort=False):
+            subsets = list(group.groupby(others, sort=True)) if others and sweep.grid is not None else [((), group)]
+            for i, (other, lines) in enumerate(subsets):
+                lines = lines.sort_values(key)
+                other = other if isinstance(other, tuple) else (other,)
+                tag = ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in zip(others, other))
+                style = dict(color=colour(controller), marker=markers[pattern], ms=4, alpha=1.0 - 0.6 * i / max(len(subsets) - 1, 1))
+                label = f"{controller} on {pattern}" + (f" ({tag})" if tag else "")
+                for r, (metric, _, companion, _) in enumerate(FIGURE_ROWS):
+                    ax = axes[r, c]
+                    y = lines[metric].where(lines["complete"]) if metric == "machining_time_s" else lines[metric]
+                    ax.plot(lines[key], y, ls=line, label=label, **style)
+                    if companion == "lower_bound_s":
+                        ax.plot(lines[key], lines[companion], ls="--" if sweep.grid is not None else "none", color=REFERENCE,
+                                lw=0.8, marker=markers[pattern], ms=2, alpha=style["alpha"])  # fmt: skip
                     elif companion:
-                        ax.plot(lines[key], lines[companion] * scale, ls=":", lw=0.9, color=colour(controller), alpha=alpha)
+                        ax.plot(lines[key], lines[companion], ls=":" if sweep.grid is not None else "none", lw=0.9,
+                                marker=".", ms=2, color=style["color"], alpha=style["alpha"])  # fmt: skip
+        for r, (_, ylabel, _, log) in enumerate(FIGURE_ROWS):
+            ax = axes[r, c]
             ax.set_ylabel(ylabel, fontsize=8)
             ax.grid(alpha=0.3)
-            if r == len(FIGURE_ROWS) - 1:
-                ax.set_xlabel(key)
-    handles, labels = axes[0, 0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 4), fontsize=7, frameon=False)
+            if log:
+                ax.set_yscale("log")
+        axes[-1, c].set_xlabel(key)
+        axes[0, c].legend(fontsize=6.5, loc="best")
     fig.suptitle(f"sweep {sweep.name}: {len(df)} runs")
-    fig.tight_layout(rect=(0, 0.04 + 0.018 * ((len(labels) + 3) // 4), 1, 1))
+    fig.tight_layout()
     return save(fig, path)
