@@ -164,6 +164,11 @@ def jobs(output: str) -> dict[str, int]:
     return {m[1]: int(m[2]) for m in re.finditer(r"^(\w+)\s+(\d+)$", stats, re.M) if m[1] != "total"}
 
 
+def finished(runs: Path) -> int:
+    """Run directories in place (not the temporary ``.name.*.part`` folder of one being written)."""
+    return sum(not f.parent.name.startswith(".") for f in runs.glob("*/*/*/run.json"))
+
+
 def snakemake(cwd, *args, **kw):
     return subprocess.run([SNAKEMAKE, *args, "--configfile", "tiny.yaml"], cwd=cwd, capture_output=True, text=True, **kw)
 
@@ -188,12 +193,13 @@ def test_sweep_end_to_end_and_restart(project):
                             stderr=subprocess.DEVNULL, start_new_session=True)  # fmt: skip
     runs = project / "results" / "sweeps" / "tiny" / "runs"
     deadline = time.monotonic() + 240
-    while not list(runs.glob("*/*/*/run.json")) and time.monotonic() < deadline and proc.poll() is None:
+    while not finished(runs) and time.monotonic() < deadline and proc.poll() is None:
         time.sleep(0.2)
     os.killpg(proc.pid, signal.SIGINT)
     proc.wait(timeout=60)
-    done = len(list(runs.glob("*/*/*/run.json")))
+    done = finished(runs)
     assert 1 <= done < 4
+    assert not list(runs.rglob("*.part"))  # the run being written when interrupted left nothing behind
     again = snakemake(project, "-n", TARGET)
     assert again.returncode == 0, again.stderr[-2000:]
     assert jobs(again.stdout).get("sweep_run") == 4 - done  # only what is missing
