@@ -43,6 +43,7 @@ def project(runs: int) -> Path:
     shutil.copy(ROOT / "Snakefile", d)
     shutil.copytree(ROOT / "workflow", d / "workflow")
     shutil.copytree(ROOT / "config", d / "config")
+    (d / "data").symlink_to(ROOT / "data")  # the configured drill files (the DAG checks every pattern's input)
     deltas = [round(float(v), 7) for v in np.linspace(0.015, 0.035, runs)]
     config = {
         "patterns": {"paper_like": {"n_points": 12, "path_length": 0.03}},
@@ -55,7 +56,8 @@ def project(runs: int) -> Path:
 
 def snakemake(cwd: Path, *args: str) -> float:
     t0 = time.perf_counter()
-    r = subprocess.run([SNAKEMAKE, "--configfile", "bench.yaml", *args], cwd=cwd, capture_output=True, text=True)
+    # the target first: --omit-from, --groups and --configfile each take every word up to the next option
+    r = subprocess.run([SNAKEMAKE, TARGET, *args, "--configfile", "bench.yaml"], cwd=cwd, capture_output=True, text=True)
     wall = time.perf_counter() - t0
     if r.returncode:
         sys.exit(f"snakemake failed:\n{r.stderr[-3000:]}")
@@ -73,7 +75,7 @@ def per_run(cwd: Path) -> tuple[list[float], list[float]]:
 def phase(cwd: Path, jobs: int, extra: list[str]) -> dict[str, float]:
     shutil.rmtree(cwd / "results/sweeps/bench/runs", ignore_errors=True)
     shutil.rmtree(cwd / "results/logs/sweeps/bench/runs", ignore_errors=True)
-    wall = snakemake(cwd, f"-j{jobs}", "--omit-from", "sweep_table", TARGET, *extra)
+    wall = snakemake(cwd, f"-j{jobs}", *extra, "--omit-from", "sweep_table")
     process, compute = per_run(cwd)
     n = len(compute)
     slot = wall * jobs / n
@@ -96,7 +98,7 @@ def main() -> None:
     args = ap.parse_args()
     cwd = project(args.runs)
     print(f"scratch project {cwd}; load average before: {os.getloadavg()[0]:.2f}", flush=True)
-    prep = snakemake(cwd, f"-j{args.jobs}", "--omit-from", "sweep_run", TARGET)
+    prep = snakemake(cwd, f"-j{args.jobs}", "--omit-from", "sweep_run")
     print(f"points, pattern and set: {prep:.1f} s", flush=True)
     rows = {
         "plain jobs": phase(cwd, args.jobs, []),

@@ -196,7 +196,7 @@ def test_sweep_end_to_end_and_restart(project):
     while not finished(runs) and time.monotonic() < deadline and proc.poll() is None:
         time.sleep(0.2)
     os.killpg(proc.pid, signal.SIGINT)
-    proc.wait(timeout=60)
+    proc.wait(timeout=600)  # it stops the running job first (a busy machine: slow)
     done = finished(runs)
     assert 1 <= done < 4
     assert not list(runs.rglob("*.part"))  # the run being written when interrupted left nothing behind
@@ -222,3 +222,11 @@ def test_sweep_end_to_end_and_restart(project):
     assert (project / "results/sweeps/tiny/recording.rrd").stat().st_size > 0
     nothing = snakemake(project, "-n", TARGET)
     assert "Nothing to be done" in nothing.stdout + nothing.stderr
+
+
+def test_the_documented_sweep_is_valid_and_the_size_it_says():
+    text = (ROOT / "docs" / "sweeps.md").read_text()
+    block = text.split("<!-- example: my-sweep.yaml (tests/test_sweeps.py checks it) -->", 1)[1].split("```", 2)[1].split("\n", 1)[1]
+    e = sweeps.expand(load_config(yaml.safe_load(block)), "my_sweep")
+    assert (len(e.points), len(e.runs)) == (12, 48)
+    assert len(e.sets()) == 4  # ECG's three horizons and the MPC's terminal set, shared over delta

@@ -314,26 +314,16 @@ def row(run, spec: RunSpec, keys: Iterable[str], set_info: Mapping[str, Mapping[
     from .compare import row as comparison_row
 
     m, info = run.metrics, run.info
-    shown = comparison_row(run)
+    own = {
+        "n_machined": m["n_machined"],
+        "n_points": info["n_points"],
+        "set_rows": sum(set_info[s.signature]["rows"] for s in spec.sets),
+        "set_s": sum(set_info[s.signature]["seconds"] for s in spec.sets),
+        "run_dir": str(spec.path),
+    }
+    shown = comparison_row(run)  # the rest as the comparison table has it (excess clipped at 0, times in ms)
     out = {key: value_at(info["config"], key) for key in keys}
-    out.update(
-        pattern=info["pattern_name"],
-        controller=info["controller"],
-        machining_time_s=m["machining_time_s"],
-        complete=m["complete"],
-        n_machined=m["n_machined"],
-        n_points=info["n_points"],
-        lower_bound_s=m["lower_bound_s"],
-        time_over_bound=m["time_over_bound"],
-        velocity_excess_tf=shown["velocity_excess_tf"],
-        acceleration_excess_tf=shown["acceleration_excess_tf"],
-        controller_median_ms=shown["controller_median_ms"],
-        controller_p99_ms=shown["controller_p99_ms"],
-        fallbacks=m["fallbacks"],
-        set_rows=sum(set_info[s.signature]["rows"] for s in spec.sets),
-        set_s=sum(set_info[s.signature]["seconds"] for s in spec.sets),
-        run_dir=str(spec.path),
-    )
+    out.update({c: own[c] if c in own else shown[c] for c in COLUMNS})
     return out
 
 

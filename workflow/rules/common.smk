@@ -10,3 +10,15 @@ def pattern_source(wildcards):
 def run_sets(wildcards):
     """The admissible sets the controller uses, by horizon."""
     return [f"results/sets/nbar{n}.npz" for n in dw.horizons(CFG, wildcards.controller)]
+
+
+def sweep_run(wildcards):
+    """The sweep run (dualstage.sweeps.RunSpec) a sweep_run job makes."""
+    w = wildcards
+    return SWEEP_RUNS[f"results/sweeps/{w.sweep}/runs/{w.point}/{w.pattern}/{w.controller}"]
+
+
+def sweep_pattern_source(wildcards):
+    """A file-based pattern of a sweep depends on its file."""
+    params = SWEEP_PATTERNS[(wildcards.psig, wildcards.pattern)].cfg.patterns[wildcards.pattern].params
+    return [params["path"]] if "path" in params else []

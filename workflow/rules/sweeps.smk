@@ -16,16 +16,6 @@ SWEEP_RUNS = {str(r.path): r for e in SWEEPS.values() for r in e.runs}
 POINT_SIG = dw.signature(CFG, *RUN_KEYS, "patterns", "controllers", "extensions")
 
 
-def sweep_run(w):
-    return SWEEP_RUNS[f"results/sweeps/{w.sweep}/runs/{w.point}/{w.pattern}/{w.controller}"]
-
-
-def sweep_pattern_source(w):
-    """A file-based pattern depends on its file."""
-    params = SWEEP_PATTERNS[(w.psig, w.pattern)].cfg.patterns[w.pattern].params
-    return [params["path"]] if "path" in params else []
-
-
 wildcard_constraints:
     sweep="|".join(SWEEPS) or "(?!)",
     point=r"p[0-9a-f]{12}",
