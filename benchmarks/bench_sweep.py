@@ -38,7 +38,9 @@ SNAKEMAKE = str(Path(sys.executable).with_name("snakemake"))
 TARGET = "results/sweeps/bench/table.csv"
 
 
-def project(runs: int) -> Path:
+def project(runs: int, reuse: str | None) -> Path:
+    if reuse:  # a scratch project of an earlier call (--keep): what it built is not built again
+        return Path(reuse)
     d = Path(tempfile.mkdtemp(prefix="bench_sweep_"))
     shutil.copy(ROOT / "Snakefile", d)
     shutil.copytree(ROOT / "workflow", d / "workflow")
@@ -93,32 +95,34 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--runs", type=int, default=200)
     ap.add_argument("--jobs", type=int, default=2)
-    ap.add_argument("--group-size", type=int, default=25, help="runs per job group")
+    ap.add_argument("--group-size", type=int, default=25, help="runs per job group (0: no grouped phase)")
     ap.add_argument("--keep", action="store_true", help="keep the scratch project")
+    ap.add_argument("--project", metavar="DIR", help="reuse the scratch project of an earlier --keep call")
     args = ap.parse_args()
-    cwd = project(args.runs)
+    cwd = project(args.runs, args.project)
     print(f"scratch project {cwd}; load average before: {os.getloadavg()[0]:.2f}", flush=True)
     prep = snakemake(cwd, f"-j{args.jobs}", "--omit-from", "sweep_run")
     print(f"points, pattern and set: {prep:.1f} s", flush=True)
-    rows = {
-        "plain jobs": phase(cwd, args.jobs, []),
-        f"job groups of {args.group_size}": phase(cwd, args.jobs, ["--groups", "sweep_run=runs", "--group-components", f"runs={args.group_size}"]),
-    }
-    print(f"load average after: {os.getloadavg()[0]:.2f}\n")
+    phases = {"plain jobs": []}
+    if args.group_size:
+        phases[f"job groups of {args.group_size}"] = ["--groups", "sweep_run=runs", "--group-components", f"runs={args.group_size}"]
     print(f"| {args.runs} runs, -j{args.jobs} | total wall [s] | per run slot [s] | `dualstage run` process, median [s] "
           "| simulation, median [s] | scheduler overhead per job [s] |")  # fmt: skip
-    print("|---|---:|---:|---:|---:|---:|")
-    for name, r in rows.items():
-        print(f"| {name} | {r['wall_s']:.1f} | {r['slot_s']:.2f} | {r['process_s']:.2f} | {r['compute_s']:.3f} | {r['overhead_s']:.2f} |")
+    print("|---|---:|---:|---:|---:|---:|", flush=True)
+    rows = {}
+    for name, extra in phases.items():  # each row as soon as it is measured
+        r = rows[name] = phase(cwd, args.jobs, extra)
+        print(f"| {name} | {r['wall_s']:.1f} | {r['slot_s']:.2f} | {r['process_s']:.2f} | {r['compute_s']:.3f} | {r['overhead_s']:.2f} |", flush=True)
+    print(f"load average after: {os.getloadavg()[0]:.2f}")
     plain = rows["plain jobs"]
     cores, total = 100, 10_000
     print(
-        f"\n10,000 runs on {cores} cores at this per-run slot: {total * plain['slot_s'] / cores / 60:.1f} min, of which "
+        f"10,000 runs on {cores} cores at this per-run slot: {total * plain['slot_s'] / cores / 60:.1f} min, of which "
         f"{total * plain['overhead_s'] / cores / 60:.1f} min scheduler overhead and "
         f"{total * (plain['process_s'] - plain['compute_s']) / cores / 60:.1f} min process start-up "
         f"(simulation {total * plain['compute_s'] / cores / 60:.2f} min)"
     )
-    if not args.keep:
+    if not (args.keep or args.project):
         shutil.rmtree(cwd)
 
 

@@ -230,3 +230,14 @@ def test_the_documented_sweep_is_valid_and_the_size_it_says():
     e = sweeps.expand(load_config(yaml.safe_load(block)), "my_sweep")
     assert (len(e.points), len(e.runs)) == (12, 48)
     assert len(e.sets()) == 4  # ECG's three horizons and the MPC's terminal set, shared over delta
+
+
+def test_finished_keeps_only_the_runs_in_place(tmp_path, monkeypatch):
+    e = sweeps.expand(with_sweep(grid={"stroke.delta": [0.02, 0.03]}), "s")
+    monkeypatch.chdir(tmp_path)
+    done = e.runs[1].path
+    done.mkdir(parents=True)
+    (done / "run.json").write_text("{}")
+    (tmp_path / e.runs[0].path.parent / f".{e.runs[0].path.name}.x.part").mkdir(parents=True)  # being written
+    part = sweeps.finished(e)
+    assert part.runs == (e.runs[1],) and part.points == (e.points[1],)

@@ -347,6 +347,9 @@ def cmd_sweep_table(args: argparse.Namespace) -> None:
     from . import recording, rundir, sweeps
 
     expansion = _sweep(args)
+    if args.finished:  # a sweep still running, or one whose slowest runs were given up: the runs there are
+        expansion = sweeps.finished(expansion)
+        log.info("%d runs finished", len(expansion.runs))
     runs = [rundir.read(spec.path) for spec in expansion.runs]
     table = sweeps.table(expansion, runs)
     out = Path(args.out_dir)
@@ -571,6 +574,7 @@ def build_parser() -> argparse.ArgumentParser:
              "workflow wrote, the metrics against each swept key, and one recording of every run.", cmd_sweep_table)  # fmt: skip
     p.add_argument("--sweep", required=True, help="a sweep configured under 'sweeps'")
     p.add_argument("--out-dir", required=True, metavar="DIR", help="for table.csv, table.parquet, figure.png, recording.rrd")
+    p.add_argument("--finished", action="store_true", help="only the runs finished so far (the workflow never passes it)")
     _common(p)
 
     p = _add(sub, "identify", "fit a slow-stage model to a measured response; write a config snippet",

@@ -309,6 +309,13 @@ def expand(cfg, name: str) -> Expansion:
 # -- the table -------------------------------------------------------------------------------
 
 
+def finished(expansion: Expansion) -> Expansion:
+    """The expansion restricted to the runs whose run directory is in place."""
+    runs = tuple(r for r in expansion.runs if (r.path / "run.json").exists())
+    return Expansion(expansion.sweep, tuple(p for p in expansion.points if any(r.point is p for r in runs)), runs)
+
+
+
 def row(run, spec: RunSpec, keys: Iterable[str], set_info: Mapping[str, Mapping[str, float]]) -> dict[str, Any]:
     """The table row of one finished run: the swept values as the run recorded them, then :data:`COLUMNS`."""
     from .compare import row as comparison_row
