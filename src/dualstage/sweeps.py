@@ -370,7 +370,8 @@ def write_table(df, out_dir: Path) -> list[Path]:
 
 # rows of the figure: (column, axis label, companion column or None, log scale)
 FIGURE_ROWS = (
-    ("machining_time_s", "machining time [s]\n(dashed black: lower bound)", "lower_bound_s", False),
+    ("machined_pct", "points machined [%]\n(< 100: stuck or out of time)", None, False),
+    ("machining_time_s", "machining time [s], complete runs\n(dashed black: lower bound)", "lower_bound_s", False),
     ("controller_median_ms", "controller step [ms]\n(median; dotted: p99)", "controller_p99_ms", True),
     ("set_s", "admissible set(s) [s]", None, False),
 )
@@ -387,6 +388,7 @@ def figure(df, sweep: Sweep, path: Path) -> Path:
     from .plots import plt, save
 
     keys = list(sweep.keys)
+    df = df.assign(machined_pct=100.0 * df["n_machined"] / df["n_points"])
     markers = dict(zip(sweep.patterns, "os^vDP*X"))
     line = "-" if sweep.grid is not None else "none"
     fig, axes = plt.subplots(len(FIGURE_ROWS), len(keys), figsize=(5.6 * len(keys), 3.2 * len(FIGURE_ROWS)), squeeze=False, sharex="col")
