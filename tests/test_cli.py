@@ -16,7 +16,7 @@ def run(*args):
     return subprocess.run([sys.executable, "-m", "dualstage", *args], capture_output=True, text=True)
 
 
-SUBCOMMANDS = ["pattern", "reference", "reference-table", "figures", "sets", "set-figure", "run", "run-figures", "compare", "study", "identify"]
+SUBCOMMANDS = ["pattern", "reference", "reference-table", "figures", "sets", "set-figure", "run", "run-figures", "compare", "study", "identify", "sweep-point", "sweep-plan", "sweep-table"]
 HEAVY = ("control", "cvxpy", "numba", "matplotlib", "scipy.signal", "daqp", "rerun")
 
 
