@@ -200,11 +200,12 @@ def test_sweep_end_to_end_and_restart(project):
     done = finished(runs)
     assert 1 <= done < 4
     assert not list(runs.rglob("*.part"))  # the run being written when interrupted left nothing behind
-    again = snakemake(project, "-n", TARGET)
+    # Snakemake marks the job it stopped as incomplete and asks for --rerun-incomplete before going on
+    again = snakemake(project, "-n", "--rerun-incomplete", TARGET)
     assert again.returncode == 0, again.stderr[-2000:]
     assert jobs(again.stdout).get("sweep_run") == 4 - done  # only what is missing
     assert "sweep_point" not in jobs(again.stdout)
-    full = snakemake(project, "-j2", TARGET)
+    full = snakemake(project, "-j2", "--rerun-incomplete", TARGET)
     assert full.returncode == 0, full.stderr[-3000:]
 
     import pandas as pd
