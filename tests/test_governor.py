@@ -45,7 +45,7 @@ def test_desired_reference_reads_eq21_as_machined_by_unless_asked():
     np.testing.assert_array_equal(g.desired_reference(c_hat, J, after=True), c_hat[[2, 5, 5]].T)
     Y = np.zeros((2, 3))  # at rest at the origin: only the points within reach of it fit
     points = np.array([[0.0, 0.0], [0.0, 0.0], [1.0, 0.0]])
-    rule = g.StrokeRule(reach=0.1, half_box=0.1, M=5)
+    rule = g.StrokeRule(reach=0.1, half_box=0.1, M=5, stride=1)  # boxes at the T_s instants
     t = g.targets(points, points, 0, Y, rule)
     np.testing.assert_array_equal(t.J, [0, 2, 2])
     np.testing.assert_array_equal(t.r, points[[0, 2]].T)

@@ -294,6 +294,7 @@ class Config:
     default_pattern: str
     default_controller: str
     reference: Reference
+    sweeps: Mapping[str, Any]  # name -> dualstage.sweeps.Sweep
 
     @property
     def reference_range(self) -> tuple[float, float]:
@@ -479,7 +480,7 @@ def _one_of(value: str, names: Mapping[str, Any], key: str) -> None:
         raise ConfigError(f"config key '{key}': must be one of {', '.join(names)} (got {value!r})")
 
 
-OWN_BUILDERS = ("plant", "patterns", "controllers", "select")  # sections built by hand below; the rest by type
+OWN_BUILDERS = ("plant", "patterns", "controllers", "select", "sweeps")  # sections built by hand below; the rest by type
 
 
 def _build(data: Mapping[str, Any]) -> Config:
@@ -537,8 +538,24 @@ def _build(data: Mapping[str, Any]) -> Config:
     _one_of(c["study"].pattern, patterns, "study.pattern")
     _one_of(c["study"].controller, controllers, "study.controller")
     _one_of(c["default_controller"], controllers, "default_controller")
+    from .sweeps import from_spec  # sweeps know their own form
+
+    sweeps = {
+        name: from_spec(
+            name,
+            spec,
+            _selection(spec["patterns"], patterns, f"sweeps.{name}.patterns"),
+            _selection(spec["controllers"], controllers, f"sweeps.{name}.controllers"),
+        )
+        for name, spec in data.get("sweeps", {}).items()
+    }
     return Config(
-        **c, plant=plant, patterns=MappingProxyType(patterns), controllers=MappingProxyType(controllers), select=select
+        **c,
+        plant=plant,
+        patterns=MappingProxyType(patterns),
+        controllers=MappingProxyType(controllers),
+        select=select,
+        sweeps=MappingProxyType(sweeps),
     )
 
 
