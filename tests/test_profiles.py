@@ -62,6 +62,8 @@ def test_every_rule_declares_threads_memory_and_runtime():
     blocks = rule_blocks()
     assert {"run", "admissible_set", "pattern", "compare"} <= set(blocks)
     for name, text in blocks.items():
+        if not re.search(r"^    (shell|run|script):", text, re.M):
+            continue  # a target only (all, sweeps): no job runs it
         for key in ("threads:", "mem_mb=", "runtime="):
             assert key in text, f"rule {name} declares no {key.rstrip(':=')}"
 

@@ -570,7 +570,7 @@ def _slow_model(spec: Mapping[str, Any], key: str) -> SlowModel:
     for note in r.notes:
         log.warning(note)
     matrix = lambda m: tuple(tuple(float(v) for v in row) for row in m)  # noqa: E731
-    return LTIStage(form, matrix(r.A), matrix(r.B), matrix(r.C), matrix(r.D), json.dumps(spec), r.notes)
+    return LTIStage(form, matrix(r.A), matrix(r.B), matrix(r.C), matrix(r.D), json.dumps(spec, sort_keys=True), r.notes)
 
 
 def _selection(value: Any, names: Mapping[str, Any], key: str) -> tuple[str, ...]:

@@ -34,6 +34,10 @@ rule sweep_point:
     output:
         "results/sweeps/{sweep}/points/{point}.yaml",
     localrule: True
+    threads: 1
+    resources:
+        mem_mb=500,
+        runtime=5,
     params:
         sig=POINT_SIG,
         values=lambda w: ds.point_json(SWEEPS[w.sweep].point(w.point).values),
@@ -52,6 +56,11 @@ rule sweep_pattern:
         source=sweep_pattern_source,
     output:
         "results/patterns/sig-{psig}/{pattern}.csv",
+    threads: 1
+    resources:
+        mem_mb=500,
+        runtime=5,
+    group: "prepare"
     params:
         code=dw.code_signature(),
         dualstage=DUALSTAGE,
@@ -67,6 +76,10 @@ rule sweep_set:
         lambda w: str(SWEEP_SETS[w.ssig][0].path),
     output:
         "results/sets/sig-{ssig}.npz",
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=30,
     params:
         nbar=lambda w: SWEEP_SETS[w.ssig][1],
         code=dw.code_signature(),
@@ -85,6 +98,11 @@ rule sweep_run:
         sets=lambda w: [str(f) for f in sweep_run(w).set_files],
     output:
         directory("results/sweeps/{sweep}/runs/{point}/{pattern}/{controller}"),
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=30,
+    group: "runs"
     params:
         code=dw.code_signature(),
         sets=lambda w, input: " ".join(f"--set-file {f}" for f in input.sets),
@@ -106,6 +124,10 @@ rule sweep_table:
         parquet="results/sweeps/{sweep}/table.parquet",
         figure=report("results/sweeps/{sweep}/figure.png", caption="../report/sweep.rst", category="Sweeps"),
         recording="results/sweeps/{sweep}/recording.rrd",
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=20,
     params:
         sig=lambda w: dw.signature(CFG, f"sweeps.{w.sweep}"),
         dualstage=DUALSTAGE,
