@@ -67,7 +67,7 @@ def test_fixed_point_and_convergence(cfg, ctrl, resources):
     nbar = cfg.governor.nbar
     pm = ctrl.plan_model
     no_box = np.full(nbar + 1, g.UNBOUNDED)
-    model = ctrl.model
+    model = ctrl.models[0]
 
     def solve(x, r_value, last):
         r = np.full(nbar + 1, r_value)

@@ -67,7 +67,7 @@ class Shadow:
     with both QP paths, records the largest difference of the commands and returns the fast answer."""
 
     def __init__(self, ctrl, tol):
-        self.model = ctrl.model
+        self.model = ctrl.models[0]
         precise = dataclasses.replace(tol, solver=1e-10)
         self.fast, self.reference = g.FastQP(self.model, tol), g.ReferenceQP(self.model, precise)
         self.inner = ctrl.solve

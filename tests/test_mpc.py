@@ -20,7 +20,7 @@ def ctrl(cfg, resources):
 
 def test_rows_are_irredundant_but_equivalent(cfg, resources, ctrl):
     """Removing redundant rows over (x, u) keeps the feasible set: same LP optima as the full rows."""
-    m = ctrl.model
+    m = ctrl.models[0]
     H_full = np.hstack([m.Gx, m.Gu])
     assert len(m.g) < 6 * cfg.timing.N * m.horizon * cfg.sets.intersample_points  # many of the per-point rows were implied
     rng = np.random.default_rng(0)
@@ -71,7 +71,7 @@ def test_shifted_solution_is_feasible(cfg, ctrl):
     """
     from dualstage.governor import excess
 
-    m, pm = ctrl.model, ctrl.plan_model
+    m, pm = ctrl.models[0], ctrl.plan_model
     p = ctrl.params
     x = np.array([0.1, 0.0])
     r = np.full(m.horizon + 1, 0.18)
@@ -87,13 +87,13 @@ def test_shifted_solution_is_feasible(cfg, ctrl):
         return np.r_[np.full(len(m.g), -1e30), -no_box - m.pos_x @ x], upper
 
     u = ctrl.qps[0].solve(f, *bounds(x))
-    assert excess(ctrl.A, u, *bounds(x)) <= 1e-9
+    assert excess(ctrl.A[0], u, *bounds(x)) <= 1e-9
     aset = sets.prediction_model(cfg)
     for _ in range(cfg.timing.N):
         x = aset.A @ x + aset.B[:, 0] * u[0]
     shifted = pm.shift @ u
     np.testing.assert_array_equal(shifted, np.r_[u[1:], u[-1]])
-    assert excess(ctrl.A, shifted, *bounds(x)) <= 1e-9
+    assert excess(ctrl.A[0], shifted, *bounds(x)) <= 1e-9
     assert u[0] > 0.1  # it moves towards the reference
 
 

@@ -71,7 +71,7 @@ def test_plan_is_bounded_below_and_compression_helps(planned_cfg, resources, off
     b = lower_bound(small_pattern, small_pattern[0], cfg.stroke.delta, cfg.limits.velocity, cfg.limits.acceleration, cfg.timing.Tf)
     t = run.machined["t"][-1]
     assert b["lower_bound_stops_s"] <= t
-    grown = Planner(cfg, resources.admissible_set(0), Params(compress=False)).plan(small_pattern, initial_state(small_reference))
+    grown = Planner(cfg, [resources.admissible_set(0)] * 2, Params(compress=False)).plan(small_pattern, initial_state(small_reference))
     assert ctrl.result.u.shape[1] < 0.9 * grown.u.shape[1]  # compression removes at least a tenth of the intervals
     assert ctrl.result.rounds["final"] == 1
     plan = ctrl.result

@@ -215,7 +215,8 @@ def cmd_sets(args: argparse.Namespace) -> None:
         raise InputError(f"--nbar: must be >= 0 (got {nbar})")
     from . import sets
 
-    aset = sets.admissible_set(cfg, nbar)
+    axis = sets.AXIS_NAMES.index(args.axis)
+    aset = sets.admissible_set(cfg, nbar, axis)
     sets.save(aset, args.out)
     t = aset.timings
     _say(
@@ -273,7 +274,7 @@ def cmd_run(args: argparse.Namespace) -> None:
     t0 = time.perf_counter()
     result = simulate(controller, points, reference, cfg, progress=progress)
     wall = time.perf_counter() - t0
-    x0 = initial_state(reference)
+    x0 = initial_state(reference, cfg)
     run = rundir.assemble(result, points, reference, x0, cfg, spec.name, args.pattern, Path(args.pattern).stem)
     run.info["metrics"]["wall_time_s"] = wall
     run.info["params"] = dataclasses.asdict(spec.params)
@@ -480,6 +481,7 @@ def build_parser() -> argparse.ArgumentParser:
              "redundant rows removed; nbar 0 gives the reference governor's set.", cmd_sets)  # fmt: skip
     p.add_argument("--out", required=True, metavar="FILE.npz")
     p.add_argument("--nbar", type=int, help="horizon (default governor.nbar; 0 gives the reference-governor set)")
+    p.add_argument("--axis", choices=["x", "y"], default="x", help="the axis whose model the set is for (x: plant.slow, y: plant.slow_y)")
     _common(p)
 
     p = _add(sub, "set-figure", "slices of P-tilde with the constraint boundaries",

@@ -38,7 +38,7 @@ DAQP_ACTIVE_UPPER, DAQP_ACTIVE_LOWER = 1, 3  # DAQP's sense flags: active (1), a
 
 @dataclass(frozen=True)
 class GovernorModel:
-    """The parts of the QP that do not change between steps (the same for both axes)."""
+    """The parts of the QP that do not change between steps (of one axis)."""
 
     Hx: np.ndarray  # P-tilde rows, state part (m, n)
     Hw: np.ndarray  # P-tilde rows, free part (m, nbar + 1)
@@ -197,17 +197,19 @@ def prepare(first, plan, x, last, model_arrays, points, c_hat, j, reach, half, M
     reading ``after`` (False: c-hat at J_l; True: at J_(l+1)), the boxes
     (:func:`stroke_boxes`), the QP's bounds and its linear term.
 
-    ``model_arrays`` = (Ax, b, pos_x, pos_w, Fx, Fr, f_last, shift). Returns
+    ``model_arrays`` = (Ax, b, pos_x, pos_w, Fx, Fr, f_last, shift), each but
+    the shift stacked per axis (axis a's in [a]: the axes may differ). Returns
     (shifted (2, nv), J (L + 1), r (2, L), box_lo (2, L), box_hi (2, L),
     lower (2, m + L), upper (2, m + L), f (2, nv)).
     """
     Ax, b, pos_x, pos_w, Fx, Fr, f_last, shift = model_arrays
-    L = pos_x.shape[0]
-    m = b.shape[0]
+    L = pos_x.shape[1]
+    m = b.shape[1]
     shifted = plan.copy() if first else plan @ shift.T
     Y = np.empty((2, L + 1))
     Y[:, 0] = x[:, 0]
-    Y[:, 1:] = x @ pos_x.T + shifted @ pos_w.T
+    for a in range(2):
+        Y[a, 1:] = pos_x[a] @ x[a] + pos_w[a] @ shifted[a]
     J = predict_indexes(points, j, Y, M, reach)
     box_lo, box_hi = stroke_boxes(points, J, half, UNBOUNDED)
     last_point = c_hat.shape[0] - 1
@@ -217,14 +219,15 @@ def prepare(first, plan, x, last, model_arrays, points, c_hat, j, reach, half, M
         r[0, ell], r[1, ell] = c_hat[idx, 0], c_hat[idx, 1]
     lower = np.empty((2, m + L))
     upper = np.empty((2, m + L))
-    f = x @ Fx.T + r @ Fr.T
+    f = np.empty((2, shifted.shape[1]))
     for a in range(2):
-        upper[a, :m] = b - Ax @ x[a]
+        f[a] = Fx[a] @ x[a] + Fr[a] @ r[a]
+        upper[a, :m] = b[a] - Ax[a] @ x[a]
         lower[a, :m] = -INFINITE
-        offset = pos_x @ x[a]
+        offset = pos_x[a] @ x[a]
         upper[a, m:] = box_hi[a] - offset
         lower[a, m:] = box_lo[a] - offset
-        f[a] += f_last * last[a]
+        f[a] += f_last[a] * last[a]
     return shifted, J, r, box_lo, box_hi, lower, upper, f
 
 
@@ -237,11 +240,12 @@ def excess(A, w, lower, upper):  # pragma: no cover - compiled
 
 @numba.njit(cache=True)
 def finish(x, plan, pos_x, pos_w, command):  # pragma: no cover - compiled
-    """Predicted positions y(t_k..t_k+L) (2, L + 1) and the commands (2,) of the applied plan."""
-    L = pos_x.shape[0]
+    """Predicted positions y(t_k..t_k+L) (2, L + 1) and the commands (2,) of the applied plan (pos_x, pos_w per axis)."""
+    L = pos_x.shape[1]
     Y = np.empty((2, L + 1))
     Y[:, 0] = x[:, 0]
-    Y[:, 1:] = x @ pos_x.T + plan @ pos_w.T
+    for a in range(2):
+        Y[a, 1:] = pos_x[a] @ x[a] + pos_w[a] @ plan[a]
     return Y, plan @ command
 
 

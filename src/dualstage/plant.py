@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import control
 import numpy as np
+import scipy.linalg
 
 from . import realization
 from .config import FastStage, SlowModel, SlowStage
@@ -68,10 +69,71 @@ def slow_stage(params: SlowModel) -> control.StateSpace:
 
 
 def position_model(params: SlowModel) -> realization.Realisation:
-    """The model from command to position, y = C x + D u (numpy matrices)."""
+    """The model from command to position, y = C x + D u (numpy matrices), in coordinates whose first state is y.
+
+    The simulator, the controllers and the run tables read an axis's position
+    as its state 0; a configured realisation is first balanced (every state
+    as controllable as observable: the admissible set's LPs see states of
+    comparable scale, where a companion form's span decades) and then brought
+    to C = e_1 by x' = T x, T = [C; an orthonormal basis of C's null space]
+    (invertible as C != 0), which leaves the transfer function unchanged.
+    """
     if isinstance(params, SlowStage):
         return realization.second_order(params.natural_frequency_hz, params.damping)
-    return realization.Realisation(*(np.array(m, dtype=float) for m in (params.A, params.B, params.C, params.D)))
+    A, B, C, D = balanced_realisation(*(np.array(m, dtype=float) for m in (params.A, params.B, params.C, params.D)))
+    T = np.vstack([C, scipy.linalg.null_space(C).T])
+    A = np.linalg.solve(T.T, (T @ A).T).T  # T A T^-1
+    C = np.zeros_like(C)
+    C[0, 0] = 1.0
+    return realization.Realisation(A, T @ B, C, D)
+
+
+def balanced_realisation(A, B, C, D):
+    """The internally balanced realisation (equal, diagonal Gramians) of a stable minimal model."""
+    Wc = scipy.linalg.solve_continuous_lyapunov(A, -B @ B.T)
+    Wo = scipy.linalg.solve_continuous_lyapunov(A.T, -C.T @ C)
+    Lc = np.linalg.cholesky((Wc + Wc.T) / 2)
+    Lo = np.linalg.cholesky((Wo + Wo.T) / 2)
+    U, hsv, Vt = np.linalg.svd(Lo.T @ Lc)
+    T = (U / np.sqrt(hsv)).T @ Lo.T
+    Ti = Lc @ Vt.T / np.sqrt(hsv)
+    return T @ A @ Ti, T @ B, C @ Ti, D
+
+
+def axis_models(cfg) -> tuple[SlowModel, SlowModel]:
+    """The slow-stage models of the x and y axes (``plant.slow``, ``plant.slow_y``)."""
+    return cfg.plant.slow_axis(0), cfg.plant.slow_axis(1)
+
+
+def axes_differ(cfg) -> bool:
+    """Whether the two axes have different slow-stage models (then each has its own admissible set)."""
+    x, y = axis_models(cfg)
+    return x != y
+
+
+def state_dims(cfg) -> tuple[int, int]:
+    """The state dimension of each axis's slow stage."""
+    return tuple(position_model(m).A.shape[0] for m in axis_models(cfg))
+
+
+def padded(states: list[np.ndarray]) -> np.ndarray:
+    """The states of both axes as one array (2, n), n the larger order: axis a's state in row a, zero after its own.
+
+    Axes of different order keep one array shape everywhere (observations, the
+    simulator, the compiled planning kernels); the padding entries are never
+    read as state, and models padded with zero columns (:func:`pad_columns`)
+    ignore them.
+    """
+    n = max(len(s) for s in states)
+    out = np.zeros((len(states), n))
+    for a, s in enumerate(states):
+        out[a, : len(s)] = s
+    return out
+
+
+def pad_columns(M: np.ndarray, n: int) -> np.ndarray:
+    """M (..., k) with zero columns appended up to n (a map over an axis's state, applied to a padded state)."""
+    return np.concatenate([M, np.zeros(M.shape[:-1] + (n - M.shape[-1],))], axis=-1)
 
 
 def perturbed(params: SlowModel, natural_frequency: float, damping: float) -> SlowModel:
@@ -120,9 +182,9 @@ def dc_gain(sys: control.StateSpace) -> np.ndarray:
 def rest_state(position: float, params: SlowModel | None = None) -> np.ndarray:
     """State of a slow-stage axis at rest at ``position``: the steady state for the constant command ``position``.
 
-    Without ``params``, the default second-order servo's state (y, dy/dt) = (position, 0).
+    Without ``params``, the default second-order servo's: (y, dy/dt) = (position, 0).
     """
-    if params is None:
+    if params is None or isinstance(params, SlowStage):  # exactly, not through a solve
         return np.array([position, 0.0])
     return realization.rest_state(position_model(params), position)
 
@@ -130,3 +192,19 @@ def rest_state(position: float, params: SlowModel | None = None) -> np.ndarray:
 def as_matrices(sys: control.StateSpace) -> dict[str, list]:
     """The state-space matrices as nested lists (for run.json and artifacts)."""
     return {k: np.asarray(getattr(sys, k), dtype=float).tolist() for k in ("A", "B", "C", "D")}
+
+
+def state_noise(params: SlowModel, position: float, velocity: float, key: str) -> np.ndarray:
+    """Standard deviations (or bounds) of the measurement errors of each state of an axis.
+
+    The second-order servo's state is (y, dy/dt): both are measured. Any other
+    model's state is (y, coordinates without a physical meaning): the position
+    is measured, and a velocity error (``key``) has no state to act on.
+    """
+    if isinstance(params, SlowStage):
+        return np.array([position, velocity])
+    if velocity != 0.0:
+        raise InputError(f"config key '{key}': a velocity measurement error is defined for the second-order slow stage only (got {velocity})")
+    out = np.zeros(position_model(params).A.shape[0])
+    out[0] = position
+    return out

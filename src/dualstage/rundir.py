@@ -114,7 +114,7 @@ def read(path: str | Path) -> Run:
 def assemble(result, points: np.ndarray, reference: np.ndarray, x0: np.ndarray, cfg, controller: str, source: str, name: str) -> Run:
     """A :class:`Run` from a simulation result: tables, metrics and run.json."""
     from .metrics import run_metrics
-    from .plant import as_matrices, perturbed, slow_stage
+    from .plant import as_matrices, axes_differ, perturbed, slow_stage
 
     info = {
         "format_version": FORMAT_VERSION,
@@ -128,8 +128,9 @@ def assemble(result, points: np.ndarray, reference: np.ndarray, x0: np.ndarray, 
         "N": cfg.timing.N,
         "delta": cfg.stroke.delta,
         "limits": cfg.limits.as_dict(),
-        "plant": as_matrices(slow_stage(cfg.plant.slow)),
+        "plant": as_matrices(slow_stage(cfg.plant.slow)),  # the x axis's (and the y axis's, without plant_y)
         "simulated_plant": as_matrices(slow_stage(perturbed(cfg.plant.slow, cfg.simulation.mismatch.natural_frequency, cfg.simulation.mismatch.damping))),
+        **({"plant_y": as_matrices(slow_stage(cfg.plant.slow_axis(1)))} if axes_differ(cfg) else {}),
         "x0": {"x": x0[0].tolist(), "y": x0[1].tolist()},
         "metrics": run_metrics(result.steps, result.machined, points, x0, cfg, result.machining),
         "config": cfg.to_dict(),

@@ -49,11 +49,12 @@ from typing import Any
 import highspy
 import numpy as np
 import scipy.optimize
+import scipy.sparse
 
 from .config import Config
 from .errors import InputError
 from .io import atomic_file
-from .plant import DiscreteModel, discretize, perturbed, slow_stage
+from .plant import DiscreteModel, axes_differ, discretize, perturbed, slow_stage, state_noise
 
 REDUNDANCY_TOL = 1e-9  # a row is redundant if no point of the rest exceeds it by more (unit rows)
 
@@ -98,9 +99,19 @@ class AdmissibleSet:
 # -- the prediction model and its outputs -----------------------------------------------------
 
 
-def prediction_model(cfg: Config) -> DiscreteModel:
-    """The slow stage of one axis sampled with a zero-order hold at T_p = T_s / N, eq. (12)."""
-    return discretize(slow_stage(cfg.plant.slow), cfg.timing.Tp)
+def prediction_model(cfg: Config, axis: int = 0) -> DiscreteModel:
+    """The slow stage of one axis (0: x, 1: y) sampled with a zero-order hold at T_p = T_s / N, eq. (12)."""
+    return discretize(axis_stage(cfg, axis), cfg.timing.Tp)
+
+
+def axis_stage(cfg: Config, axis: int = 0):
+    """The continuous-time slow stage of one axis (``plant.slow``, or ``plant.slow_y`` for y)."""
+    return slow_stage(cfg.plant.slow_axis(axis))
+
+
+def set_axes(cfg: Config) -> tuple[int, ...]:
+    """The axes that need their own admissible set: (0,) when both axes share a model, else (0, 1)."""
+    return (0, 1) if axes_differ(cfg) else (0,)
 
 
 def register_outputs(model: DiscreteModel, N: int, nbar: int, steps: int) -> np.ndarray:
@@ -133,10 +144,10 @@ def constraint_points(cfg: Config) -> tuple[int, bool]:
     return cfg.sets.intersample_points, True
 
 
-def offset_maps(cfg: Config) -> tuple[np.ndarray, np.ndarray]:
+def offset_maps(cfg: Config, axis: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """Gx[s], Gv[s] with z(t + s T_p / q) = Gx[s] x(t) + Gv[s] v for a command v held from t, s = 0..q (exact)."""
     q, _ = constraint_points(cfg)
-    sys = slow_stage(cfg.plant.slow)
+    sys = axis_stage(cfg, axis)
     n = sys.nstates
     G = np.array([output_map(sys, s * cfg.timing.Tp / q) for s in range(q + 1)])
     return G[:, :, :n], G[:, :, n]
@@ -189,33 +200,75 @@ def tail_map(model: DiscreteModel, N: int, nbar: int) -> np.ndarray:
 
 # -- inter-sample excursion -------------------------------------------------------------------
 
+INTERSAMPLE_GRID = 8  # points per sub-interval of the admitted-states bound (its remainder falls as 1/grid^2)
 
-def intersample_margins(cfg: Config, samples: int = 400) -> tuple[np.ndarray, np.ndarray]:
+
+class UnboundedPolytope(RuntimeError):
+    """The local polytope of :func:`admissible_vertices` is unbounded (a model of order > 4 has more states than its rows pin)."""
+
+
+def intersample_margins(cfg: Config, axis: int = 0, nbar: int | None = None, samples: int = 400) -> tuple[np.ndarray, np.ndarray]:
     """How far each output can stray beyond the chord of its values at consecutive constrained points.
 
     The constrained points are T = T_p / q apart (:func:`constraint_points`).
-    With the command constant over [t, t + T], z(t + s T) is linear in
-    (x(t), v). Over every state with z(t) and z(t + T) in Y (a bounded
-    polytope in the three variables (x, v), a superset of what the governor
-    admits), the largest excess of z_i(t + s T_p) over the chord
-    (1 - s) z_i(t) + s z_i(t + T) is a linear program; its optimum is at a
-    vertex, so all vertices are enumerated once and every s of a fine grid is
-    evaluated on them. Shrinking Y by these margins at the constrained points
-    then keeps the true trajectory inside Y between them: both end values of
-    every sub-interval are constrained (at a block end, the left limit too),
-    so each lies in the shrunk Y, the state at its start is in the polytope,
-    and the excursion is at most chord + margin <= the limit.
+    Shrinking Y by these margins at the constrained points keeps the true
+    trajectory inside Y between them: both end values of every sub-interval
+    are constrained (at a block end, the left limit too), so each lies in the
+    shrunk Y, and the excursion is at most chord + margin <= the limit. The
+    margin is the largest excess over a superset of the (x(t), v) that can
+    start a sub-interval; two sound supersets are used:
+
+    * :func:`local_margins`, the polytope {z(t) in Y, z(t + T) in Y}, when it
+      is bounded and its margins leave Y non-empty (second-order models; the
+      default configuration's);
+    * :func:`admitted_margins`, the states the admissible set itself admits,
+      otherwise (higher-order, lightly damped models, where the local
+      polytope is unbounded or far too large).
 
     Returns
     -------
     (numpy.ndarray, numpy.ndarray)
         Margins for the lower and upper bounds of (y, dy/dt, d2y/dt2), >= 0.
     """
-    sys = slow_stage(cfg.plant.slow)
+    key = (cfg.plant.slow_axis(axis), cfg.timing, cfg.limits, cfg.sets, cfg.reference_range, margin_horizon(cfg, nbar), samples)
+    if key not in _MARGINS:
+        z_lo, z_hi = cfg.limits.z_lo, cfg.limits.z_hi
+        try:
+            lo_m, hi_m = local_margins(cfg, axis, samples)
+            if np.any(z_lo + lo_m >= z_hi - hi_m):
+                raise UnboundedPolytope("the local bound leaves Y empty")
+        except UnboundedPolytope:
+            lo_m, hi_m = admitted_margins(cfg, axis, nbar)
+        _MARGINS[key] = (lo_m, hi_m)
+    return _MARGINS[key]
+
+
+_MARGINS: dict = {}  # margins by the values they depend on: the admitted-states bound builds a set of its own
+
+
+def margin_horizon(cfg: Config, nbar: int | None) -> int:
+    """The horizon whose admitted states the margins cover: governor.nbar, or a longer one asked for."""
+    return max(cfg.governor.nbar, 0 if nbar is None else nbar)
+
+
+def local_margins(cfg: Config, axis: int = 0, samples: int = 400) -> tuple[np.ndarray, np.ndarray]:
+    """The inter-sample margins over the local polytope {(x, v) : z(t) in Y, z(t + T) in Y}.
+
+    The largest excess of z_i(t + s T) over the chord (1 - s) z_i(t) + s z_i(t + T)
+    over that polytope (a superset of what the governor admits) is a linear
+    program; its optimum is at a vertex, so all vertices are enumerated once
+    and every s of a fine grid is evaluated on them.
+
+    Raises
+    ------
+    UnboundedPolytope
+        The polytope is unbounded (order > 4: more variables than independent rows).
+    """
+    sys = axis_stage(cfg, axis)
     z_lo, z_hi = cfg.limits.z_lo, cfg.limits.z_hi
     Tp = cfg.timing.Tp / constraint_points(cfg)[0]  # the interval between constrained points
     G0, G1 = output_map(sys, 0.0), output_map(sys, Tp)
-    vertices = admissible_vertices(cfg, Tp)
+    vertices = admissible_vertices(cfg, Tp, axis)
     taus = np.linspace(0.0, Tp, samples + 1)[1:-1]
     lo_margin = np.zeros(len(z_lo))
     hi_margin = np.zeros(len(z_hi))
@@ -227,6 +280,112 @@ def intersample_margins(cfg: Config, samples: int = 400) -> tuple[np.ndarray, np
     return lo_margin, hi_margin
 
 
+def admitted_margins(cfg: Config, axis: int = 0, nbar: int | None = None, grid: int = INTERSAMPLE_GRID) -> tuple[np.ndarray, np.ndarray]:
+    """The inter-sample margins over the states the admissible set admits (any order, lightly damped modes).
+
+    Claim: with m_i = max_j E_ij + K_i d^2 / 8 (below), every trajectory the
+    set P-tilde of Y shrunk by m admits stays in Y between constrained points.
+
+    Proof. Let P0 be the set built with Y itself imposed at the constrained
+    points (no margin). Shrinking Y shrinks the set, so P-tilde is a subset
+    of P0. P0 is invariant under the governor's shift (register one block on,
+    a zero block appended, rho kept: the shifted plan's constraints are a
+    subset of the original's), and the controller applies at each T_s the
+    first block of a plan in P-tilde. So every sub-interval of the run starts
+    at some xi = (x, v) = S_ks theta, theta in P0, with S_ks the map to the
+    state at t + k T_p + s T (k < N, s < q) and the first block's command:
+    xi lies in W, the union over k, s of S_ks P0. For such xi and a command
+    held over [0, T], e(tau) = z_i(tau) - chord(tau) is smooth with
+    e(0) = e(T) = 0. On the grid tau_j = j d, d = T / grid, e(tau_j) <= E_ij
+    = max over W of e(tau_j) (an LP per k, s, j, one HiGHS model). Between
+    two grid points e lies below the chord of its end values plus
+    max|e''| d^2 / 8 (the interpolation error of a linear interpolant), and
+    e'' = z_i'' = C_i A e^(A sigma) (A x + B v) as the chord is linear. With
+    A = V Lambda V^-1 and |e^(lambda sigma)| <= 1 for Re lambda < 0,
+    |z_i''| <= sum_k |(C_i A V)_k| |a_k|, a = V^-1 (A x + B v), and |a_k| is
+    bounded by the LP maxima of its real and imaginary parts over W: that is
+    K_i. So z_i(tau) <= chord(tau) + m_i <= hi_i - m_i + m_i = hi_i, as both
+    ends are at most hi_i - m_i; the lower bounds likewise. Sound for
+    trajectories of plans within the horizon (:func:`margin_horizon`): the
+    ECG, the tracking ECG and the MPC (its plan is an ECG plan of one block
+    fewer).
+    """
+    sys = axis_stage(cfg, axis)
+    A, B, C, D = (np.asarray(getattr(sys, k), dtype=float) for k in "ABCD")
+    n, q = A.shape[0], constraint_points(cfg)[0]
+    T = cfg.timing.Tp / q
+    base = _build(cfg, axis, margin_horizon(cfg, nbar), cfg.limits.z_lo, cfg.limits.z_hi, reduce=False)
+    starts = _start_maps(cfg, axis, base.nbar)  # (count, n + 1, dim): theta -> xi at each sub-interval start
+    G0, GT = output_map(sys, 0.0), output_map(sys, T)
+    taus = np.linspace(0.0, T, grid + 1)[1:-1]
+    E = np.array([output_map(sys, t) - (1 - t / T) * G0 - (t / T) * GT for t in taus])  # (grid - 1, p, n + 1)
+    support = _Support(base.H, base.h)
+    rows = np.einsum("jpi,kid->kjpd", E, starts)  # excess at (start k, point j, output p) over theta
+    excess = support.maximum(np.concatenate([rows, -rows]).reshape(-1, base.dim)).reshape(2, -1, C.shape[0])
+    lam, V = np.linalg.eig(A)
+    modes = np.linalg.solve(V, np.hstack([A, B]))  # a = modes @ xi
+    amp = np.concatenate([modes.real, -modes.real, modes.imag, -modes.imag])
+    amp_rows = np.einsum("mi,kid->kmd", amp, starts).reshape(-1, base.dim)
+    reach = support.maximum(amp_rows).reshape(len(starts), 4, n).max(axis=0)
+    a_max = np.hypot(reach[:2].max(axis=0), reach[2:].max(axis=0))
+    K = np.abs(C @ A @ V) @ a_max
+    remainder = K * (T / grid) ** 2 / 8
+    lo_m = np.maximum(excess[1].max(axis=0), 0.0) + remainder
+    hi_m = np.maximum(excess[0].max(axis=0), 0.0) + remainder
+    return lo_m, hi_m
+
+
+def _start_maps(cfg: Config, axis: int, nbar: int) -> np.ndarray:
+    """Maps theta -> (x, v) at the start of every sub-interval of the first T_s (k < N sub-steps, q points each)."""
+    sys = axis_stage(cfg, axis)
+    model = prediction_model(cfg, axis)
+    q, N = constraint_points(cfg)[0], cfg.timing.N
+    n, dim = model.n, model.n + nbar + 1
+    inner = [discretize(sys, s * cfg.timing.Tp / q) if s else None for s in range(q)]
+    E = np.zeros((1, dim))
+    E[0, -1] = 1.0
+    if nbar:
+        E[0, n] = 1.0  # the first block's command, x-bar_1 + rho
+    X = np.hstack([np.eye(n), np.zeros((n, nbar + 1))])
+    out = []
+    for _ in range(N):
+        for d in inner:
+            Xs = X if d is None else d.A @ X + d.B @ E
+            out.append(np.vstack([Xs, E]))
+        X = model.A @ X + model.B @ E
+    return np.array(out)
+
+
+class _Support:
+    """max c.theta over {H theta <= h} for many c: one HiGHS model, only the cost changes (the dual simplex starts warm)."""
+
+    def __init__(self, H: np.ndarray, h: np.ndarray):
+        m, dim = H.shape
+        with _quiet_stdout():
+            self.highs = highspy.Highs()
+        self.highs.setOptionValue("output_flag", False)
+        self.highs.addVars(dim, np.full(dim, -highspy.kHighsInf), np.full(dim, highspy.kHighsInf))
+        Hc = scipy.sparse.csr_matrix(H)
+        self.highs.addRows(m, np.full(m, -highspy.kHighsInf), h, Hc.nnz, Hc.indptr[:-1].astype(np.int32), Hc.indices.astype(np.int32), Hc.data)
+        self.highs.changeObjectiveSense(highspy.ObjSense.kMaximize)
+        self.H, self.h, self.dim = H, h, dim
+
+    def maximum(self, rows: np.ndarray) -> np.ndarray:
+        cols = np.arange(self.dim, dtype=np.int32)
+        out = np.empty(len(rows))
+        for i, c in enumerate(rows):
+            self.highs.changeColsCost(self.dim, cols, c)
+            self.highs.run()
+            if self.highs.getModelStatus() != highspy.HighsModelStatus.kOptimal:
+                best = _maximise(c, self.H, self.h)  # a second method before giving up
+                if best is None or not np.isfinite(best):
+                    raise RuntimeError("the admitted states are unbounded: the set gives no inter-sample bound")
+                out[i] = best
+            else:
+                out[i] = self.highs.getInfo().objective_function_value
+        return out
+
+
 def output_map(sys, tau: float) -> np.ndarray:
     """G(tau) with z(t + tau) = G(tau) [x(t); v] for a command v held from t (exact)."""
     n = sys.nstates
@@ -236,18 +395,20 @@ def output_map(sys, tau: float) -> np.ndarray:
     return np.asarray(sys.C) @ np.hstack([Ad, Bd]) + np.hstack([np.zeros_like(np.asarray(sys.C)), np.asarray(sys.D)])
 
 
-def admissible_vertices(cfg: Config, interval: float | None = None) -> np.ndarray:
+def admissible_vertices(cfg: Config, interval: float | None = None, axis: int = 0) -> np.ndarray:
     """Vertices of {(x, v) : z(t) in Y and z(t + T) in Y}, v held (T: ``interval``, default T_p): a bounded
-    superset of the admitted states."""
-    sys = slow_stage(cfg.plant.slow)
+    superset of the admitted states (:class:`UnboundedPolytope` if it is not bounded)."""
+    sys = axis_stage(cfg, axis)
     z_lo, z_hi = cfg.limits.z_lo, cfg.limits.z_hi
     G0, G1 = output_map(sys, 0.0), output_map(sys, cfg.timing.Tp if interval is None else interval)
+    if np.linalg.matrix_rank(np.vstack([G0, G1])) < G0.shape[1]:  # the rows come in +- pairs: rank is boundedness
+        raise UnboundedPolytope(f"the local polytope of a model of order {G0.shape[1] - 1} is unbounded")
     A_poly = np.vstack([G0, -G0, G1, -G1])
     b_poly = np.concatenate([z_hi, -z_lo, z_hi, -z_lo])
     return _vertices(A_poly, b_poly)
 
 
-def robust_margins(cfg: Config, samples: int = 60) -> np.ndarray:
+def robust_margins(cfg: Config, samples: int = 60, axis: int = 0) -> np.ndarray:
     """How far the true outputs can stray from the nominal prediction during one T_s (both sides alike).
 
     The controller re-plans every T_s from the measured state, so within a
@@ -262,23 +423,25 @@ def robust_margins(cfg: Config, samples: int = 60) -> np.ndarray:
     infeasible falls back to the shifted plan.
     """
     rb = cfg.robust
-    nominal = slow_stage(cfg.plant.slow)
-    vertices = admissible_vertices(cfg)
+    params = cfg.plant.slow_axis(axis)
+    nominal = slow_stage(params)
+    vertices = admissible_vertices(cfg, axis=axis)
     taus = np.linspace(0.0, cfg.timing.Ts, samples + 1)[1:]
     trues = [
-        slow_stage(perturbed(cfg.plant.slow, fw, fz))
+        slow_stage(perturbed(params, fw, fz))
         for fw in (-rb.natural_frequency, 0.0, rb.natural_frequency)
         for fz in (-rb.damping, 0.0, rb.damping)
         if (fw, fz) != (0.0, 0.0)
     ]
-    noise = np.array([rb.noise_position, rb.noise_velocity])
+    noise = state_noise(params, rb.noise_position, rb.noise_velocity, "robust.noise_velocity")
+    n = nominal.nstates
     margin = np.zeros(3)
     for tau in taus:
         G = output_map(nominal, tau)
-        margin = np.maximum(margin, np.abs(G[:, :2]) @ noise)  # measurement error, state part
+        margin = np.maximum(margin, np.abs(G[:, :n]) @ noise)  # measurement error, state part
         for true in trues:
             err = (output_map(true, tau) - G) @ vertices.T
-            margin = np.maximum(margin, np.abs(err).max(axis=1) + np.abs(G[:, :2]) @ noise)
+            margin = np.maximum(margin, np.abs(err).max(axis=1) + np.abs(G[:, :n]) @ noise)
     return margin
 
 
@@ -301,15 +464,15 @@ def _vertices(A: np.ndarray, b: np.ndarray, tol: float = 1e-9) -> np.ndarray:
 # -- the set -----------------------------------------------------------------------------------
 
 
-def bounds_at_instants(cfg: Config) -> tuple[np.ndarray, np.ndarray]:
+def bounds_at_instants(cfg: Config, axis: int = 0, nbar: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The bounds imposed at the T_p instants: Y shrunk by the inter-sample margins (unless 'paper')
-    and by the robust margins (if ``robust`` asks for them)."""
+    and by the robust margins (if ``robust`` asks for them); ``nbar``: a horizon longer than governor.nbar to cover."""
     z_lo, z_hi = cfg.limits.z_lo, cfg.limits.z_hi
     lo_m = hi_m = np.zeros(3)
     if cfg.sets.intersample != "paper":
-        lo_m, hi_m = intersample_margins(cfg)
+        lo_m, hi_m = intersample_margins(cfg, axis, nbar)
     if cfg.robust.active:
-        extra = robust_margins(cfg)
+        extra = robust_margins(cfg, axis=axis)
         lo_m, hi_m = lo_m + extra, hi_m + extra
     lo, hi = z_lo + lo_m, z_hi - hi_m
     if cfg.sets.steady_state_margin <= max(lo_m[0], hi_m[0]):
@@ -322,13 +485,21 @@ def bounds_at_instants(cfg: Config) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
-def set_params(cfg: Config, nbar: int | None = None) -> dict[str, Any]:
-    """The configuration values the set depends on (stored in the artifact, checked when it is read)."""
+AXIS_NAMES = ("x", "y")
+
+
+def set_params(cfg: Config, nbar: int | None = None, axis: int = 0) -> dict[str, Any]:
+    """The configuration values the set depends on (stored in the artifact, checked when it is read).
+
+    The axis enters only through its model, so when both axes share one the
+    same artifact serves both.
+    """
     d = cfg.to_dict()
+    model = d["plant"]["slow_y"] if axis == 1 and axes_differ(cfg) else d["plant"]["slow"]
     return {
         "timing": {"Ts": d["timing"]["Ts"], "N": d["timing"]["N"]},
         "limits": d["limits"],
-        "plant.slow": d["plant"]["slow"],
+        "plant.slow": model,
         "governor.nbar": cfg.governor.nbar if nbar is None else nbar,
         "sets": d["sets"],
         "robust": d["robust"],
@@ -339,8 +510,8 @@ def params_signature(params: dict[str, Any]) -> str:
     return hashlib.sha256(json.dumps(params, sort_keys=True).encode()).hexdigest()[:16]
 
 
-def admissible_set(cfg: Config, nbar: int | None = None) -> AdmissibleSet:
-    """Compute P-tilde (5) for the configuration (``nbar`` overrides ``governor.nbar``; 0 gives the RG set).
+def admissible_set(cfg: Config, nbar: int | None = None, axis: int = 0) -> AdmissibleSet:
+    """Compute P-tilde (5) of one axis (``nbar`` overrides ``governor.nbar``; 0 gives the RG set).
 
     Returns
     -------
@@ -351,16 +522,21 @@ def admissible_set(cfg: Config, nbar: int | None = None) -> AdmissibleSet:
     nbar = cfg.governor.nbar if nbar is None else int(nbar)
     if nbar < 0:
         raise ValueError(f"nbar must be >= 0 (got {nbar})")
+    lo, hi = bounds_at_instants(cfg, axis, nbar)
+    return _build(cfg, axis, nbar, lo, hi, time.perf_counter() - t0)
+
+
+def _build(cfg: Config, axis: int, nbar: int, lo: np.ndarray, hi: np.ndarray, t_margins: float = 0.0, reduce: bool = True) -> AdmissibleSet:
+    """P-tilde with the bounds [lo, hi] imposed at the constrained points (``reduce``: redundant rows removed)."""
+    t0 = time.perf_counter() - t_margins
     N = cfg.timing.N
-    model = prediction_model(cfg)
+    model = prediction_model(cfg, axis)
     z_lo, z_hi = cfg.limits.z_lo, cfg.limits.z_hi
-    lo, hi = bounds_at_instants(cfg)
     rho_lo, rho_hi = cfg.reference_range
-    t_margins = time.perf_counter() - t0
 
     n0 = nbar * N
     dim = model.n + nbar + 1
-    maps = offset_maps(cfg)
+    maps = offset_maps(cfg, axis)
     _, left_limits = constraint_points(cfg)
     # rows of the register's sub-steps 0..n0-1, in theta: z at the constrained points of each T_p interval
     Phi = register_constraint_outputs(model, maps, N, nbar, left_limits)
@@ -377,7 +553,7 @@ def admissible_set(cfg: Config, nbar: int | None = None) -> AdmissibleSet:
 
     H_all, h_all = normalise(H_all, h_all)
     rows_before = len(h_all)
-    H, h = remove_redundant(H_all, h_all)
+    H, h = remove_redundant(H_all, h_all) if reduce else (H_all, h_all)
     t_total = time.perf_counter() - t0
     return AdmissibleSet(
         H=H,
@@ -399,7 +575,7 @@ def admissible_set(cfg: Config, nbar: int | None = None) -> AdmissibleSet:
             "redundancy_s": t_total - t_margins - t_recursion,
             "total_s": t_total,
         },
-        params=set_params(cfg, nbar),
+        params=set_params(cfg, nbar, axis),
     )
 
 

@@ -22,7 +22,7 @@ import numpy as np
 
 from .config import Config
 from .controllers.base import Controller, Observation, Problem
-from .plant import discretize, fast_stage, perturbed, rest_state, slow_stage
+from .plant import axis_models, discretize, fast_stage, pad_columns, padded, perturbed, rest_state, slow_stage, state_noise
 
 
 @dataclass
@@ -49,9 +49,13 @@ def excess(z: np.ndarray, lo: np.ndarray, hi: np.ndarray, grid: str):
     return [(f"excess_{q}_{grid}", float(worst[i])) for i, q in enumerate(OUTPUTS)]
 
 
-def initial_state(reference: np.ndarray) -> np.ndarray:
-    """At rest at the first reference point (c-hat_1 = c_1), both axes; shape (2, n)."""
-    return np.array([rest_state(reference[0, a]) for a in range(2)])
+def initial_state(reference: np.ndarray, cfg: Config | None = None) -> np.ndarray:
+    """At rest at the first reference point (c-hat_1 = c_1), both axes; shape (2, n) (:func:`dualstage.plant.padded`).
+
+    Without ``cfg``, the default second-order servo's state on both axes.
+    """
+    models = axis_models(cfg) if cfg is not None else (None, None)
+    return padded([rest_state(reference[0, a], models[a]) for a in range(2)])
 
 
 def _responses(model, steps: int) -> tuple[np.ndarray, np.ndarray]:
@@ -66,26 +70,46 @@ def _responses(model, steps: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 class TickModel:
-    """Exact response of one axis over a T_s step, at every T_f tick and at every T_p instant."""
+    """Exact response of both axes over a T_s step, at every T_f tick and at every T_p instant.
 
-    def __init__(self, cfg: Config, plant=None):
-        sys = plant if plant is not None else slow_stage(cfg.plant.slow)
-        f = discretize(sys, cfg.timing.Tf)
-        self.Phi, self.Gam = _responses(f, cfg.timing.M)
-        self.Phi_p, self.Gam_p = _responses(discretize(sys, cfg.timing.Tp), cfg.timing.N)
-        self.C, self.D = f.C, f.D[:, 0]
+    ``plants``: the continuous-time slow stage of each axis (default: the
+    configured models). Axes of different order share padded state arrays
+    (:func:`dualstage.plant.padded`): a lower-order axis's maps are zero there.
+    """
+
+    def __init__(self, cfg: Config, plants=None):
+        plants = plants if plants is not None else [slow_stage(m) for m in axis_models(cfg)]
+        n = max(p.nstates for p in plants)
+        tf, tp = [], []
+        for sys in plants:
+            f = discretize(sys, cfg.timing.Tf)
+            tf.append(_padded_responses(f, cfg.timing.M, n))
+            tp.append(_padded_responses(discretize(sys, cfg.timing.Tp), cfg.timing.N, n))
+        self.Phi, self.Gam = (np.array(x) for x in zip(*tf))  # (2, M + 1, n, n), (2, M + 1, n)
+        self.Phi_p, self.Gam_p = (np.array(x) for x in zip(*tp))
+        self.C = np.array([pad_columns(np.asarray(p.C, dtype=float), n) for p in plants])  # (2, 3, n)
+        self.D = np.array([np.asarray(p.D, dtype=float)[:, 0] for p in plants])  # (2, 3)
 
     def ticks(self, X: np.ndarray, v: np.ndarray) -> np.ndarray:
         """States at ticks 0..M of both axes: shape (M + 1, 2, n)."""
-        return np.einsum("mij,aj->mai", self.Phi, X) + self.Gam[:, None, :] * v[None, :, None]
+        return np.einsum("amij,aj->mai", self.Phi, X) + np.swapaxes(self.Gam, 0, 1) * v[None, :, None]
 
     def instants(self, X: np.ndarray, v: np.ndarray) -> np.ndarray:
         """States at the T_p instants 0..N of the step: shape (N + 1, 2, n)."""
-        return np.einsum("mij,aj->mai", self.Phi_p, X) + self.Gam_p[:, None, :] * v[None, :, None]
+        return np.einsum("amij,aj->mai", self.Phi_p, X) + np.swapaxes(self.Gam_p, 0, 1) * v[None, :, None]
 
     def outputs(self, states: np.ndarray, v: np.ndarray) -> np.ndarray:
         """z = (y, dy/dt, d2y/dt2) with command v: shape (..., 2, 3)."""
-        return states @ self.C.T + v[:, None] * self.D
+        return np.einsum("...ai,api->...ap", states, self.C) + v[:, None] * self.D
+
+
+def _padded_responses(model, steps: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_responses` of one axis, in a state padded with zeros to dimension n."""
+    Phi, Gam = _responses(model, steps)
+    k = model.n
+    P, G = np.zeros((steps + 1, n, n)), np.zeros((steps + 1, n))
+    P[:, :k, :k], G[:, :k] = Phi, Gam
+    return P, G
 
 
 GREEDY = -1  # ``planned`` count of :func:`machine` that asks for greedy machining
@@ -156,13 +180,14 @@ def simulate(controller: Controller, points: np.ndarray, reference: np.ndarray, 
     delta = cfg.stroke.delta
     total = len(points)
     mismatch, noise = cfg.simulation.mismatch, cfg.simulation.noise
-    tick = TickModel(cfg, slow_stage(perturbed(cfg.plant.slow, mismatch.natural_frequency, mismatch.damping)))
-    noise_std = np.array([noise.position, noise.velocity])
+    models = axis_models(cfg)
+    tick = TickModel(cfg, [slow_stage(perturbed(m, mismatch.natural_frequency, mismatch.damping)) for m in models])
+    noise_std = padded([state_noise(m, noise.position, noise.velocity, "simulation.noise.velocity") for m in models])
     noise_rng = np.random.default_rng(noise.seed)
     lag = float(np.exp(-Tf / cfg.plant.fast.time_constant_s))
     assert fast_stage(cfg.plant.fast).nstates == 1  # the lag above is this model's exact discretisation
     points = np.ascontiguousarray(points, dtype=float)
-    X = initial_state(reference)
+    X = initial_state(reference, cfg)
     problem = Problem(points=points, reference=reference, x0=X.copy())
     controller.reset(problem)
     max_steps = int(np.floor(cfg.simulation.time_limit_s / Ts)) + 1

@@ -36,7 +36,7 @@ class Problem:
 
     points: np.ndarray  # targets c_j, shape (J, 2), machining order
     reference: np.ndarray  # minimal-motion reference c-hat_j, shape (J, 2)
-    x0: np.ndarray  # initial slow-stage state, shape (2, n): one row per axis
+    x0: np.ndarray  # initial slow-stage state, shape (2, n): one row per axis, position first (plant.padded)
 
 
 @dataclass(frozen=True)
@@ -45,7 +45,7 @@ class Observation:
 
     k: int
     t: float
-    x: np.ndarray  # slow-stage state estimate, shape (2, n)
+    x: np.ndarray  # slow-stage state estimate, shape (2, n), position first; axis a's own order, zero after
     j: int  # points machined before t_k
 
 
@@ -87,29 +87,34 @@ class Controller(abc.ABC):
 
 
 class Resources:
-    """Shared, cached inputs a controller may ask for: the admissible set of a horizon nbar.
+    """Shared, cached inputs a controller may ask for: the admissible set of an axis and a horizon nbar.
 
     ``set_files`` are artifacts written by ``dualstage sets``; each is checked
     against the configuration (a stale or foreign artifact is refused) and
-    serves its own nbar. A horizon without a file is computed in process.
+    serves its own nbar, for every axis whose model it was built for (both,
+    when the axes share a model). A set without a file is computed in process.
     """
 
     def __init__(self, cfg, set_files: Iterable[str] = ()):
         from .. import sets
 
         self.cfg = cfg
-        self._sets: dict[int, Any] = {}
+        self._sets: dict[tuple[int, int], Any] = {}
         for path in set_files:
             aset = sets.load(path)
-            sets.check_params(aset.params, sets.set_params(cfg, aset.nbar), path)  # refuse a stale or foreign one
-            self._sets[aset.nbar] = aset
+            axes = [a for a in sets.set_axes(cfg) if aset.signature == sets.params_signature(sets.set_params(cfg, aset.nbar, a))]
+            if not axes:  # refuse a stale or foreign one, saying what differs (from the x axis's)
+                sets.check_params(aset.params, sets.set_params(cfg, aset.nbar, 0), path)
+            for a in axes:
+                self._sets[(a, aset.nbar)] = aset
 
-    def admissible_set(self, nbar: int):
+    def admissible_set(self, nbar: int, axis: int = 0):
         from .. import sets
 
-        if nbar not in self._sets:
-            self._sets[nbar] = sets.admissible_set(self.cfg, nbar)
-        return self._sets[nbar]
+        key = (axis if axis in sets.set_axes(self.cfg) else 0, nbar)  # axes with one model share one set
+        if key not in self._sets:
+            self._sets[key] = sets.admissible_set(self.cfg, nbar, key[0])
+        return self._sets[key]
 
 
 REGISTRY: dict[str, type[Controller]] = {}

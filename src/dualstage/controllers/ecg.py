@@ -88,8 +88,8 @@ class RegisterPlanner(PlanningController):
         from .. import governor  # solvers are loaded only when a controller is built
 
         super().__init__(name, params, cfg, resources)
-        self.model = governor.governor_model(resources.admissible_set(cfg.governor.nbar), cfg)
-        self.setup(self.plan_for(self.model))
+        self.models = [governor.governor_model(resources.admissible_set(cfg.governor.nbar, a), cfg) for a in range(2)]
+        self.setup([self.plan_for(m) for m in self.models])
 
     def plan_for(self, model) -> PlanModel:
         raise NotImplementedError
@@ -105,7 +105,7 @@ class ExtendedCommandGovernor(RegisterPlanner):
         from .. import governor
 
         super().__init__(name, params, cfg, resources)
-        self.reference_qps = [governor.ReferenceQP(self.model, cfg.tolerances) for _ in range(2)] if params.qp == "reference" else None
+        self.reference_qps = [governor.ReferenceQP(m, cfg.tolerances) for m in self.models] if params.qp == "reference" else None
 
     def plan_for(self, model) -> PlanModel:
         return ecg_plan(model)

@@ -55,16 +55,16 @@ class MpcModel:
     horizon: int
 
 
-def mpc_model(cfg, params: Params, terminal) -> MpcModel:
-    """Build the condensed prediction and rows from the prediction model, Y (tightened as the ECG's) and the terminal set."""
+def mpc_model(cfg, params: Params, terminal, axis: int = 0) -> MpcModel:
+    """Build the condensed prediction and rows of one axis from its prediction model, Y (tightened as the ECG's) and its terminal set."""
     from ..sets import bounds_at_instants, constrained_outputs, constraint_points, normalise, offset_maps, prediction_model, remove_redundant
 
-    model = prediction_model(cfg)
+    model = prediction_model(cfg, axis)
     A, B = model.A, model.B
     n, N = model.n, cfg.timing.N
     H = params.horizon or cfg.governor.nbar
-    lo, hi = bounds_at_instants(cfg)
-    maps, (_, left_limits) = offset_maps(cfg), constraint_points(cfg)
+    lo, hi = bounds_at_instants(cfg, axis, H - 1)  # its plan is an ECG plan of H - 1 blocks (sets.admitted_margins)
+    maps, (_, left_limits) = offset_maps(cfg, axis), constraint_points(cfg)
     dim = n + H
     X = np.hstack([np.eye(n), np.zeros((n, H))])  # x(sub-step) over (x0, u)
     rows, bounds, pos = [], [], []
@@ -130,5 +130,5 @@ class BoundedTrackingErrorMPC(PlanningController):
 
     def __init__(self, name, params, cfg, resources):
         super().__init__(name, params, cfg, resources)
-        self.model = mpc_model(cfg, params, resources.admissible_set(0))
-        self.setup(mpc_plan(self.model, params))
+        self.models = [mpc_model(cfg, params, resources.admissible_set(0, a), a) for a in range(2)]
+        self.setup([mpc_plan(m, params) for m in self.models])

@@ -92,14 +92,14 @@ class Plan:
 class AxisLP:
     """The LP of one axis for any schedule of K intervals (rows built vectorised, sparse)."""
 
-    def __init__(self, cfg, terminal):
+    def __init__(self, cfg, terminal, axis: int = 0):
         from ..sets import bounds_at_instants, offset_maps, prediction_model
 
-        m = prediction_model(cfg)
+        m = prediction_model(cfg, axis)
         self.A, self.B, self.C, self.D = m.A, m.B[:, 0], m.C, m.D[:, 0]
         self.n, self.N = m.n, cfg.timing.N
-        lo, hi = bounds_at_instants(cfg)  # Y shrunk for the set's constrained points: impose it at the same points
-        Gx, Gv = offset_maps(cfg)
+        lo, hi = bounds_at_instants(cfg, axis)  # Y shrunk for the set's constrained points: impose it at the same points
+        Gx, Gv = offset_maps(cfg, axis)
         self.inner = [(Gx[s], Gv[s]) for s in range(1, len(Gx) - 1)]  # the points inside each T_p sub-step
         tol = cfg.tolerances.verify  # an LP vertex sits on its bounds: keep it off Y by the acceptance tolerance
         self.z_lo, self.z_hi = lo + tol, hi - tol
@@ -242,9 +242,9 @@ def cut(points: np.ndarray, want: np.ndarray, M: int, span: float) -> np.ndarray
 class Planner:
     """Grow then compress a schedule of the whole pattern (module docstring)."""
 
-    def __init__(self, cfg, terminal, params: Params):
+    def __init__(self, cfg, terminals, params: Params):
         self.cfg, self.params = cfg, params
-        self.lp = AxisLP(cfg, terminal)
+        self.lps = [AxisLP(cfg, terminal, a) for a, terminal in enumerate(terminals)]  # x, y
         a = max(-cfg.limits.acceleration[0], cfg.limits.acceleration[1])
         self.half = cfg.stroke.delta - cfg.tolerances.stroke_box_margin - a * cfg.timing.Tp**2 / 8
         self.span = 2 * self.half - cfg.stroke.eps  # a box keeps eps of room, as the reference does (eq. 20)
@@ -253,10 +253,14 @@ class Planner:
     def _solve(self, points, x0, J, x_end=None):
         """Both axes' LPs for schedule J from states x0 (2, n): (u, x, slack per interval, worst axis)."""
         lo, hi = stroke_boxes(points, J, self.half)
-        out = [self.lp.solve(x0[a], J, lo[:, a], hi[:, a], None if x_end is None else x_end[a]) for a in range(2)]
+        from ..plant import pad_columns
+
+        n = [lp.n for lp in self.lps]  # an axis's own state: x0 and x_end are padded to the larger order (plant.padded)
+        out = [lp.solve(x0[a, : n[a]], J, lo[:, a], hi[:, a], None if x_end is None else x_end[a, : n[a]]) for a, lp in enumerate(self.lps)]
         if any(o is None for o in out):
             return None
-        return np.array([o[0] for o in out]), np.array([o[1] for o in out]), np.max([o[2] for o in out], axis=0)
+        states = np.array([pad_columns(o[1], x0.shape[1]) for o in out])
+        return np.array([o[0] for o in out]), states, np.max([o[2] for o in out], axis=0)
 
     def plan(self, points: np.ndarray, x0: np.ndarray) -> Plan:
         import time
@@ -371,7 +375,7 @@ class OfflinePlanner(Controller):
 
     def __init__(self, name, params, cfg, resources):
         super().__init__(name, params, cfg, resources)
-        self.planner = Planner(cfg, resources.admissible_set(0), params)
+        self.planner = Planner(cfg, [resources.admissible_set(0, a) for a in range(2)], params)
 
     def reset(self, problem: Problem) -> None:
         key = (np.asarray(problem.points, dtype=float).tobytes(), np.asarray(problem.x0, dtype=float).tobytes())

@@ -21,6 +21,7 @@ reports the split).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,7 +37,7 @@ machined within the current sampling period")."""
 
 @dataclass(frozen=True)
 class PlanModel:
-    """Everything a planning controller's QP needs that does not change between steps (both axes alike)."""
+    """Everything a planning controller's QP of one axis needs that does not change between steps."""
 
     Ax: np.ndarray  # admissibility rows, state part (m, n)
     Aw: np.ndarray  # ... plan part (m, nv)
@@ -57,7 +58,7 @@ class PlanModel:
         return np.vstack([self.Aw, self.pos_w])
 
 
-def row_successors(pm: PlanModel, cfg) -> np.ndarray:
+def row_successors(pm: PlanModel, cfg, axis: int = 0) -> np.ndarray:
     """For each row of the QP's constraints, the row that is the same constraint one T_s later (-1: none).
 
     A plan applied for T_s takes (x, w) to (x', shift w) with x' = A_N x + B_N v;
@@ -69,7 +70,7 @@ def row_successors(pm: PlanModel, cfg) -> np.ndarray:
     """
     from ..sets import prediction_model
 
-    model = prediction_model(cfg)
+    model = prediction_model(cfg, axis)
     n, nv = pm.Ax.shape[1], pm.Aw.shape[1]
     A_N, B_N = np.eye(n), np.zeros((n, 1))
     for _ in range(cfg.timing.N):
@@ -91,6 +92,39 @@ def row_successors(pm: PlanModel, cfg) -> np.ndarray:
     return successor
 
 
+def padded_plans(plans: list[PlanModel]) -> list[PlanModel]:
+    """The axes' plan models with a common state dimension and row count, so the compiled kernels run both at once.
+
+    A lower-order axis's state is padded with zeros (:func:`dualstage.plant.padded`):
+    its maps get zero columns there. An axis with fewer admissibility rows
+    gets rows 0 <= 1, which no plan can violate and no solver makes active.
+    """
+    from ..plant import pad_columns
+
+    n = max(pm.Ax.shape[1] for pm in plans)
+    m = max(len(pm.b) for pm in plans)
+    out = []
+    for pm in plans:
+        extra = m - len(pm.b)
+        out.append(
+            dataclasses.replace(
+                pm,
+                Ax=np.vstack([pad_columns(pm.Ax, n), np.zeros((extra, n))]),
+                Aw=np.vstack([pm.Aw, np.zeros((extra, pm.Aw.shape[1]))]),
+                b=np.r_[pm.b, np.ones(extra)],
+                pos_x=pad_columns(pm.pos_x, n),
+                Fx=pad_columns(pm.Fx, n),
+            )
+        )
+    return out
+
+
+def padded_successors(successor: np.ndarray, rows: int, padded_rows: int) -> np.ndarray:
+    """A :func:`row_successors` map of ``rows`` admissibility rows, for the plan padded to ``padded_rows``."""
+    moved = np.where(successor >= rows, successor + padded_rows - rows, successor)
+    return np.r_[moved[:rows], np.full(padded_rows - rows, -1, dtype=np.int64), moved[rows:]]
+
+
 class PlanningController(Controller):
     """A controller that re-plans w by one QP per axis per T_s (subclasses build the :class:`PlanModel`).
 
@@ -102,21 +136,25 @@ class PlanningController(Controller):
     enforces_constraints = True
     shifted_warm_start = True  # warm-start DAQP from the last active set carried one T_s on (row_successors)
 
-    def setup(self, plan_model: PlanModel) -> None:
+    def setup(self, plan_models: list[PlanModel]) -> None:
+        """Set up the QPs and the kernels' arrays from the plan model of each axis (x, y)."""
         from .. import governor  # solvers and compiled kernels are loaded only when a controller is built
 
         self.g = governor
         tol = self.cfg.tolerances
-        self.plan_model = plan_model
-        self.A = np.ascontiguousarray(plan_model.A)
-        successor = row_successors(plan_model, self.cfg) if self.shifted_warm_start else None
-        self.qps = [governor.DenseQP(plan_model.hessian, self.A, tol.solver, tol.verify, successor) for _ in range(2)]
+        padded = padded_plans(plan_models)
+        self.plan_model = pm = padded[0]
+        self.A = [np.ascontiguousarray(p.A) for p in padded]
+        self.qps = []
+        for a, (plan, p) in enumerate(zip(plan_models, padded)):
+            successor = padded_successors(row_successors(plan, self.cfg, a), len(plan.b), len(p.b)) if self.shifted_warm_start else None
+            self.qps.append(governor.DenseQP(p.hessian, self.A[a], tol.solver, tol.verify, successor))
         self.verify_tol = tol.verify
         rule = governor.StrokeRule.from_config(self.cfg)
         self.rule = (rule.reach, rule.half_box, rule.M)
         self.after = getattr(self.params, "eq21", EQ21_READINGS[0]) == "interval_end"
-        pm = plan_model
-        self.arrays = tuple(np.ascontiguousarray(a, dtype=float) for a in (pm.Ax, pm.b, pm.pos_x, pm.pos_w, pm.Fx, pm.Fr, pm.f_last, pm.shift))
+        stacked = tuple(np.array([getattr(p, k) for p in padded], dtype=float) for k in ("Ax", "b", "pos_x", "pos_w", "Fx", "Fr", "f_last"))
+        self.arrays = stacked + (np.ascontiguousarray(pm.shift, dtype=float),)
         self._compile()  # prepare compiles the index predictor and the boxes it calls
 
     def _compile(self) -> None:
@@ -126,7 +164,7 @@ class PlanningController(Controller):
         pts = np.zeros((2, 2))
         g = self.g
         out = g.prepare(True, np.zeros((2, nv)), np.zeros((2, n)), np.zeros(2), self.arrays, pts, pts, 0, 1.0, 1.0, 1, self.after)
-        g.excess(self.A, np.zeros(nv), out[5][0], out[6][0])
+        g.excess(self.A[0], np.zeros(nv), out[5][0], out[6][0])
         g.finish(np.zeros((2, n)), np.zeros((2, nv)), self.arrays[2], self.arrays[3], np.ascontiguousarray(pm.command, dtype=float))
 
     def reset(self, problem: Problem) -> None:
@@ -153,7 +191,7 @@ class PlanningController(Controller):
         for a in range(2):
             w, late = self.solve(a, x[a], f[a], lower[a], upper[a], r[a], box_lo[a], box_hi[a])
             lo, up = lower[a], upper[a]
-            plan[a], status = g.choose(w, shifted[a], lambda p: g.excess(self.A, p, lo, up), self.verify_tol, late)
+            plan[a], status = g.choose(w, shifted[a], lambda p: g.excess(self.A[a], p, lo, up), self.verify_tol, late)
             statuses.append(status)
         self.plan = plan
         predicted, command = g.finish(x, plan, self.arrays[2], self.arrays[3], self.command_vec)
