@@ -36,8 +36,8 @@ def aset(small_cfg):
 class Simulator:
     """Outputs z(t) of the slow stage under the register's commands, on a grid of T_p / FINE."""
 
-    def __init__(self, cfg, fine=FINE):
-        sys = slow_stage(cfg.plant.slow)
+    def __init__(self, cfg, fine=FINE, axis=0):
+        sys = slow_stage(cfg.plant.slow_axis(axis))
         self.C, self.D = np.asarray(sys.C), np.asarray(sys.D)
         n = sys.nstates
         big = np.zeros((n + 1, n + 1))
@@ -287,3 +287,88 @@ def test_redundancy_removal_keeps_the_set(aset, small_cfg):
         b = scipy.optimize.linprog(-c, A_ub=H_full, b_ub=h_full, bounds=(None, None), method="highs")
         assert a.status == 0 and b.status == 0
         assert a.fun == pytest.approx(b.fun, rel=1e-7, abs=1e-9)
+
+
+# -- higher-order, lightly damped models: the admitted-states inter-sample bound --------------------------
+
+RESONANT = "config/examples/resonant_stage.yaml"
+
+
+@pytest.fixture(scope="module")
+def resonant_cfg():
+    """The shipped example (x: 4th order with a 25 Hz, zeta 0.05 mode; y: 6 Hz second order), a short horizon."""
+    return load_config(RESONANT, overrides={"governor.nbar": 4})
+
+
+def test_local_bound_fails_for_the_resonant_axis_and_the_admitted_bound_is_used(resonant_cfg):
+    """The vertex bound leaves no room for the acceleration on the 4th-order axis; the bound over the admitted
+    states does, and on the second-order y axis the local bound (the default's) is kept."""
+    lo_local, hi_local = sets.local_margins(resonant_cfg, 0)
+    a_hi = resonant_cfg.limits.acceleration[1]
+    assert hi_local[2] > a_hi  # larger than the whole limit: Y would be empty
+    lo_m, hi_m = sets.intersample_margins(resonant_cfg, 0)
+    assert 0 < hi_m[2] < 0.3 * a_hi and 0 < lo_m[2] < 0.3 * a_hi
+    np.testing.assert_array_equal(sets.intersample_margins(resonant_cfg, 1)[1], sets.local_margins(resonant_cfg, 1)[1])
+
+
+@pytest.fixture(scope="module")
+def resonant_set(resonant_cfg):
+    return sets.admissible_set(resonant_cfg, axis=0)
+
+
+def test_resonant_points_inside_stay_in_y_between_samples(resonant_set, resonant_cfg):
+    """From points in the set (near its boundary too), the 4th-order trajectory stays in Y on a grid of T_p / 60
+    (finer than T_f / T_p... a 25 Hz period has 200 of its points); the tightened bounds hold at the constrained points."""
+    aset = resonant_set
+    fine = 60
+    sim = Simulator(resonant_cfg, fine=fine)
+    pts = sample_inside(aset, 40, seed=2)
+    z = sim.outputs(pts, aset.nbar, aset.kstar + 40)
+    q = resonant_cfg.sets.intersample_points
+    assert violation(z[:, :: fine // q], aset.z_lo_tight, aset.z_hi_tight).max() <= 1e-9
+    assert violation(z, aset.z_lo, aset.z_hi).max() <= 1e-9
+    # not vacuous: some trajectory uses most of the acceleration limit
+    assert np.abs(z[..., 2]).max() > 0.8 * resonant_cfg.limits.acceleration[1]
+
+
+def test_resonant_points_just_outside_violate(resonant_set, resonant_cfg):
+    """A point just past a facet (rows loosened by 1e-4 one at a time) breaks the imposed bounds or V'."""
+    aset = resonant_set
+    sim = Simulator(resonant_cfg, fine=2 * resonant_cfg.sets.intersample_points)
+    rng = np.random.default_rng(3)
+    for r in rng.choice(aset.rows_after, size=10, replace=False):
+        loose = dataclasses.replace(aset, h=aset.h + 1e-4 * (np.arange(aset.rows_after) == r))
+        p = scipy.optimize.linprog(-loose.H[r], A_ub=loose.H, b_ub=loose.h, bounds=(None, None), method="highs").x
+        assert aset.H[r] @ p > aset.h[r] + 1e-9
+        z = sim.at_constrained_points(p, loose.nbar, loose.kstar + 1, resonant_cfg.sets.intersample_points)
+        rho_bad = not (aset.rho_range[0] <= p[-1] <= aset.rho_range[1])
+        assert rho_bad or violation(z, aset.z_lo_tight, aset.z_hi_tight)[0] > 1e-9
+
+
+def test_paper_sampling_overshoots_on_the_resonant_axis(resonant_cfg):
+    """Without inter-sample treatment, admitted trajectories of the lightly damped axis leave Y between the T_p
+    instants (so the check above can fail)."""
+    paper = dataclasses.replace(resonant_cfg, sets=dataclasses.replace(resonant_cfg.sets, intersample="paper"))
+    pset = sets.admissible_set(paper, axis=0)
+    sim = Simulator(paper, fine=30)
+    z = sim.outputs(sample_inside(pset, 40, seed=4), pset.nbar, pset.kstar + 10)
+    assert violation(z[:, ::30], pset.z_lo, pset.z_hi).max() <= 1e-9
+    assert violation(z, pset.z_lo, pset.z_hi).max() > 1e-3
+
+
+def test_axes_with_different_models_get_different_sets(resonant_cfg):
+    """The y axis's set is its own (second order: dimension 2 + nbar + 1); a default configuration's axes share one."""
+    y = sets.admissible_set(resonant_cfg, axis=1)
+    assert y.n == 2 and sets.set_axes(resonant_cfg) == (0, 1)
+    assert sets.set_params(resonant_cfg, 4, 0) != sets.set_params(resonant_cfg, 4, 1)
+    default = load_config()
+    assert sets.set_axes(default) == (0,) and sets.set_params(default, 4, 1) == sets.set_params(default, 4, 0)
+
+
+def test_an_undersampled_mode_is_refused(resonant_cfg):
+    """A mode too fast for T_p (here N = 1: 35.6 ms, almost a 25 Hz period) leaves no bound: one clear error."""
+    from dualstage.errors import InputError
+
+    coarse = load_config(RESONANT, overrides={"governor.nbar": 2, "timing.N": 1, "sets.intersample_points": 1})
+    with pytest.raises(InputError, match="sets"):
+        sets.bounds_at_instants(coarse, 0)

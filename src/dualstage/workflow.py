@@ -93,3 +93,17 @@ def horizons(cfg: Config, controller: str) -> tuple[int, ...]:
 
     spec = cfg.controllers[controller]
     return tuple(REGISTRY[spec.kind].horizons(cfg, spec.params))
+
+
+def set_file(cfg: Config, nbar: int, axis: int = 0) -> str:
+    """The artifact of the admissible set of horizon nbar for an axis: one shared file when the axes share a model,
+    ``nbar{n}_x.npz`` and ``nbar{n}_y.npz`` when they differ (each built once, from its own model)."""
+    from .plant import axis_models
+
+    x, y = axis_models(cfg)
+    return f"results/sets/nbar{nbar}.npz" if x == y else f"results/sets/nbar{nbar}_{'xy'[axis]}.npz"
+
+
+def set_files(cfg: Config, controller: str) -> list[str]:
+    """The set artifacts a configured controller needs: per horizon, one shared file or one per axis."""
+    return sorted({set_file(cfg, n, a) for n in horizons(cfg, controller) for a in (0, 1)})

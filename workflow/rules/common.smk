@@ -8,5 +8,5 @@ def pattern_source(wildcards):
 
 
 def run_sets(wildcards):
-    """The admissible sets the controller uses, by horizon."""
-    return [f"results/sets/nbar{n}.npz" for n in dw.horizons(CFG, wildcards.controller)]
+    """The admissible sets the controller uses, by horizon (and by axis, when the axes' models differ)."""
+    return dw.set_files(CFG, wildcards.controller)
