@@ -14,6 +14,7 @@ from dualstage.config import load_config
 from dualstage.patterns import write_csv
 
 LIME = Path(__file__).resolve().parents[1] / "data" / "excellon" / "limesdr-usb-1v4-roundholes.drl"
+RESONANT = Path(__file__).resolve().parents[1] / "config" / "examples" / "resonant_stage.yaml"
 GOOD = "x,y\n0.10,0.10\n0.11,0.10\n0.12,0.11\n"
 
 
@@ -56,6 +57,10 @@ def case(tmp_path, name):
         "nbar-below-1": (["--set", "governor.nbar=0"], "config key 'governor.nbar': must be >= 1 (got 0)"),
         "unknown-controller": (["--controller", "pid"], "--controller: unknown controller 'pid' (configured: ecg, mpc"),
         "unknown-config-key": (["--set", "stroke.delt=0.02"], "config key 'stroke': unknown key ('delt' was unexpected; did you mean delta?)"),
+        "velocity-noise-on-a-resonant-model": (
+            ["--config", str(RESONANT), "--set", "simulation.noise.velocity=0.0001"],
+            "config key 'simulation.noise.velocity': must be 0 with a slow-stage model other than second_order",
+        ),
         "missing-pattern-file": (["--pattern", str(tmp_path / "nope.csv")], "nope.csv: no such pattern file"),
         "unknown-pattern-type": (["--pattern", str(tmp_path / "board.gbr")], "board.gbr: unknown pattern file type '.gbr'"),
     }
@@ -68,6 +73,10 @@ def case(tmp_path, name):
         stale = load_config(overrides={"limits.acceleration": [-5.0, 5.0]})
         sets.save(sets.admissible_set(stale, nbar=2), tmp_path / "s.npz")
         return ["--pattern", str(csv), "--set", "governor.nbar=2", "--set-file", str(tmp_path / "s.npz")], "s.npz: built from other parameters (limits differ); rebuild it"
+    if name == "set-of-the-other-axis-model":  # an artifact of a model neither axis has
+        other = load_config(str(RESONANT), overrides={"governor.nbar": 2})
+        sets.save(sets.admissible_set(other, nbar=2, axis=1), tmp_path / "s.npz")
+        return ["--pattern", str(csv), "--set", "governor.nbar=2", "--set-file", str(tmp_path / "s.npz")], "s.npz: built from other parameters (plant.slow differ); rebuild it"
     if name == "not-a-set-artifact":
         (tmp_path / "s.npz").write_text("not numpy")
         return ["--pattern", str(csv), "--set-file", str(tmp_path / "s.npz")], "s.npz: not a set artifact"
@@ -86,6 +95,7 @@ CASES = [
     "delta-not-above-eps", "v-max-not-positive", "M-below-1", "Ts-not-positive", "nbar-below-1",
     "unknown-controller", "unknown-config-key", "missing-pattern-file", "unknown-pattern-type",
     "stale-set-artifact", "not-a-set-artifact", "unwritable-output", "config-not-yaml",
+    "velocity-noise-on-a-resonant-model", "set-of-the-other-axis-model",
 ]  # fmt: skip
 
 

@@ -100,3 +100,33 @@ def test_beyond_the_paper_keeps_every_limit_on_every_pattern(name, cfg, resource
         if ctrl.enforces_constraints:
             assert (run.steps["status"] == "optimal").all(), pattern.name
         check_on_fine_grid(cfg, run, points)
+
+
+@pytest.fixture(scope="module")
+def resonant():
+    """The shipped example with axes that differ (x: 4th order, 25 Hz zeta 0.05 mode; y: 6 Hz second order)."""
+    from dualstage.controllers import Resources
+
+    cfg = load_config("config/examples/resonant_stage.yaml")
+    return cfg, Resources(cfg)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["ecg", "ecg_track", "mpc", "offline", "freqsplit", "freqsplit_tuned"])
+def test_every_controller_completes_the_resonant_stage_within_its_limits(name, resonant, small_pattern, small_reference):
+    """Each axis its own model and set: the pattern machined completely, no limit exceeded on the true T_f trajectory
+    of either axis (independent re-simulation, each axis with its own model)."""
+    from test_simulate import check_on_fine_grid
+
+    cfg, resources = resonant
+    spec = cfg.controllers[name]
+    ctrl = make(name, spec.kind, spec.params, cfg, resources)
+    run = simulate(ctrl, small_pattern, small_reference, cfg)
+    if ctrl.enforces_constraints:
+        assert (run.steps["status"] == "optimal").all()
+    check_on_fine_grid(cfg, run, small_pattern)
+
+
+def test_axes_with_one_model_share_one_set(cfg, resources):
+    """The y axis asks for the x axis's set when the models are equal (one set, computed once)."""
+    assert resources.admissible_set(cfg.governor.nbar, 1) is resources.admissible_set(cfg.governor.nbar, 0)

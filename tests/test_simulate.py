@@ -13,8 +13,8 @@ from dualstage.plant import slow_stage
 from dualstage.simulate import GREEDY, TickModel, machine, simulate
 
 
-def exact_step(cfg, dt):
-    sys = slow_stage(cfg.plant.slow)
+def exact_step(cfg, dt, axis=0):
+    sys = slow_stage(cfg.plant.slow_axis(axis))
     n = sys.nstates
     big = np.zeros((n + 1, n + 1))
     big[:n, :n], big[:n, n:] = sys.A, sys.B
@@ -80,37 +80,35 @@ def test_ecg_run_checked_on_the_fine_grid(cfg, ecg_run, small_pattern):
 
 
 def check_on_fine_grid(cfg, run, pattern):
-    """Re-simulate the logged commands independently on the T_f grid (matrix exponential, both axes):
+    """Re-simulate the logged commands independently on the T_f grid (matrix exponential, each axis its own model):
 
     positions match the log at every t_k, velocity and acceleration stay within Y at every tick, and
     every machined point is within delta of the true slow-stage position at its machining tick.
     """
-    small_pattern = pattern
     steps, machined = run.steps, run.machined
-    A, B, C, D = exact_step(cfg, cfg.timing.Tf)
     M, Tf = cfg.timing.M, cfg.timing.Tf
-    X = np.array([[small_pattern[0, 0], 0.0], [small_pattern[0, 1], 0.0]])
-    X[:, 0] = [steps["yx"][0], steps["yy"][0]]
     lo, hi = cfg.limits.z_lo, cfg.limits.z_hi
-    tick_pos = []
-    worst = -np.inf
-    for k in range(len(steps["k"])):
-        np.testing.assert_allclose(X[:, 0], [steps["yx"][k], steps["yy"][k]], atol=1e-12)
-        v = np.array([steps["vx"][k], steps["vy"][k]])
-        for m in range(M):
-            z = X @ C.T + v[:, None] * D
+    tick_pos = np.empty((len(steps["k"]) * M, 2))
+    for a, (y, v) in enumerate((("yx", "vx"), ("yy", "vy"))):
+        A, B, C, D = exact_step(cfg, Tf, a)
+        x = np.linalg.solve(np.eye(len(A)) - A, B) * steps[y][0]  # at rest at the first logged position
+        worst = -np.inf
+        for k in range(len(steps["k"])):
+            np.testing.assert_allclose(x[0], steps[y][k], atol=1e-12)
+            u = steps[v][k]
+            for m in range(M):
+                z = C @ x + D * u
+                worst = max(worst, np.max(np.maximum(z - hi, lo - z)))
+                x = A @ x + B * u
+                tick_pos[k * M + m, a] = x[0]
+            z = C @ x + D * u  # left limit at t_k+1
             worst = max(worst, np.max(np.maximum(z - hi, lo - z)))
-            X = X @ A.T + v[:, None] * B
-            tick_pos.append(X[:, 0].copy())
-        z = X @ C.T + v[:, None] * D  # left limit at t_k+1
-        worst = max(worst, np.max(np.maximum(z - hi, lo - z)))
-    assert worst <= 0.0, f"constraint exceeded by {worst} on the T_f grid"
-    tick_pos = np.array(tick_pos)
+        assert worst <= 0.0, f"constraint exceeded by {worst} on the T_f grid (axis {'xy'[a]})"
     ticks = np.round(machined["t"] / Tf).astype(int) - 1
-    gap = np.abs(small_pattern[machined["j"]] - tick_pos[ticks]).max()
+    gap = np.abs(pattern[machined["j"]] - tick_pos[ticks]).max()
     assert gap <= cfg.stroke.delta
     assert len(np.unique(ticks)) == len(ticks)  # one point per tick
-    assert np.array_equal(machined["j"], np.arange(len(small_pattern)))  # all, in order
+    assert np.array_equal(machined["j"], np.arange(len(pattern)))  # all, in order
 
 
 def test_time_limit_reports_incomplete(cfg, small_pattern, small_reference):

@@ -475,6 +475,7 @@ def _build(data: Mapping[str, Any]) -> Config:
         Noise(float(sim["noise"]["position"]), float(sim["noise"]["velocity"]), int(sim["noise"]["seed"])),
     )
     robust = Robust(**{k: float(v) for k, v in data["robust"].items()})
+    _check_velocity_noise(plant, (("simulation.noise.velocity", simulation.noise.velocity), ("robust.noise_velocity", robust.noise_velocity)))
     st_ = data["study"]
     study = Study(
         pattern=str(st_["pattern"]),
@@ -535,6 +536,19 @@ def _build(data: Mapping[str, Any]) -> Config:
         reference=reference,
         raw=_freeze(data),
     )
+
+
+def _check_velocity_noise(plant: Plant, values) -> None:
+    """A velocity measurement error needs a velocity state: the second-order servo's (y, dy/dt); another model's
+    state is y and coordinates without physical meaning (dualstage.plant.state_noise)."""
+    if all(isinstance(plant.slow_axis(a), SlowStage) for a in (0, 1)):
+        return
+    for key, value in values:
+        if value != 0.0:
+            raise ConfigError(
+                f"config key '{key}': must be 0 with a slow-stage model other than second_order (its state has no "
+                f"velocity; the position error is simulated on its first state) (got {value})"
+            )
 
 
 def _slow_model(spec: Mapping[str, Any], key: str) -> SlowModel:
