@@ -10,6 +10,8 @@ from pathlib import Path
 import pytest
 import yaml
 
+from dualstage.config import load_config
+
 pytestmark = pytest.mark.slow  # a tiny pipeline end to end: about 3 minutes
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -184,3 +186,13 @@ def test_the_report_holds_every_figure_and_table(project, tmp_path):
     shown = re.sub(r"<script.*?</script>", "", dom, flags=re.S)  # what the page rendered, not its data
     for category in ("Paper figures", "Tables", "Comparison", "Model mismatch", "Admissible set"):
         assert category in shown, f"the rendered report has no {category!r} section"
+
+
+def test_set_artifacts_are_per_axis_only_when_the_axes_differ():
+    """One shared file per horizon for the default (unchanged pipeline); one per axis for the resonant example."""
+    from dualstage import workflow
+
+    assert workflow.set_files(load_config(), "ecg") == ["results/sets/nbar40.npz"]
+    resonant = load_config("config/examples/resonant_stage.yaml")
+    assert workflow.set_files(resonant, "ecg") == ["results/sets/nbar40_x.npz", "results/sets/nbar40_y.npz"]
+    assert workflow.set_files(resonant, "mpc") == ["results/sets/nbar0_x.npz", "results/sets/nbar0_y.npz"]

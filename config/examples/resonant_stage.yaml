@@ -1,10 +1,10 @@
 # A machine whose axes differ: use with `dualstage ... --config config/examples/resonant_stage.yaml`
 # (merged over config/config.yaml; only the plant changes).
 #
-# NOT YET RUNNABLE END TO END: the configuration loads and its models are checked, but the
-# admissible set, the controllers and the simulator still assume one second-order model for both
-# axes. They take per-axis models of any order in the second phase of issue 14; until then
-# `dualstage sets` / `run` with this file fail, or use plant.slow for both axes.
+# Each axis has its own admissible set (`dualstage sets --axis x|y`; the workflow builds
+# results/sets/nbar{n}_x.npz and _y.npz), and the controllers and the simulator use each axis's
+# model. The x axis's inter-sample margins come from the admitted-states bound
+# (dualstage.sets.admitted_margins): the local vertex bound leaves no room for its acceleration.
 #
 # x axis: the 4 Hz, zeta 0.8 closed-loop servo of the default configuration, in series with a
 # lightly damped structural mode at 25 Hz, zeta 0.05 (the upper axis carrying the lower one):

@@ -28,7 +28,25 @@ def load(snakemake_config: Mapping[str, Any]) -> Config:
     Snakemake parses nested values as plain strings; they are read back as
     YAML scalars here, so that ``'0.02'`` is the number it was meant to be.
     """
-    return load_config(_scalars(snakemake_config))
+    return load_config(_unmixed(_scalars(snakemake_config)))
+
+
+def _unmixed(config: Mapping[str, Any]) -> Mapping[str, Any]:
+    """Snakemake merges ``--configfile`` over config/config.yaml key by key, so a ``plant.slow`` that names another
+    model still carries the default's second-order keys; they are dropped where they are the default's values (a
+    file of the package's own merge replaces the model: ``config._switches_model``)."""
+    slow = config.get("plant", {}).get("slow", {})
+    if slow.get("model", "second_order") == "second_order":
+        return config
+    default = load_config().to_dict()["plant"]["slow"]
+    kept = {k: v for k, v in slow.items() if not (k in default and k != "model" and default[k] == v and k not in _form_keys(slow["model"]))}
+    return {**config, "plant": {**config["plant"], "slow": kept}}
+
+
+def _form_keys(form: str) -> tuple[str, ...]:
+    from .realization import FORMS
+
+    return FORMS.get(form, ())
 
 
 def _scalars(value: Any) -> Any:
