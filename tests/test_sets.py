@@ -372,3 +372,18 @@ def test_an_undersampled_mode_is_refused(resonant_cfg):
     coarse = load_config(RESONANT, overrides={"governor.nbar": 2, "timing.N": 1, "sets.intersample_points": 1})
     with pytest.raises(InputError, match="sets"):
         sets.bounds_at_instants(coarse, 0)
+
+
+def test_robust_margins_refuse_an_unbounded_local_polytope():
+    """Order 6 (the resonant x axis with a second mode, 15 Hz zeta 0.1): one line naming 'robust', no traceback."""
+    from dualstage.errors import InputError
+
+    w = 2 * np.pi * np.array([4.0, 25.0, 15.0])
+    zeta = np.array([0.8, 0.05, 0.1])
+    poles = [[-z * x, x * np.sqrt(1 - z**2)] for x, z in zip(w, zeta)]
+    slow = {"model": "zeros_poles_gain", "zeros": [], "poles": poles, "gain": float(np.prod(w**2))}
+    cfg = load_config({"plant": {"slow": slow}}, overrides={"governor.nbar": 2, "robust.natural_frequency": 0.05})
+    with pytest.raises(sets.UnboundedPolytope):
+        sets.local_margins(cfg)
+    with pytest.raises(InputError, match="config key 'robust'.*order-6"):
+        sets.robust_margins(cfg)

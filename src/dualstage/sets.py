@@ -425,7 +425,13 @@ def robust_margins(cfg: Config, samples: int = 60, axis: int = 0) -> np.ndarray:
     rb = cfg.robust
     params = cfg.plant.slow_axis(axis)
     nominal = slow_stage(params)
-    vertices = admissible_vertices(cfg, axis=axis)
+    try:
+        vertices = admissible_vertices(cfg, axis=axis)
+    except UnboundedPolytope:
+        raise InputError(
+            f"config key 'robust': the robust margins are bounded over the local polytope, which is unbounded for the "
+            f"order-{nominal.nstates} model of the {AXIS_NAMES[axis]} axis; use robust margins with a model of order <= 4"
+        ) from None
     taus = np.linspace(0.0, cfg.timing.Ts, samples + 1)[1:]
     trues = [
         slow_stage(perturbed(params, fw, fz))
