@@ -387,3 +387,12 @@ def test_robust_margins_refuse_an_unbounded_local_polytope():
         sets.local_margins(cfg)
     with pytest.raises(InputError, match="config key 'robust'.*order-6"):
         sets.robust_margins(cfg)
+
+
+def test_admitted_bound_refuses_a_repeated_pole():
+    """A double pole (defective A) has no modal basis: one line naming the model's key."""
+    from dualstage.errors import InputError
+
+    cfg = load_config({"plant": {"slow": {"model": "transfer_function", "num": [400.0], "den": [1.0, 40.0, 400.0]}}}, overrides={"governor.nbar": 2})
+    with pytest.raises(InputError, match="config key 'plant.slow': a repeated pole"):
+        sets.admitted_margins(cfg)

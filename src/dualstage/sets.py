@@ -200,6 +200,7 @@ def tail_map(model: DiscreteModel, N: int, nbar: int) -> np.ndarray:
 
 # -- inter-sample excursion -------------------------------------------------------------------
 
+MODAL_COND = 1e6  # a modal basis worse conditioned than this is a repeated pole (the modal bound needs A diagonalisable)
 INTERSAMPLE_GRID = 8  # points per sub-interval of the admitted-states bound (its remainder falls as 1/grid^2)
 
 
@@ -323,6 +324,11 @@ def admitted_margins(cfg: Config, axis: int = 0, nbar: int | None = None, grid: 
     rows = np.einsum("jpi,kid->kjpd", E, starts)  # excess at (start k, point j, output p) over theta
     excess = support.maximum(np.concatenate([rows, -rows]).reshape(-1, base.dim)).reshape(2, -1, C.shape[0])
     lam, V = np.linalg.eig(A)
+    if np.linalg.cond(V) > MODAL_COND:
+        raise InputError(
+            f"config key 'plant.{'slow_y' if axis else 'slow'}': a repeated pole (its modes are not independent) leaves "
+            "no inter-sample bound for this model; separate the poles slightly"
+        )
     modes = np.linalg.solve(V, np.hstack([A, B]))  # a = modes @ xi
     amp = np.concatenate([modes.real, -modes.real, modes.imag, -modes.imag])
     amp_rows = np.einsum("mi,kid->kmd", amp, starts).reshape(-1, base.dim)
