@@ -265,7 +265,10 @@ def derivative_outputs(r: Realisation) -> tuple[np.ndarray, np.ndarray]:
     """C and D of z = (y, dy/dt, d2y/dt2) for a position model of relative degree >= 2."""
     A, B, C = r.A, r.B, r.C
     Cz = np.vstack([C, C @ A, C @ A @ A])
-    Dz = np.array([[0.0], [0.0], [(C @ A @ B)[0, 0]]])
+    cab = (C @ A @ B)[0, 0]
+    if abs(cab) <= RANK_TOL * np.linalg.norm(C @ A) * np.linalg.norm(B):  # relative degree >= 3: rounding, not feedthrough
+        cab = 0.0
+    Dz = np.array([[0.0], [0.0], [cab]])
     return Cz, Dz
 
 
