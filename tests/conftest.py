@@ -66,16 +66,19 @@ class CachedResources:
         package = Path(dualstage.__file__).parent
         self._code = hashlib.sha256(b"".join((package / name).read_bytes() for name in SET_SOURCES)).hexdigest()[:12]
 
-    def admissible_set(self, nbar: int):
+    def admissible_set(self, nbar: int, axis: int = 0):
         from dualstage import sets
         from dualstage.controllers import Resources
 
-        if nbar not in self._sets:
-            path = self.folder / f"nbar{nbar}-{sets.params_signature(sets.set_params(self.cfg, nbar))}-{self._code}.npz"
+        axis = axis if axis in sets.set_axes(self.cfg) else 0  # axes with one model share one set
+        if (axis, nbar) not in self._sets:
+            sig = sets.params_signature(sets.set_params(self.cfg, nbar, axis))
+            path = self.folder / f"nbar{nbar}-{sig}-{self._code}.npz"
             if not path.exists():
-                sets.save(sets.admissible_set(self.cfg, nbar), path)
-            self._sets[nbar] = Resources(self.cfg, [path]).admissible_set(nbar)  # the checked path a --set-file takes
-        return self._sets[nbar]
+                sets.save(sets.admissible_set(self.cfg, nbar, axis), path)
+            # read back through the checked path a --set-file takes
+            self._sets[(axis, nbar)] = Resources(self.cfg, [path]).admissible_set(nbar, axis)
+        return self._sets[(axis, nbar)]
 
 
 @pytest.fixture(scope="session")

@@ -519,6 +519,8 @@ def _build(data: Mapping[str, Any]) -> Config:
         fast=_section(FastStage, p["fast"]),
         slow_y=_slow_model(p["slow_y"], "plant.slow_y") if "slow_y" in p else None,
     )
+    noise = (("simulation.noise.velocity", c["simulation"].noise.velocity), ("robust.noise_velocity", c["robust"].noise_velocity))
+    _check_velocity_noise(plant, noise)
     patterns = {
         name: PatternSpec(name, spec["family"], MappingProxyType(validate_params(name, spec)))
         for name, spec in data["patterns"].items()
@@ -557,6 +559,19 @@ def _build(data: Mapping[str, Any]) -> Config:
         select=select,
         sweeps=MappingProxyType(sweeps),
     )
+
+
+def _check_velocity_noise(plant: Plant, values) -> None:
+    """A velocity measurement error needs a velocity state: the second-order servo's (y, dy/dt); another model's
+    state is y and coordinates without physical meaning (dualstage.plant.state_noise)."""
+    if all(isinstance(plant.slow_axis(a), SlowStage) for a in (0, 1)):
+        return
+    for key, value in values:
+        if value != 0.0:
+            raise ConfigError(
+                f"config key '{key}': must be 0 with a slow-stage model other than second_order (its state has no "
+                f"velocity; the position error is simulated on its first state) (got {value})"
+            )
 
 
 def _slow_model(spec: Mapping[str, Any], key: str) -> SlowModel:

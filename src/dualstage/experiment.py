@@ -99,7 +99,7 @@ def run(
     else:
         spec = cfg.controllers[controller] if isinstance(controller, str) else controller
         ctrl, params = make(spec.name, spec.kind, spec.params, cfg, resources), spec.params
-    x0 = initial_state(reference)
+    x0 = initial_state(reference, cfg)
     tuning = ctrl.tune(Problem(points=points, reference=reference, x0=x0))
     t0 = time.perf_counter()
     result = simulate(ctrl, points, reference, cfg, progress=progress)

@@ -28,7 +28,25 @@ def load(snakemake_config: Mapping[str, Any]) -> Config:
     Snakemake parses nested values as plain strings; they are read back as
     YAML scalars here, so that ``'0.02'`` is the number it was meant to be.
     """
-    return load_config(_scalars(snakemake_config))
+    return load_config(_unmixed(_scalars(snakemake_config)))
+
+
+def _unmixed(config: Mapping[str, Any]) -> Mapping[str, Any]:
+    """Snakemake merges ``--configfile`` over config/config.yaml key by key, so a ``plant.slow`` that names another
+    model still carries the default's second-order keys; they are dropped where they are the default's values (a
+    file of the package's own merge replaces the model: ``config._switches_model``)."""
+    slow = config.get("plant", {}).get("slow", {})
+    if slow.get("model", "second_order") == "second_order":
+        return config
+    default = load_config().to_dict()["plant"]["slow"]
+    kept = {k: v for k, v in slow.items() if not (k in default and k != "model" and default[k] == v and k not in _form_keys(slow["model"]))}
+    return {**config, "plant": {**config["plant"], "slow": kept}}
+
+
+def _form_keys(form: str) -> tuple[str, ...]:
+    from .realization import FORMS
+
+    return FORMS.get(form, ())
 
 
 def _scalars(value: Any) -> Any:
@@ -93,3 +111,17 @@ def horizons(cfg: Config, controller: str) -> tuple[int, ...]:
 
     spec = cfg.controllers[controller]
     return tuple(REGISTRY[spec.kind].horizons(cfg, spec.params))
+
+
+def set_file(cfg: Config, nbar: int, axis: int = 0) -> str:
+    """The artifact of the admissible set of horizon nbar for an axis: one shared file when the axes share a model,
+    ``nbar{n}_x.npz`` and ``nbar{n}_y.npz`` when they differ (each built once, from its own model)."""
+    from .plant import axis_models
+
+    x, y = axis_models(cfg)
+    return f"results/sets/nbar{nbar}.npz" if x == y else f"results/sets/nbar{nbar}_{'xy'[axis]}.npz"
+
+
+def set_files(cfg: Config, controller: str) -> list[str]:
+    """The set artifacts a configured controller needs: per horizon, one shared file or one per axis."""
+    return sorted({set_file(cfg, n, a) for n in horizons(cfg, controller) for a in (0, 1)})

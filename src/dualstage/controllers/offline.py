@@ -106,14 +106,14 @@ class AxisLP:
 
     KEEP = 64  # models kept (by K): the window sizes, and a few whole-pattern ones
 
-    def __init__(self, cfg, terminal):
+    def __init__(self, cfg, terminal, axis: int = 0):
         from ..sets import bounds_at_instants, offset_maps, prediction_model
 
-        m = prediction_model(cfg)
+        m = prediction_model(cfg, axis)
         self.A, self.B, self.C, self.D = m.A, m.B[:, 0], m.C, m.D[:, 0]
         self.n, self.N = m.n, cfg.timing.N
-        lo, hi = bounds_at_instants(cfg)  # Y shrunk for the set's constrained points: impose it at the same points
-        Gx, Gv = offset_maps(cfg)
+        lo, hi = bounds_at_instants(cfg, axis)  # Y shrunk for the set's constrained points: impose it at the same points
+        Gx, Gv = offset_maps(cfg, axis)
         self.inner = [(Gx[s], Gv[s]) for s in range(1, len(Gx) - 1)]  # the points inside each T_p sub-step
         tol = cfg.tolerances.verify  # an LP vertex sits on its bounds: keep it off Y by the acceptance tolerance
         self.z_lo, self.z_hi = lo + tol, hi - tol
@@ -277,9 +277,9 @@ def cut(points: np.ndarray, want: np.ndarray, M: int, span: float) -> np.ndarray
 class Planner:
     """Grow then compress a schedule of the whole pattern (module docstring)."""
 
-    def __init__(self, cfg, terminal, params: Params):
+    def __init__(self, cfg, terminals, params: Params):
         self.cfg, self.params = cfg, params
-        self.lp = AxisLP(cfg, terminal)
+        self.lps = [AxisLP(cfg, terminal, a) for a, terminal in enumerate(terminals)]  # x, y
         from ..governor import chord_bound
 
         self.half = cfg.stroke.delta - cfg.tolerances.stroke_box_margin - chord_bound(cfg)  # boxes at every T_p instant
@@ -289,10 +289,14 @@ class Planner:
     def _solve(self, points, x0, J, x_end=None):
         """Both axes' LPs for schedule J from states x0 (2, n): (u, x, slack per interval, worst axis)."""
         lo, hi = stroke_boxes(points, J, self.half)
-        out = [self.lp.solve(x0[a], J, lo[:, a], hi[:, a], None if x_end is None else x_end[a]) for a in range(2)]
+        from ..plant import pad_columns
+
+        n = [lp.n for lp in self.lps]  # an axis's own state: x0 and x_end are padded to the larger order (plant.padded)
+        out = [lp.solve(x0[a, : n[a]], J, lo[:, a], hi[:, a], None if x_end is None else x_end[a, : n[a]]) for a, lp in enumerate(self.lps)]
         if any(o is None for o in out):
             return None
-        return np.array([o[0] for o in out]), np.array([o[1] for o in out]), np.max([o[2] for o in out], axis=0)
+        states = np.array([pad_columns(o[1], x0.shape[1]) for o in out])
+        return np.array([o[0] for o in out]), states, np.max([o[2] for o in out], axis=0)
 
     def plan(self, points: np.ndarray, x0: np.ndarray, start: np.ndarray | None = None) -> Plan:
         """Grow then compress from ``start`` (boundaries J of a schedule, e.g. an online controller's), or from the
@@ -410,7 +414,7 @@ class OfflinePlanner(Controller):
 
     def __init__(self, name, params, cfg, resources):
         super().__init__(name, params, cfg, resources)
-        self.planner = Planner(cfg, resources.admissible_set(0), params)
+        self.planner = Planner(cfg, [resources.admissible_set(0, a) for a in range(2)], params)
         self.start = warm_start_spec(cfg, params.warm_start) if params.warm_start else None
 
     def reset(self, problem: Problem) -> None:
