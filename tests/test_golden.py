@@ -43,30 +43,56 @@ from dualstage.simulate import simulate
 
 HORIZON = 1500  # T_p sub-steps of the long-horizon O_inf: far beyond where the tail settles (kstar ~ 100)
 
+W_SERVO, LAG = 2 * np.pi * 4.0, 2 * np.pi * 20.0  # [rad/s] the default servo, and a 20 Hz amplifier lag in series
+THIRD_ORDER = {  # G(s) = w^2 p / ((s^2 + 2 zeta w s + w^2)(s + p)): relative degree 3, DC gain 1
+    "model": "transfer_function",
+    "num": [W_SERVO**2 * LAG],
+    "den": [float(c) for c in np.polymul([1.0, 2 * 0.8 * W_SERVO, W_SERVO**2], [1.0, LAG])],
+}
 CASES = {
     "nbar2-N2": {"governor.nbar": 2, "timing.N": 2},
     "nbar3-N2-slow": {"governor.nbar": 3, "timing.N": 2, "plant.slow.natural_frequency_hz": 2.5, "plant.slow.damping": 1.0},
     "nbar2-N3": {"governor.nbar": 2, "timing.N": 3},
+    "nbar2-N2-third-order": {"governor.nbar": 2, "timing.N": 2, "plant.slow": THIRD_ORDER},
 }
 
 
 @pytest.fixture(scope="module", params=list(CASES), ids=list(CASES))
 def case(request):
     cfg = load_config(overrides={**CASES[request.param], "sets.intersample": "paper"})
-    return cfg, Golden(cfg), sets.admissible_set(cfg)
+    gold, aset = Golden(cfg, CASES[request.param].get("plant.slow")), sets.admissible_set(cfg)
+    gold.use_package_state(aset.model.C[: gold.n], aset.model.D[: gold.n, 0])
+    return cfg, gold, aset
 
 
 # -- the paper's system, written down from the text ---------------------------------------------
 
 
-def servo(cfg):
-    """G(s) = w^2 / (s^2 + 2 zeta w s + w^2), state (y, dy/dt), outputs (y, dy/dt, d2y/dt2) (eq. 8, Sec. III)."""
-    w = 2 * np.pi * cfg.plant.slow.natural_frequency_hz
-    z = cfg.plant.slow.damping
-    A = np.array([[0.0, 1.0], [-w * w, -2 * z * w]])
-    B = np.array([0.0, w * w])
-    C = np.array([[1.0, 0.0], [0.0, 1.0], [-w * w, -2 * z * w]])  # d2y/dt2 = -w^2 y - 2 zeta w dy/dt + w^2 u
-    D = np.array([0.0, 0.0, w * w])
+def servo(cfg, tf=None):
+    """The slow stage G(s) = b / (s^n + a_(n-1) s^(n-1) + .. + a_0) (eq. 8, Sec. III) in phase variables.
+
+    The paper's servo w^2 / (s^2 + 2 zeta w s + w^2) of the configuration, or
+    the all-pole transfer function ``tf`` as written in the configuration file
+    (num, den). State (y, dy/dt, .., d^(n-1)y/dt^(n-1)), outputs (y, dy/dt,
+    d2y/dt2): a state entry while the order allows, else the model's last row,
+    d^n y/dt^n = -a . x + b u.
+    """
+    if tf is None:
+        w, z = 2 * np.pi * cfg.plant.slow.natural_frequency_hz, cfg.plant.slow.damping
+        num, den = np.array([w * w]), np.array([1.0, 2 * z * w, w * w])
+    else:
+        num, den = np.asarray(tf["num"], float), np.asarray(tf["den"], float)
+        assert len(num) == 1, "an all-pole model: the phase variables are then the derivatives of y"
+    n, b = len(den) - 1, num[0] / den[0]
+    A = np.eye(n, k=1)
+    A[-1] = -den[:0:-1] / den[0]  # -a_0 .. -a_(n-1)
+    B = np.eye(1, n, n - 1)[0] * b
+    C, D = np.zeros((3, n)), np.zeros(3)
+    for i in range(3):
+        if i < n:
+            C[i, i] = 1.0
+        else:  # i == n (order 2): acceleration = -a . x + b u
+            C[i], D[i] = A[-1], b
     return A, B, C, D
 
 
@@ -86,11 +112,11 @@ class Golden:
     to the state and to z, by running the augmented system (12)-(13) itself.
     """
 
-    def __init__(self, cfg):
+    def __init__(self, cfg, tf=None):
         self.cfg = cfg
         self.N, self.nbar = cfg.timing.N, cfg.governor.nbar
         self.L = self.nbar * self.N
-        A, B, self.C, self.D = servo(cfg)
+        A, B, self.C, self.D = servo(cfg, tf)
         self.Ap, self.Bp = zoh(A, B, cfg.timing.Ts / self.N)  # T_p = T_s / N (Sec. IV-A.1)
         self.n = len(A)
         L, n = self.L, self.n
@@ -103,6 +129,28 @@ class Golden:
                 self.E[k * self.N - ell - 1, k - 1] = 1.0
         self.dim_full = n + L + 1
         self.reduce = scipy.linalg.block_diag(np.eye(n), self.E, np.eye(1))  # theta -> zeta
+        self.T = np.eye(n)  # package state -> this state (phase variables); see use_package_state
+
+    def use_package_state(self, C_pkg, D_pkg):
+        """The package's state basis is its own (balanced, for a transfer function); this file's is (y, .., y^(n-1)).
+
+        For an all-pole model of order n <= 3 the package's outputs y, dy/dt,
+        d2y/dt2 are the first n phase variables, so T = C_pkg[:n] maps its state
+        to this one (D_pkg[:n] must then be 0): every comparison below goes
+        through T, and a wrong C in the package shows up as a wrong A or set.
+        """
+        assert np.all(D_pkg[: self.n] == 0)
+        self.T = np.asarray(C_pkg)[: self.n]
+
+    def to_package(self, theta):
+        """A point (x, blocks, rho) in this file's coordinates, in the package's (x = T^-1 x_gold)."""
+        theta = np.array(theta, dtype=float)
+        theta[..., : self.n] = np.linalg.solve(self.T, theta[..., : self.n].T).T
+        return theta
+
+    def state(self, x):
+        """A state in this file's coordinates, in the package's."""
+        return np.linalg.solve(self.T, x)
 
     def maps(self, steps):
         """(X, Z): x(s) = X[s] zeta and z(s) = Z[s] zeta, s = 0..steps-1 (the augmented system (3), stepped)."""
@@ -159,10 +207,12 @@ def ray_exit(H, h, origin, direction):
 
 def test_prediction_model_is_the_zoh_of_the_servo(case):
     cfg, gold, aset = case
-    np.testing.assert_allclose(aset.model.A, gold.Ap, atol=1e-13)
-    np.testing.assert_allclose(aset.model.B[:, 0], gold.Bp, atol=1e-13)
-    np.testing.assert_allclose(aset.model.C, gold.C, atol=1e-13)
-    np.testing.assert_allclose(aset.model.D[:, 0], gold.D, atol=1e-13)
+    T, Ti = gold.T, np.linalg.inv(gold.T)
+    scale = np.abs(gold.Ap).max()
+    np.testing.assert_allclose(T @ aset.model.A @ Ti, gold.Ap, atol=1e-13 * scale)
+    np.testing.assert_allclose(T @ aset.model.B[:, 0], gold.Bp, atol=1e-13 * scale)
+    np.testing.assert_allclose(aset.model.C @ Ti, gold.C, atol=1e-13 * np.abs(gold.C).max())
+    np.testing.assert_allclose(aset.model.D[:, 0], gold.D, atol=1e-13 * max(1.0, np.abs(gold.D).max()))
     assert aset.model.dt == pytest.approx(cfg.timing.Ts / cfg.timing.N, rel=1e-15)
 
 
@@ -171,10 +221,15 @@ def test_prediction_model_is_the_zoh_of_the_servo(case):
 
 def base_points(gold):
     """Points strictly inside: at rest mid-range, and moving with register offsets."""
-    nbar = gold.nbar
-    rest = np.r_[0.125, 0.0, np.zeros(nbar), 0.125]
-    moving = np.r_[0.1, 0.01, 0.001 * (-1.0) ** np.arange(nbar), 0.105]
+    nbar, still = gold.nbar, np.zeros(gold.n - 2)  # higher derivatives zero
+    rest = np.r_[0.125, 0.0, still, np.zeros(nbar), 0.125]
+    moving = np.r_[0.1, 0.01, still, 0.001 * (-1.0) ** np.arange(nbar), 0.105]
     return [rest, moving]
+
+
+def ray_scale(gold):
+    """Typical sizes along each coordinate (position, velocity, acceleration, blocks, rho) for random rays."""
+    return np.r_[0.1, 0.1, np.ones(gold.n - 2), np.full(gold.nbar, 0.02), 0.1]
 
 
 def test_admissible_set_matches_the_long_horizon_construction(case):
@@ -187,18 +242,19 @@ def test_admissible_set_matches_the_long_horizon_construction(case):
     cfg, gold, aset = case
     H, h, when = gold.set_rows()
     rng = np.random.default_rng(7)
-    scale = np.r_[0.1, 0.1, np.full(gold.nbar, 0.02), 0.1]
+    scale = ray_scale(gold)
     hits = {"register": 0, "tail": 0, "V'": 0}
-    along_rest = np.r_[1.0, 0.0, np.zeros(gold.nbar), 1.0]  # slides along the equilibria to V''s ends
+    along_rest = np.r_[1.0, np.zeros(gold.n - 1), np.zeros(gold.nbar), 1.0]  # slides along the equilibria to V''s ends
     for origin in base_points(gold):
         for d in [along_rest, -along_rest, *(rng.normal(size=len(origin)) * scale for _ in range(300))]:
             t_gold, row = ray_exit(H, h, origin, d)
-            t_pkg, _ = ray_exit(aset.H, aset.h, origin, d)
+            t_pkg, _ = ray_exit(aset.H, aset.h, gold.to_package(origin), gold.to_package(d))
             assert t_pkg == pytest.approx(t_gold, rel=1e-7, abs=1e-12)
             s = when[row]
             hits["V'" if s < 0 else "register" if s < gold.L else "tail"] += 1
             # and the point itself: just inside is in both, just outside in neither
-            assert aset.contains(origin + 0.999 * t_gold * d) and not aset.contains(origin + 1.001 * t_gold * d)
+            inside, outside = (gold.to_package(origin + f * t_gold * d) for f in (0.999, 1.001))
+            assert aset.contains(inside) and not aset.contains(outside)
     assert hits["register"] >= 20 and hits["tail"] >= 20 and hits["V'"] >= 2, hits
 
 
@@ -211,7 +267,7 @@ def test_set_is_not_finitely_implied_too_early(case):
     origin = base_points(gold)[1]
     gaps = []
     for _ in range(200):
-        d = rng.normal(size=len(origin)) * np.r_[0.1, 0.1, np.full(gold.nbar, 0.02), 0.1]
+        d = rng.normal(size=len(origin)) * ray_scale(gold)
         gaps.append(ray_exit(H_short, h_short, origin, d)[0] - ray_exit(H, h, origin, d)[0])
     assert max(gaps) > 1e-3  # so the previous test's tail hits are real
 
@@ -271,9 +327,10 @@ def test_predicted_positions(case):
     model = g.governor_model(aset, cfg)
     rng = np.random.default_rng(1)
     for _ in range(5):
-        x = np.r_[0.1 + 0.01 * rng.normal(), 0.05 * rng.normal()]
+        x = np.r_[0.1 + 0.01 * rng.normal(), 0.05 * rng.normal(), rng.normal(size=gold.n - 2)]
         w = np.r_[0.01 * rng.normal(size=gold.nbar), 0.12]
-        np.testing.assert_allclose(g.predicted_positions(model, x, w), gold.positions(x, w[:-1], w[-1]), atol=1e-14)
+        y_pkg = g.predicted_positions(model, gold.state(x), w)
+        np.testing.assert_allclose(y_pkg, gold.positions(x, w[:-1], w[-1]), atol=1e-14)
 
 
 QP_SCENARIOS = {
@@ -289,6 +346,7 @@ def test_qp_solution_and_command(case, scenario):
     cfg, gold, aset = case
     model = g.governor_model(aset, cfg)
     x, make_r, box = QP_SCENARIOS[scenario]
+    x = np.r_[x, np.zeros(gold.n - 2)]  # (position, velocity), higher derivatives zero
     r = make_r(gold.nbar)
     box_lo = np.full(gold.nbar + 1, -g.UNBOUNDED)
     box_hi = np.full(gold.nbar + 1, g.UNBOUNDED)
@@ -296,7 +354,7 @@ def test_qp_solution_and_command(case, scenario):
         first, last, half = box
         box_lo[first:last], box_hi[first:last] = x[0] - half, x[0] + half
     xb, rho, value = golden_qp(gold, x, r, box_lo, box_hi)
-    w = g.FastQP(model, cfg.tolerances).solve(x, r, box_lo, box_hi)
+    w = g.FastQP(model, cfg.tolerances).solve(gold.state(x), r, box_lo, box_hi)
     assert w is not None
     const = cfg.governor.Q * np.sum((gold.E @ desired(r)) ** 2) + cfg.governor.R * r[-1] ** 2
     assert g.cost(model, w, r) + const == pytest.approx(value, rel=1e-7, abs=1e-10)
@@ -314,7 +372,8 @@ def test_constant_admissible_reference_is_reached_in_finite_time(case):
     model = g.governor_model(aset, cfg)
     r0 = 0.13
     no_box = np.full(gold.nbar + 1, g.UNBOUNDED)
-    w = g.FastQP(model, cfg.tolerances).solve(np.array([r0, 0.0]), np.full(gold.nbar + 1, r0), -no_box, no_box)
+    at_rest = gold.state(np.r_[r0, np.zeros(gold.n - 1)])
+    w = g.FastQP(model, cfg.tolerances).solve(at_rest, np.full(gold.nbar + 1, r0), -no_box, no_box)
     np.testing.assert_allclose(w, np.r_[np.zeros(gold.nbar), r0], atol=1e-9)
 
 
@@ -371,8 +430,9 @@ def test_one_governor_step_end_to_end(case):
     M = 7  # few points per interval, so the schedule spreads over the horizon
     cfg_m = dataclasses.replace(cfg, timing=dataclasses.replace(cfg.timing, M=M))
     ctrl = make("ecg", "ecg", Params(), cfg_m, Resources(cfg_m))
-    x0 = np.array([[points[0, 0], 0.0], [points[0, 1], 0.0]])
-    ctrl.reset(Problem(points=points, reference=c_hat, x0=x0))
+    x0 = np.array([np.r_[points[0, a], np.zeros(gold.n - 1)] for a in range(2)])  # at rest, this file's state
+    in_package = lambda X: np.array([gold.state(xa) for xa in X])  # noqa: E731
+    ctrl.reset(Problem(points=points, reference=c_hat, x0=in_package(x0)))
 
     plan = np.array([np.r_[np.zeros(gold.nbar), x0[a, 0]] for a in range(2)])  # at rest: hold the start
     X, j, schedules = x0.copy(), 0, []
@@ -391,7 +451,7 @@ def test_one_governor_step_end_to_end(case):
             xb, rho, _ = golden_qp(gold, X[a], r[a], lo_a, hi_a)
             plan[a] = np.r_[xb[:: gold.N], rho]
             want.append(gold.C_bar @ xb + rho)
-        decision = ctrl.step(Observation(k=k, t=k * cfg.timing.Ts, x=X.copy(), j=j))
+        decision = ctrl.step(Observation(k=k, t=k * cfg.timing.Ts, x=in_package(X), j=j))
         assert decision.status == "optimal"
         np.testing.assert_allclose(decision.command, want, atol=2e-6)
         predicted = [gold.positions(X[a], plan[a, :-1], plan[a, -1]) for a in range(2)]
