@@ -7,7 +7,8 @@ paper's full shift register x-bar in R^(nbar N) with (A-bar_p, C-bar_p) of
 eq. (13) and the grouping of eq. (14); O_inf (4) is the intersection of the
 output constraints over a long horizon with V' (5); the QP (17) is posed in
 those full variables and solved by another solver (Clarabel through cvxpy,
-where the package uses DAQP). Small horizons (nbar = 2, 3; N = 2, 3) keep the
+where the package uses DAQP). Small horizons (nbar = 2, 3; N = 2, 3) and small
+plants (the servo; the servo with a first-order lag, third order) keep the
 construction checkable by hand, and Y is taken at the T_p instants only
 (``sets.intersample: paper``) so that it is exactly the limits of eq. (10).
 
@@ -211,7 +212,8 @@ def test_prediction_model_is_the_zoh_of_the_servo(case):
     scale = np.abs(gold.Ap).max()
     np.testing.assert_allclose(T @ aset.model.A @ Ti, gold.Ap, atol=1e-13 * scale)
     np.testing.assert_allclose(T @ aset.model.B[:, 0], gold.Bp, atol=1e-13 * scale)
-    np.testing.assert_allclose(aset.model.C @ Ti, gold.C, atol=1e-13 * np.abs(gold.C).max())
+    # (for order 3, T is C's own rows: this then checks only the rounding of T^-1)
+    np.testing.assert_allclose(aset.model.C @ Ti, gold.C, atol=1e-14 * np.linalg.norm(aset.model.C) * np.linalg.norm(Ti))
     np.testing.assert_allclose(aset.model.D[:, 0], gold.D, atol=1e-13 * max(1.0, np.abs(gold.D).max()))
     assert aset.model.dt == pytest.approx(cfg.timing.Ts / cfg.timing.N, rel=1e-15)
 
