@@ -22,7 +22,8 @@ ROOT = Path(__file__).resolve().parents[1]
 SNAKEMAKE = str(Path(sys.executable).with_name("snakemake"))
 PROFILES = {name: ROOT / "profiles" / name / "config.v8+.yaml" for name in ("slurm", "local")}
 RULE_FILES = sorted((ROOT / "workflow" / "rules").glob("*.smk"))
-SMALL = ROOT / ".ci" / "small-workflow.yaml"
+SMALL = ROOT / ".ci" / "small-sweep.yaml"  # what .ci/run sends through SLURM
+TARGET = "results/sweeps/ci/table.csv"
 
 
 def profile(name):
@@ -85,7 +86,7 @@ def project(tmp_path_factory):
 
 
 def dry_run(project, *args):
-    r = subprocess.run([SNAKEMAKE, "-n", *args, "--configfile", SMALL.name], cwd=project, capture_output=True, text=True)
+    r = subprocess.run([SNAKEMAKE, "-n", TARGET, *args, "--configfile", SMALL.name], cwd=project, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr[-3000:]
     return r.stdout + r.stderr
 
@@ -93,14 +94,14 @@ def dry_run(project, *args):
 @pytest.mark.slow  # a Snakefile parse each, seconds
 def test_local_profile_plans_the_workflow(project):
     out = dry_run(project, "--profile", "profiles/local")
-    assert re.search(r"^run\s+8$", out, re.M)  # the small workflow's 2 patterns x 4 controllers
+    assert re.search(r"^sweep_run\s+8$", out, re.M)  # the small sweep's 2 patterns x 2 controllers x 2 strokes
 
 
 @pytest.mark.slow
 def test_slurm_profile_plans_the_runs_in_groups(project):
     # what .ci/run submits: 8 runs, 4 to a scheduler job
     out = dry_run(project, "--profile", "profiles/slurm", "--cores", "2", "--group-components", "runs=4", "prepare=2")
-    assert re.search(r"^run\s+8$", out, re.M)
+    assert re.search(r"^sweep_run\s+8$", out, re.M)
     assert out.count("Group job runs ") == 2
     assert re.search(r"mem_mb=1000\b.*runtime=30\b", out)  # the run rule's own resources reach the job
 
