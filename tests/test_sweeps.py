@@ -179,7 +179,7 @@ def project(tmp_path_factory):
     shutil.copy(ROOT / "Snakefile", d)
     shutil.copytree(ROOT / "workflow", d / "workflow")
     shutil.copytree(ROOT / "config", d / "config")
-    (d / "tiny.yaml").write_text(yaml.safe_dump(TINY))
+    (d / "tiny.yaml").write_text(yaml.safe_dump(TINY, sort_keys=False))  # the swept keys in their order
     return d
 
 
@@ -188,12 +188,15 @@ def test_sweep_end_to_end_and_restart(project):
     dry = snakemake(project, "-n", TARGET)
     assert dry.returncode == 0, dry.stderr[-2000:]
     assert jobs(dry.stdout) == {"sweep_point": 4, "sweep_pattern": 1, "sweep_set": 2, "sweep_run": 4, "sweep_table": 1}
-    # interrupted after the first finished run, as by Ctrl-C
-    proc = subprocess.Popen([SNAKEMAKE, "-j1", TARGET, "--configfile", "tiny.yaml"], cwd=project, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, start_new_session=True)  # fmt: skip
+    # interrupted after the first run Snakemake has recorded as finished, as by Ctrl-C (a run directory in
+    # place but not yet recorded is Snakemake's to rerun: it cannot know the job ended)
+    log = project / "interrupted.log"
+    with open(log, "w") as out:
+        proc = subprocess.Popen([SNAKEMAKE, "-j1", TARGET, "--configfile", "tiny.yaml"], cwd=project, stdout=out,
+                                stderr=subprocess.STDOUT, start_new_session=True)  # fmt: skip
     runs = project / "results" / "sweeps" / "tiny" / "runs"
     deadline = time.monotonic() + 240
-    while not finished(runs) and time.monotonic() < deadline and proc.poll() is None:
+    while "(Rule: sweep_run)" not in log.read_text() and time.monotonic() < deadline and proc.poll() is None:
         time.sleep(0.2)
     os.killpg(proc.pid, signal.SIGINT)
     proc.wait(timeout=600)  # it stops the running job first (a busy machine: slow)
@@ -204,7 +207,8 @@ def test_sweep_end_to_end_and_restart(project):
     again = snakemake(project, "-n", "--rerun-incomplete", TARGET)
     assert again.returncode == 0, again.stderr[-2000:]
     assert jobs(again.stdout).get("sweep_run") == 4 - done  # only what is missing
-    assert "sweep_point" not in jobs(again.stdout)
+    points = project / "results" / "sweeps" / "tiny" / "points"
+    assert jobs(again.stdout).get("sweep_point", 0) == 4 - len(list(points.glob("*.yaml")))  # only those not yet written
     full = snakemake(project, "-j2", "--rerun-incomplete", TARGET)
     assert full.returncode == 0, full.stderr[-3000:]
 
