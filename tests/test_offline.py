@@ -114,12 +114,12 @@ def test_a_model_re_solved_with_new_bounds_agrees_with_a_fresh_one(planned_cfg, 
     squeezed = np.r_[J[0], J[np.minimum(np.arange(4, 15), 12)], J[-1]]  # every point three intervals earlier
 
     def window(lp, schedule):
-        lo, hi = stroke_boxes(small_pattern, schedule, Planner(planned_cfg, resources.admissible_set(0), Params()).half)
+        lo, hi = stroke_boxes(small_pattern, schedule, Planner(planned_cfg, [resources.admissible_set(0, a) for a in range(2)], Params()).half)
         return lp.solve(plan.x[0, 0], schedule, lo[:, 0], hi[:, 0], plan.x[0, 12])
 
-    kept = Planner(planned_cfg, resources.admissible_set(0), Params()).lp
+    kept = Planner(planned_cfg, [resources.admissible_set(0, a) for a in range(2)], Params()).lps[0]
     answers = [window(kept, s) for s in (J, squeezed, J)]  # each after the other's basis
-    fresh = [window(Planner(planned_cfg, resources.admissible_set(0), Params()).lp, s) for s in (J, squeezed)]
+    fresh = [window(Planner(planned_cfg, [resources.admissible_set(0, a) for a in range(2)], Params()).lps[0], s) for s in (J, squeezed)]
     assert len(kept.models) == 1  # one model for K = 12, re-solved
     assert answers[0][2].sum() <= 1e-9 and answers[2][2].sum() <= 1e-9 and fresh[0][2].sum() <= 1e-9
     assert answers[1][2].sum() > 1e-4  # three intervals too fast: it needs slack

@@ -193,7 +193,8 @@ def test_sweep_end_to_end_and_restart(project):
     log = project / "interrupted.log"
     with open(log, "w") as out:
         proc = subprocess.Popen([SNAKEMAKE, "-j1", TARGET, "--configfile", "tiny.yaml"], cwd=project, stdout=out,
-                                stderr=subprocess.STDOUT, start_new_session=True)  # fmt: skip
+                                stderr=subprocess.STDOUT, start_new_session=True,
+                                env={**os.environ, "PYTHONUNBUFFERED": "1"})  # its log as it happens, not at exit  # fmt: skip
     runs = project / "results" / "sweeps" / "tiny" / "runs"
     deadline = time.monotonic() + 240
     while "(Rule: sweep_run)" not in log.read_text() and time.monotonic() < deadline and proc.poll() is None:
