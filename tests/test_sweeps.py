@@ -183,6 +183,11 @@ def project(tmp_path_factory):
     return d
 
 
+def hear_ctrl_c():
+    """SIGINT as a terminal gives it: a test run in the background (``cmd &``, as CI may be) inherits it ignored."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.mark.slow
 def test_sweep_end_to_end_and_restart(project):
     dry = snakemake(project, "-n", TARGET)
@@ -193,7 +198,7 @@ def test_sweep_end_to_end_and_restart(project):
     log = project / "interrupted.log"
     with open(log, "w") as out:
         proc = subprocess.Popen([SNAKEMAKE, "-j1", TARGET, "--configfile", "tiny.yaml"], cwd=project, stdout=out,
-                                stderr=subprocess.STDOUT, start_new_session=True,
+                                stderr=subprocess.STDOUT, start_new_session=True, preexec_fn=hear_ctrl_c,
                                 env={**os.environ, "PYTHONUNBUFFERED": "1"})  # its log as it happens, not at exit  # fmt: skip
     runs = project / "results" / "sweeps" / "tiny" / "runs"
     deadline = time.monotonic() + 240
