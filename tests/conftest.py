@@ -54,31 +54,24 @@ def resources(cfg, request):
     """
     from dualstage.controllers import Resources
 
-    cache = getattr(request.config, "cache", None)
-    return Resources(cfg) if cache is None else CachedResources(cfg, cache.mkdir("dualstage-sets"))
+    class CachedResources(Resources):
+        def compute(self, nbar, axis):
+            from dualstage import sets
 
-
-class CachedResources:
-    """Resources whose sets are read from (or written to) a cache folder; see ``resources``."""
-
-    def __init__(self, cfg, folder: Path):
-        self.cfg, self.folder, self._sets = cfg, folder, {}
-        package = Path(dualstage.__file__).parent
-        self._code = hashlib.sha256(b"".join((package / name).read_bytes() for name in SET_SOURCES)).hexdigest()[:12]
-
-    def admissible_set(self, nbar: int, axis: int = 0):
-        from dualstage import sets
-        from dualstage.controllers import Resources
-
-        axis = axis if axis in sets.set_axes(self.cfg) else 0  # axes with one model share one set
-        if (axis, nbar) not in self._sets:
-            sig = sets.params_signature(sets.set_params(self.cfg, nbar, axis))
-            path = self.folder / f"nbar{nbar}-{sig}-{self._code}.npz"
+            path = folder / f"nbar{nbar}-{sets.params_signature(sets.set_params(cfg, nbar, axis))}-{code}.npz"
             if not path.exists():
-                sets.save(sets.admissible_set(self.cfg, nbar, axis), path)
-            # read back through the checked path a --set-file takes
-            self._sets[(axis, nbar)] = Resources(self.cfg, [path]).admissible_set(nbar, axis)
-        return self._sets[(axis, nbar)]
+                sets.save(super().compute(nbar, axis), path)
+            aset = sets.load(path)
+            sets.check_params(aset.params, sets.set_params(cfg, nbar, axis), path)  # as a --set-file is checked
+            return aset
+
+    cache = getattr(request.config, "cache", None)
+    if cache is None:
+        return Resources(cfg)
+    folder = cache.mkdir("dualstage-sets")
+    package = Path(dualstage.__file__).parent
+    code = hashlib.sha256(b"".join((package / name).read_bytes() for name in SET_SOURCES)).hexdigest()[:12]
+    return CachedResources(cfg)
 
 
 @pytest.fixture(scope="session")

@@ -124,8 +124,14 @@ class Resources:
 
         key = (axis if axis in sets.set_axes(self.cfg) else 0, nbar)  # axes with one model share one set
         if key not in self._sets:
-            self._sets[key] = sets.admissible_set(self.cfg, nbar, key[0])
+            self._sets[key] = self.compute(nbar, key[0])
         return self._sets[key]
+
+    def compute(self, nbar: int, axis: int):
+        """A set no artifact was given for (a subclass may fetch it from elsewhere, e.g. a cache)."""
+        from .. import sets
+
+        return sets.admissible_set(self.cfg, nbar, axis)
 
 
 REGISTRY: dict[str, type[Controller]] = {}
