@@ -334,6 +334,16 @@ def schema() -> dict[str, Any]:
     return yaml.safe_load(text)
 
 
+def value_at(data: Mapping[str, Any], key: str, default: Any = None) -> Any:
+    """The value at a dotted ``key`` of a nested mapping (``default`` if a part is missing)."""
+    node: Any = data
+    for part in key.split("."):
+        if not isinstance(node, Mapping) or part not in node:
+            return default
+        node = node[part]
+    return node
+
+
 def expand_dotted(overrides: Mapping[str, Any]) -> dict[str, Any]:
     """Turn ``{"stroke.delta": 0.02}`` into ``{"stroke": {"delta": 0.02}}``.
 

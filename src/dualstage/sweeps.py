@@ -33,6 +33,7 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
+from .config import value_at
 from .errors import ConfigError
 
 RESULTS = Path("results")
@@ -104,16 +105,6 @@ def from_spec(name: str, spec: Mapping[str, Any], patterns: tuple[str, ...], con
         ranges[key] = (lo, hi)
     samples = Samples(int(s["n"]), int(s["seed"]), str(s.get("method", "lhs")), MappingProxyType(ranges))
     return Sweep(name, patterns, controllers, None, samples)
-
-
-def value_at(data: Mapping[str, Any], key: str, default: Any = None) -> Any:
-    """The value at a dotted ``key`` of a nested mapping (``default`` if a part is missing)."""
-    node: Any = data
-    for part in key.split("."):
-        if not isinstance(node, Mapping) or part not in node:
-            return default
-        node = node[part]
-    return node
 
 
 def point_values(sweep: Sweep, base: Mapping[str, Any]) -> list[dict[str, Any]]:

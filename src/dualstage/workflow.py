@@ -18,7 +18,7 @@ from typing import Any, Mapping
 
 import yaml
 
-from .config import Config, load_config
+from .config import Config, load_config, value_at
 
 
 def load(snakemake_config: Mapping[str, Any]) -> Config:
@@ -89,10 +89,9 @@ def signature(cfg: Config, *keys: str) -> str:
     data = cfg.to_dict()
     picked = {"code": code_signature()}
     for key in keys:
-        node: Any = data
-        for part in key.split("."):
-            node = node[part]
-        picked[key] = node
+        picked[key] = value_at(data, key, default=KeyError)
+        if picked[key] is KeyError:  # a mistyped key would silently hash as absent
+            raise KeyError(f"signature: no config key {key!r}")
     return hashlib.sha256(json.dumps(picked, sort_keys=True).encode()).hexdigest()[:16]
 
 
