@@ -23,7 +23,8 @@ from functools import cache
 from importlib import resources
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, Mapping, get_type_hints
+from collections.abc import Mapping
+from typing import Any, get_type_hints
 
 import jsonschema
 import numpy as np
@@ -35,6 +36,7 @@ log = logging.getLogger(__name__)
 
 # config/config.yaml, shipped inside the package too (schema/default_config.yaml links to it)
 DEFAULT_CONFIG = Path(str(resources.files("dualstage").joinpath("schema/default_config.yaml")))
+_YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml's parser when built with it: same safe subset, ~10x faster
 
 
 @dataclass(frozen=True)
@@ -377,11 +379,18 @@ def _switches_model(base: Mapping[str, Any], override: Mapping[str, Any]) -> boo
     return "model" in override and override["model"] != base.get("model")
 
 
+@cache
+def _default_data() -> dict[str, Any]:
+    """The packaged defaults, parsed once per process (a sweep validates every point over them);
+    callers get copies (``merge`` deep-copies its base)."""
+    return read_yaml(DEFAULT_CONFIG) if DEFAULT_CONFIG.exists() else {}
+
+
 def read_yaml(path: str | Path) -> dict[str, Any]:
     """Read a YAML mapping, with a one-line error naming the file."""
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yaml.load(path.read_text(), Loader=_YAML_LOADER)
     except FileNotFoundError:
         raise ConfigError(f"{path}: no such configuration file") from None
     except yaml.YAMLError as err:
@@ -413,7 +422,7 @@ def load_config(
     ConfigError
         With a one-line message naming the key and its allowed range.
     """
-    base = read_yaml(DEFAULT_CONFIG) if DEFAULT_CONFIG.exists() else {}
+    base = _default_data()
     if source is None:
         data = base
     elif isinstance(source, Mapping):
@@ -425,9 +434,13 @@ def load_config(
     return _build(data)
 
 
+@cache
+def _validator() -> jsonschema.Draft202012Validator:
+    return jsonschema.Draft202012Validator(schema())
+
+
 def _validate_schema(data: Mapping[str, Any]) -> None:
-    validator = jsonschema.Draft202012Validator(schema())
-    errors = sorted(validator.iter_errors(data), key=lambda e: list(map(str, e.absolute_path)))
+    errors = sorted(_validator().iter_errors(data), key=lambda e: list(map(str, e.absolute_path)))
     if not errors:
         return
     err = jsonschema.exceptions.best_match(errors)
@@ -479,9 +492,15 @@ def _typed(hint: Any, value: Any) -> Any:
     return hint(value) if hint in (float, int, str) else value
 
 
+@cache
+def _hints(cls: type) -> dict[str, Any]:
+    """A dataclass's field types, evaluated once (the annotations are strings: ``from __future__``)."""
+    return get_type_hints(cls)
+
+
 def _section(cls: type, data: Mapping[str, Any]) -> Any:
     """A configuration section's dataclass from its (schema-valid) mapping; absent keys take the defaults."""
-    hints = get_type_hints(cls)
+    hints = _hints(cls)
     return cls(**{f.name: _typed(hints[f.name], data[f.name]) for f in dataclasses.fields(cls) if f.name in data})
 
 
@@ -496,7 +515,7 @@ OWN_BUILDERS = ("plant", "patterns", "controllers", "select", "sweeps")  # secti
 def _build(data: Mapping[str, Any]) -> Config:
     from .patterns import validate_params  # patterns know their own parameters
 
-    hints = get_type_hints(Config)
+    hints = _hints(Config)
     c = {f.name: _typed(hints[f.name], data[f.name]) for f in dataclasses.fields(Config) if f.name not in OWN_BUILDERS}
     limits, stroke, sets, tol = c["limits"], c["stroke"], c["sets"], c["tolerances"]
     for q in ("position", "velocity", "acceleration"):
