@@ -169,8 +169,8 @@ def finished(runs: Path) -> int:
     return sum(not f.parent.name.startswith(".") for f in runs.glob("*/*/*/run.json"))
 
 
-def snakemake(cwd, *args, **kw):
-    return subprocess.run([SNAKEMAKE, *args, "--configfile", "tiny.yaml"], cwd=cwd, capture_output=True, text=True, **kw)
+def snakemake(cwd, *args, configfile="tiny.yaml", **kw):
+    return subprocess.run([SNAKEMAKE, *args, "--configfile", configfile], cwd=cwd, capture_output=True, text=True, **kw)
 
 
 @pytest.fixture(scope="module")
@@ -192,7 +192,8 @@ def hear_ctrl_c():
 def test_sweep_end_to_end_and_restart(project):
     dry = snakemake(project, "-n", TARGET)
     assert dry.returncode == 0, dry.stderr[-2000:]
-    assert jobs(dry.stdout) == {"sweep_point": 4, "sweep_pattern": 1, "sweep_set": 2, "sweep_run": 4, "sweep_table": 1}
+    assert jobs(dry.stdout) == {"sweep_point": 4, "sweep_artifact_config": 3, "sweep_pattern": 1, "sweep_set": 2, "sweep_run": 4,
+                                "sweep_table": 1}  # fmt: skip
     # interrupted after the first run Snakemake has recorded as finished, as by Ctrl-C (a run directory in
     # place but not yet recorded is Snakemake's to rerun: it cannot know the job ended)
     log = project / "interrupted.log"
@@ -233,6 +234,13 @@ def test_sweep_end_to_end_and_restart(project):
     assert (project / "results/sweeps/tiny/recording.rrd").stat().st_size > 0
     nothing = snakemake(project, "-n", TARGET)
     assert "Nothing to be done" in nothing.stdout + nothing.stderr
+    # a value added in front of a grid: only its runs (the shared set and pattern are not rebuilt, though
+    # another point now comes first)
+    grown = {**TINY, "sweeps": {"tiny": {**TINY["sweeps"]["tiny"], "grid": {"stroke.delta": [0.015, 0.02, 0.03], "governor.nbar": [5, 10]}}}}
+    (project / "grown.yaml").write_text(yaml.safe_dump(grown, sort_keys=False))
+    more = snakemake(project, "-n", TARGET, configfile="grown.yaml")
+    assert more.returncode == 0, more.stderr[-2000:]
+    assert jobs(more.stdout) == {"sweep_point": 2, "sweep_run": 2, "sweep_table": 1}
 
 
 def test_the_documented_sweep_is_valid_and_the_size_it_says():

@@ -289,13 +289,17 @@ def cmd_sweep_point(args: argparse.Namespace) -> None:
     from . import sweeps
 
     cfg = _config(args)
-    try:
-        values = json.loads(args.point)
-    except json.JSONDecodeError as err:
-        raise InputError(f"--point: not a JSON object of dotted keys ({err.msg})") from None
-    if not isinstance(values, dict):
-        raise InputError(f"--point: must be a JSON object of dotted keys (got {args.point!r})")
-    point = sweeps.point_config(sweeps.base_config(cfg), values)
+    if args.for_artifact:
+        found = sweeps.point_for(cfg, args.for_artifact)
+        values, point = found.values, found.cfg
+    else:
+        try:
+            values = json.loads(args.point)
+        except json.JSONDecodeError as err:
+            raise InputError(f"--point: not a JSON object of dotted keys ({err.msg})") from None
+        if not isinstance(values, dict):
+            raise InputError(f"--point: must be a JSON object of dotted keys (got {args.point!r})")
+        point = sweeps.point_config(sweeps.base_config(cfg), values)
     data = sweeps.base_config(point)
     with atomic_file(args.out) as tmp:
         tmp.write_text(yaml.safe_dump(data, sort_keys=False))
@@ -542,7 +546,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = _add(sub, "sweep-point", "write one sweep point's configuration",
              "The configuration with a point's swept values (dotted keys, as JSON) applied, validated and\n"
              "written without its sweeps section; the workflow runs the point with --config on it.", cmd_sweep_point)  # fmt: skip
-    p.add_argument("--point", required=True, metavar="JSON", help='the swept values, e.g. \'{"stroke.delta": 0.02}\'')
+    which = p.add_mutually_exclusive_group(required=True)
+    which.add_argument("--point", metavar="JSON", help='the swept values, e.g. \'{"stroke.delta": 0.02}\'')
+    which.add_argument("--for", dest="for_artifact", metavar="FILE",
+                       help="a shared set or pattern file (results/sets/sig-....npz, results/patterns/sig-.../NAME.csv): "
+                            "the configuration of a configured sweep's point that reads it")  # fmt: skip
     p.add_argument("--out", required=True, metavar="POINT.yaml")
     _common(p)
 

@@ -300,6 +300,27 @@ def expand(cfg, name: str) -> Expansion:
 # -- the table -------------------------------------------------------------------------------
 
 
+def point_for(cfg, artifact: str | Path) -> Point:
+    """A point of a configured sweep whose runs read ``artifact`` (a set or pattern file of :func:`set_path`,
+    :func:`pattern_path`): any one builds it, as the file depends only on the values its signature hashes.
+
+    The workflow builds a shared artifact from the configuration this writes, not from a point's own
+    file, so that which point comes first (adding a grid value, running sweeps alone or together)
+    never changes the artifact rule's input and never rebuilds it.
+
+    Raises
+    ------
+    ConfigError
+        If no configured sweep reads it.
+    """
+    target = Path(artifact)
+    for name in cfg.sweeps:
+        for run in expand(cfg, name).runs:
+            if target == run.pattern_file or target in run.set_files:
+                return run.point
+    raise ConfigError(f"{artifact}: no configured sweep reads this set or pattern file")
+
+
 def finished(expansion: Expansion) -> Expansion:
     """The expansion restricted to the runs whose run directory is in place."""
     runs = tuple(r for r in expansion.runs if (r.path / "run.json").exists())

@@ -3,6 +3,8 @@
 # the signature of what they depend on, so runs that share a set share one artifact (a delta sweep
 # builds one set, an nbar sweep one per value), across sweeps too.
 
+import re
+
 from dualstage import sweeps as ds
 
 try:  # every point of every sweep validated before any work
@@ -11,6 +13,8 @@ except ConfigError as err:
     sys.exit(f"dualstage: error: {err}")
 SWEEP_SETS = {sig: need for e in SWEEPS.values() for sig, need in e.sets().items()}  # sig -> (point, nbar)
 SWEEP_PATTERNS = {key: point for e in SWEEPS.values() for key, point in e.patterns().items()}  # (sig, pattern) -> point
+# a shared file, by its path without the suffix -> the path (their configurations are named after them)
+SWEEP_ARTIFACTS = {str(f.with_suffix("")): str(f) for f in [*map(ds.set_path, SWEEP_SETS), *(ds.pattern_path(*k) for k in SWEEP_PATTERNS)]}
 SWEEP_RUNS = {str(r.path): r for e in SWEEPS.values() for r in e.runs}
 # a point's configuration depends on every section a run reads, not on the other sweeps
 POINT_SIG = dw.signature(CFG, *RUN_KEYS, "patterns", "controllers", "extensions")
@@ -49,10 +53,33 @@ rule sweep_point:
         "{params.dualstage} sweep-point --config {params.config} --point {params.values:q} --out {output} > {log} 2>&1"
 
 
+rule sweep_artifact_config:
+    """The configuration a shared set or pattern file is built from: that of any point that reads it, not
+    an input naming one (which point comes first changes with the grid and the sweeps configured)."""
+    output:
+        "{artifact}.config.yaml",
+    wildcard_constraints:
+        artifact="|".join(map(re.escape, SWEEP_ARTIFACTS)) or "(?!)",
+    localrule: True
+    threads: 1
+    resources:
+        mem_mb=500,
+        runtime=5,
+    params:
+        artifact=lambda w: SWEEP_ARTIFACTS[w.artifact],
+        code=dw.code_signature(),
+        dualstage=DUALSTAGE,
+        config=CONFIG_FILE,
+    log:
+        "results/logs/sweeps/artifacts/{artifact}.log",
+    shell:
+        "{params.dualstage} sweep-point --config {params.config} --for {params.artifact} --out {output} > {log} 2>&1"
+
+
 rule sweep_pattern:
     """A pattern as a sweep point configures it, shared by every point with the same pattern signature."""
     input:
-        config=lambda w: str(SWEEP_PATTERNS[(w.psig, w.pattern)].path),
+        config="results/patterns/sig-{psig}/{pattern}.config.yaml",
         source=sweep_pattern_source,
     output:
         "results/patterns/sig-{psig}/{pattern}.csv",
@@ -73,7 +100,7 @@ rule sweep_pattern:
 rule sweep_set:
     """An admissible set (eqs. 4, 5, 14) as a sweep point configures it, shared by every run with its signature."""
     input:
-        lambda w: str(SWEEP_SETS[w.ssig][0].path),
+        "results/sets/sig-{ssig}.config.yaml",
     output:
         "results/sets/sig-{ssig}.npz",
     threads: 1
