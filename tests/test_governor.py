@@ -102,6 +102,40 @@ def test_stroke_boxes_at_every_tp_instant():
     assert np.all(lo3[:, 3:5] == -g.UNBOUNDED)  # inside the empty interval 1: no box
 
 
+def test_excess_is_the_largest_violation_of_every_row():
+    """The compiled check against numpy on random rows and bounds, met and violated; a non-finite plan never passes."""
+    rng = np.random.default_rng(3)
+    A = rng.normal(size=(300, 41)) * (rng.uniform(size=(300, 41)) < 0.6)
+    for _ in range(50):
+        w = rng.normal(size=41)
+        y = A @ w
+        lower, upper = y - rng.uniform(-1e-6, 1.0, 300), y + rng.uniform(-1e-6, 1.0, 300)
+        want = max((y - upper).max(), (lower - y).max())
+        assert abs(g.excess(A, w, lower, upper) - want) <= 1e-12
+    for bad in (np.nan, np.inf):
+        w[7] = bad
+        assert g.excess(A, w, np.full(300, -g.INFINITE), np.full(300, g.INFINITE)) == np.inf
+
+
+def test_carry_active_moves_each_active_row_to_its_successor():
+    lam = np.array([0.0, 2.0, -1.0, 0.5, 0.0, -3.0])
+    successor = np.array([1, 0, 4, -1, 5, 2])
+    sense = np.full(6, 7, dtype=np.int32)
+    g.carry_active(lam, successor, sense)
+    # row 1 (upper) -> 0, row 2 (lower) -> 4, row 3 has no successor, row 5 (lower) -> 2
+    np.testing.assert_array_equal(sense, [g.DAQP_ACTIVE_UPPER, 0, g.DAQP_ACTIVE_LOWER, 0, g.DAQP_ACTIVE_LOWER, 0])
+
+
+def test_shift_source_is_the_shift_as_a_selection():
+    rng = np.random.default_rng(4)
+    for shift in (np.eye(6, k=1), np.eye(6, k=1) + np.diag([0, 0, 0, 0, 0, 1.0])):
+        source = g.shift_source(shift)
+        w = rng.normal(size=6)
+        np.testing.assert_array_equal(np.where(source >= 0, w[source], 0.0), shift @ w)
+    with pytest.raises(ValueError, match="select one"):
+        g.shift_source(0.5 * np.eye(3))
+
+
 class Shadow:
     """Wraps the ECG's solve: checks the compiled step's QP data against the Python path (FastQP), solves
     with both QP paths, records the largest difference of the commands and returns the fast answer."""

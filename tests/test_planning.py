@@ -88,9 +88,9 @@ def test_compiled_step_matches_the_python_path(name, cfg, resources, small_patte
     rule = g.StrokeRule.from_config(cfg)
     prepare, checked = g.prepare, []
 
-    def checked_prepare(first, plan, x, last, arrays, points, c_hat, j, reach, half, M, stride, after):
-        out = prepare(first, plan, x, last, arrays, points, c_hat, j, reach, half, M, stride, after)
-        shifted, J, r, box_lo, box_hi = out[:5]
+    def checked_prepare(first, plan, x, last, arrays, points, c_hat, j, reach, half, M, stride, after, buffers):
+        J = prepare(first, plan, x, last, arrays, points, c_hat, j, reach, half, M, stride, after, buffers)
+        shifted, _, r, box_lo, box_hi, lower, upper, f = buffers
         pm = ctrl.plan_model
         Y = np.array([np.r_[x[a, 0], pm.box_x @ x[a] + pm.box_w @ shifted[a]] for a in range(2)])
         want = g.targets(points, c_hat, j, Y, rule, after)
@@ -98,10 +98,17 @@ def test_compiled_step_matches_the_python_path(name, cfg, resources, small_patte
         np.testing.assert_array_equal(r, want.r)
         np.testing.assert_array_equal(box_lo, want.box_lo)
         np.testing.assert_array_equal(box_hi, want.box_hi)
+        np.testing.assert_array_equal(shifted, plan if first else plan @ pm.shift.T)
         if spec.kind != "mpc" and not first:
             np.testing.assert_allclose(shifted, np.array([g.shift(w) for w in plan]), atol=0)
+        for a in range(2):  # the QP's data: f = F_x x + F_r r + f_last v_(k-1), bounds b - A_x x and the boxes
+            np.testing.assert_allclose(f[a], pm.Fx @ x[a] + pm.Fr @ r[a] + pm.f_last * last[a], rtol=1e-12, atol=1e-12)
+            offset = pm.box_x @ x[a]
+            np.testing.assert_allclose(upper[a], np.r_[pm.b - pm.Ax @ x[a], box_hi[a] - offset], rtol=0, atol=1e-12)
+            np.testing.assert_allclose(lower[a, len(pm.b) :], box_lo[a] - offset, rtol=0, atol=1e-12)
+            assert np.all(lower[a, : len(pm.b)] == -g.INFINITE)
         checked.append(after)
-        return out
+        return J
 
     ctrl.g = type("Checked", (), {k: staticmethod(getattr(g, k)) for k in ("excess", "finish", "choose", "worst")})()
     ctrl.g.prepare = checked_prepare

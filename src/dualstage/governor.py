@@ -33,6 +33,7 @@ import numba
 import numpy as np
 
 from .config import Config, Tolerances
+from .controllers.base import STATUS_FALLBACK, STATUS_LATE, STATUS_OPTIMAL, STATUS_UNVERIFIED
 from .sets import AdmissibleSet
 
 UNBOUNDED = 1e3  # [m]: stands for "no stroke box" (positions are O(0.1 m))
@@ -174,8 +175,18 @@ def stroke_boxes(points, J, half, unbounded, stride):  # pragma: no cover - comp
     max c - half <= y <= min c + half.
     """
     L = J.shape[0] - 1
-    lo = np.full((2, L * stride), -unbounded)
-    hi = np.full((2, L * stride), unbounded)
+    lo = np.empty((2, L * stride))
+    hi = np.empty((2, L * stride))
+    fill_stroke_boxes(points, J, half, unbounded, stride, lo, hi)
+    return lo, hi
+
+
+@numba.njit(cache=True)
+def fill_stroke_boxes(points, J, half, unbounded, stride, lo, hi):  # pragma: no cover - compiled
+    """:func:`stroke_boxes` written into ``lo`` and ``hi`` (the step's buffers)."""
+    L = J.shape[0] - 1
+    lo[:] = -unbounded
+    hi[:] = unbounded
     for ell in range(L):
         if J[ell + 1] == J[ell]:
             continue
@@ -191,73 +202,142 @@ def stroke_boxes(points, J, half, unbounded, stride):  # pragma: no cover - comp
             for i in range(max(ell * stride - 1, 0), (ell + 1) * stride):
                 lo[a, i] = max(lo[a, i], box_lo)
                 hi[a, i] = min(hi[a, i], box_hi)
-    return lo, hi
 
 
 INFINITE = 1e30  # DAQP's "no bound"
 
 
-@numba.njit(cache=True)
-def prepare(first, plan, x, last, model_arrays, points, c_hat, j, reach, half, M, stride, after):  # pragma: no cover - compiled
-    """A planning step up to its QPs (:mod:`dualstage.controllers.planning`), both axes at once.
+# The step's kernels sum short products in any order (vectorised); a sum of n products changes by at most
+# ~n eps sum |a_i w_i| (~1e-15 here), far below every tolerance they are compared with.
+SUMS = {"reassoc", "contract"}
+
+
+def step_buffers(m: int, B: int, nv: int, stride: int) -> tuple[np.ndarray, ...]:
+    """What :func:`prepare` writes, allocated once per controller: shifted, Y, r, box_lo, box_hi, lower, upper, f."""
+    L = B // stride
+    shapes = ((2, nv), (2, B + 1), (2, L), (2, B), (2, B), (2, m + B), (2, m + B), (2, nv))
+    return tuple(np.zeros(shape) for shape in shapes)
+
+
+@numba.njit(cache=True, fastmath=SUMS)
+def prepare(first, plan, x, last, model_arrays, points, c_hat, j, reach, half, M, stride, after, buffers):  # pragma: no cover - compiled
+    """A planning step up to its QPs (:mod:`dualstage.controllers.planning`), both axes at once; returns J.
 
     The shifted plan, the predicted positions from it, the indexes J
     (:func:`predict_indexes`), the desired sequence r of eq. (21) in the
     reading ``after`` (False: c-hat at J_l; True: at J_(l+1)), the boxes
-    (:func:`stroke_boxes`), the QP's bounds and its linear term.
+    (:func:`stroke_boxes`), the QP's bounds and its linear term, written into
+    ``buffers`` (:func:`step_buffers`: shifted (2, nv), Y (2, B + 1), r (2, L),
+    box_lo (2, B), box_hi (2, B), lower (2, m + B), upper (2, m + B), f (2, nv)).
 
-    ``model_arrays`` = (Ax, b, box_x, box_w, Fx, Fr, f_last, shift), each but
-    the shift stacked per axis (axis a's in [a]: the axes may differ), the
-    positions at the B = L ``stride`` box instants. Returns (shifted (2, nv),
-    J (L + 1), r (2, L), box_lo (2, B), box_hi (2, B), lower (2, m + B),
-    upper (2, m + B), f (2, nv)).
+    ``model_arrays`` = (Ax, b, box_x, box_w, Fx, Fr, f_last, source), each but
+    the last stacked per axis (axis a's in [a]: the axes may differ), the
+    positions at the B = L ``stride`` box instants; the shift that carries a
+    plan one T_s on is a selection: shifted[i] = plan[source[i]] (0 where
+    source[i] < 0; :func:`shift_source`).
     """
-    Ax, b, box_x, box_w, Fx, Fr, f_last, shift = model_arrays
+    Ax, b, box_x, box_w, Fx, Fr, f_last, source = model_arrays
+    shifted, Y, r, box_lo, box_hi, lower, upper, f = buffers
     B = box_x.shape[1]
     L = B // stride
     m = b.shape[1]
-    shifted = plan.copy() if first else plan @ shift.T
-    Y = np.empty((2, B + 1))
-    Y[:, 0] = x[:, 0]
+    n = x.shape[1]
+    nv = plan.shape[1]
     for a in range(2):
-        Y[a, 1:] = box_x[a] @ x[a] + box_w[a] @ shifted[a]
+        for i in range(nv):
+            if first:
+                shifted[a, i] = plan[a, i]
+            else:
+                shifted[a, i] = plan[a, source[i]] if source[i] >= 0 else 0.0
+        Y[a, 0] = x[a, 0]
+        for i in range(B):
+            s = 0.0
+            for k in range(n):
+                s += box_x[a, i, k] * x[a, k]
+            for k in range(nv):
+                s += box_w[a, i, k] * shifted[a, k]
+            Y[a, i + 1] = s
     J = predict_indexes(points, j, Y, M, reach, stride)
-    box_lo, box_hi = stroke_boxes(points, J, half, UNBOUNDED, stride)
+    fill_stroke_boxes(points, J, half, UNBOUNDED, stride, box_lo, box_hi)
     last_point = c_hat.shape[0] - 1
-    r = np.empty((2, L))
     for ell in range(L):
         idx = min(J[ell + 1] if after else J[ell], last_point)
         r[0, ell], r[1, ell] = c_hat[idx, 0], c_hat[idx, 1]
-    lower = np.empty((2, m + B))
-    upper = np.empty((2, m + B))
-    f = np.empty((2, shifted.shape[1]))
     for a in range(2):
-        f[a] = Fx[a] @ x[a] + Fr[a] @ r[a]
-        upper[a, :m] = b[a] - Ax[a] @ x[a]
-        lower[a, :m] = -INFINITE
-        offset = box_x[a] @ x[a]
-        upper[a, m:] = box_hi[a] - offset
-        lower[a, m:] = box_lo[a] - offset
-        f[a] += f_last[a] * last[a]
-    return shifted, J, r, box_lo, box_hi, lower, upper, f
+        for i in range(nv):
+            s = f_last[a, i] * last[a]
+            for k in range(n):
+                s += Fx[a, i, k] * x[a, k]
+            for k in range(L):
+                s += Fr[a, i, k] * r[a, k]
+            f[a, i] = s
+        for i in range(m):
+            s = b[a, i]
+            for k in range(n):
+                s -= Ax[a, i, k] * x[a, k]
+            upper[a, i] = s
+            lower[a, i] = -INFINITE
+        for i in range(B):
+            offset = 0.0
+            for k in range(n):
+                offset += box_x[a, i, k] * x[a, k]
+            upper[a, m + i] = box_hi[a, i] - offset
+            lower[a, m + i] = box_lo[a, i] - offset
+    return J
 
 
-@numba.njit(cache=True)
+def shift_source(shift: np.ndarray) -> np.ndarray:
+    """The plan's shift (a 0/1 matrix with at most one 1 per row) as the selection :func:`prepare` applies."""
+    ones = shift == 1.0
+    if not (np.all(ones | (shift == 0.0)) and np.all(ones.sum(axis=1) <= 1)):
+        raise ValueError("a plan's shift must select one earlier entry (or none) per entry")
+    return np.where(ones.any(axis=1), ones.argmax(axis=1), -1).astype(np.int64)
+
+
+@numba.njit(cache=True, fastmath=SUMS)
 def excess(A, w, lower, upper):  # pragma: no cover - compiled
-    """Largest violation of lower <= A w <= upper (<= 0: met)."""
-    y = A @ w
-    return max((y - upper).max(), (lower - y).max())
+    """Largest violation of lower <= A w <= upper over every row (<= 0: met; inf if w is not finite)."""
+    for k in range(w.shape[0]):
+        if not np.isfinite(w[k]):
+            return np.inf
+    worst = -np.inf
+    for i in range(A.shape[0]):
+        s = 0.0
+        for k in range(A.shape[1]):
+            s += A[i, k] * w[k]
+        worst = max(worst, s - upper[i], lower[i] - s)
+    return worst
 
 
 @numba.njit(cache=True)
+def carry_active(lam, successor, sense):  # pragma: no cover - compiled
+    """The last active set carried one T_s on (:class:`DenseQP`): row i active at its bound -> row successor[i]."""
+    sense[:] = 0
+    for i in range(lam.shape[0]):
+        to = successor[i]
+        if lam[i] != 0.0 and to >= 0:
+            sense[to] = DAQP_ACTIVE_UPPER if lam[i] > 0 else DAQP_ACTIVE_LOWER
+
+
+@numba.njit(cache=True, fastmath=SUMS)
 def finish(x, plan, pos_x, pos_w, command):  # pragma: no cover - compiled
     """Predicted positions y(t_k..t_k+L) (2, L + 1) and the commands (2,) of the applied plan (pos_x, pos_w per axis)."""
-    L = pos_x.shape[1]
+    L, n = pos_x.shape[1], x.shape[1]
+    nv = plan.shape[1]
     Y = np.empty((2, L + 1))
-    Y[:, 0] = x[:, 0]
+    v = np.zeros(2)
     for a in range(2):
-        Y[a, 1:] = pos_x[a] @ x[a] + pos_w[a] @ plan[a]
-    return Y, plan @ command
+        Y[a, 0] = x[a, 0]
+        for ell in range(L):
+            s = 0.0
+            for k in range(n):
+                s += pos_x[a, ell, k] * x[a, k]
+            for k in range(nv):
+                s += pos_w[a, ell, k] * plan[a, k]
+            Y[a, ell + 1] = s
+        for k in range(nv):
+            v[a] += command[k] * plan[a, k]
+    return Y, v
 
 
 @dataclass(frozen=True)
@@ -318,8 +398,6 @@ def choose(candidate, shifted: np.ndarray, violation, tol: float, late: bool = F
     constraint violation, and the status says which was applied and whether
     the fallback verified.
     """
-    from .controllers.base import STATUS_FALLBACK, STATUS_LATE, STATUS_OPTIMAL, STATUS_UNVERIFIED
-
     if candidate is not None:
         return candidate, STATUS_OPTIMAL
     if violation(shifted) > tol:
@@ -327,12 +405,12 @@ def choose(candidate, shifted: np.ndarray, violation, tol: float, late: bool = F
     return shifted, STATUS_LATE if late else STATUS_FALLBACK
 
 
+STATUS_ORDER = (STATUS_UNVERIFIED, STATUS_FALLBACK, STATUS_LATE, STATUS_OPTIMAL)  # least reassuring first
+
+
 def worst(statuses) -> str:
     """The status of a step from those of its axes: the least reassuring one."""
-    from .controllers.base import STATUS_FALLBACK, STATUS_LATE, STATUS_OPTIMAL, STATUS_UNVERIFIED
-
-    order = (STATUS_UNVERIFIED, STATUS_FALLBACK, STATUS_LATE, STATUS_OPTIMAL)
-    return min(statuses, key=order.index)
+    return min(statuses, key=STATUS_ORDER.index)
 
 
 def constraint_bounds(model: GovernorModel, x: np.ndarray, box_lo: np.ndarray, box_hi: np.ndarray):
@@ -373,16 +451,13 @@ class DenseQP:
         self.check_tol = check_tol
         self.successor = successor
         self.lam = None  # the last optimum's multipliers (> 0: upper bound active, < 0: lower)
+        self.carried = np.zeros(m, dtype=np.int32)  # the warm start's sense, rewritten every step
 
     def _shifted_start(self) -> np.ndarray | None:
         if self.successor is None or self.lam is None:
             return None
-        active = np.flatnonzero(self.lam)
-        to = self.successor[active]
-        keep = to >= 0
-        sense = np.zeros(len(self.cold), dtype=np.int32)
-        sense[to[keep]] = np.where(self.lam[active[keep]] > 0, DAQP_ACTIVE_UPPER, DAQP_ACTIVE_LOWER)
-        return sense
+        carry_active(self.lam, self.successor, self.carried)
+        return self.carried
 
     def solve(self, f: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray | None:
         """The optimum, or None if the solver did not find a point that meets the constraints.

@@ -150,6 +150,8 @@ class PlanningController(Controller):
         padded = padded_plans(plan_models)
         self.plan_model = pm = padded[0]
         self.A = [np.ascontiguousarray(p.A) for p in padded]
+        if np.array_equal(self.A[0], self.A[1]):  # one model for both axes: one copy, still in cache for the second
+            self.A[1] = self.A[0]
         self.qps = []
         for a, (plan, p) in enumerate(zip(plan_models, padded)):
             successor = padded_successors(row_successors(plan, self.cfg, a), len(plan.b), len(p.b)) if self.shifted_warm_start else None
@@ -159,8 +161,9 @@ class PlanningController(Controller):
         self.rule = (rule.reach, rule.half_box, rule.M, rule.stride)
         self.after = getattr(self.params, "eq21", EQ21_READINGS[0]) == "interval_end"
         stack = lambda keys: tuple(np.array([getattr(p, k) for p in padded], dtype=float) for k in keys)  # noqa: E731
-        self.arrays = stack(("Ax", "b", "box_x", "box_w", "Fx", "Fr", "f_last")) + (np.ascontiguousarray(pm.shift, dtype=float),)
+        self.arrays = stack(("Ax", "b", "box_x", "box_w", "Fx", "Fr", "f_last")) + (governor.shift_source(pm.shift),)
         self.positions = stack(("pos_x", "pos_w"))
+        self.buffers = governor.step_buffers(len(pm.b), pm.box_w.shape[0], pm.Aw.shape[1], rule.stride)
         self._compile()  # prepare compiles the index predictor and the boxes it calls
 
     def _compile(self) -> None:
@@ -169,8 +172,10 @@ class PlanningController(Controller):
         nv, n = pm.Aw.shape[1], pm.Ax.shape[1]
         pts = np.zeros((2, 2))
         g = self.g
-        out = g.prepare(True, np.zeros((2, nv)), np.zeros((2, n)), np.zeros(2), self.arrays, pts, pts, 0, 1.0, 1.0, 1, self.rule[3], self.after)
-        g.excess(self.A[0], np.zeros(nv), out[5][0], out[6][0])
+        g.prepare(True, np.zeros((2, nv)), np.zeros((2, n)), np.zeros(2), self.arrays, pts, pts, 0, 1.0, 1.0, 1, self.rule[3], self.after, self.buffers)
+        lower, upper = self.buffers[5:7]
+        g.excess(self.A[0], np.zeros(nv), lower[0], upper[0])
+        g.carry_active(np.zeros(len(lower[0])), np.full(len(lower[0]), -1), np.zeros(len(lower[0]), dtype=np.int32))
         g.finish(np.zeros((2, n)), np.zeros((2, nv)), *self.positions, np.ascontiguousarray(pm.command, dtype=float))
 
     def reset(self, problem: Problem) -> None:
@@ -189,9 +194,8 @@ class PlanningController(Controller):
         g = self.g
         x = obs.x
         reach, half, M, stride = self.rule
-        shifted, J, r, box_lo, box_hi, lower, upper, f = g.prepare(
-            obs.k == 0, self.plan, x, self.last, self.arrays, self.points, self.c_hat, obs.j, reach, half, M, stride, self.after
-        )
+        J = g.prepare(obs.k == 0, self.plan, x, self.last, self.arrays, self.points, self.c_hat, obs.j, reach, half, M, stride, self.after, self.buffers)
+        shifted, _, r, box_lo, box_hi, lower, upper, f = self.buffers
         plan = np.empty_like(shifted)
         statuses = []
         for a in range(2):
