@@ -150,7 +150,8 @@ controllers:        # name -> kind (a registered controller) and its parameters;
     kind: ecg_track # beyond the paper: the ECG's plan and P-tilde, cost on the predicted positions
     tracking_weight: 1.0  # q on (y(t_k+l) - r(t_k+l))^2 [1/m^2]; our tuning (as the MPC's)
     end_weight: 0.01      # R on (r(t_k+nbar) - rho)^2 [1/m^2]; the ECG's R, eq. (17)
-    rate_weight: 0.01     # q_du on (v_i - v_(i-1))^2 [1/m^2]; our tuning (as the MPC's)
+    rate_weight: 0.001    # q_du on (v_i - v_(i-1))^2 [1/m^2]; our tuning: the largest of 0.01, 0.003, 0.001 at
+                          # which it is at or below the MPC on every pattern (docs/beyond-the-paper.md)
     eq21: interval_end    # reading of eq. (21): the paper's sentence, faster on every pattern (docs/beyond-the-paper.md)
   ecg_track_eq21_machined_by:
     kind: ecg_track # the same, eq. (21) read as the formula (the paper ECG's default)

@@ -34,7 +34,7 @@ from .planning import PlanModel
 class Params:
     tracking_weight: float = 1.0  # q [1/m^2]: predicted positions against the desired sequence (21)
     end_weight: float = 0.01  # R [1/m^2]: rho against r(t_k+nbar), as the ECG's R (eq. 17)
-    rate_weight: float = 0.01  # q_du [1/m^2]: change of command between T_s steps
+    rate_weight: float = 0.001  # q_du [1/m^2]: change of command between T_s steps (config: why this value)
     eq21: str = "interval_end"  # the reading of eq. (21) (planning.EQ21_READINGS); faster on every shipped pattern
 
     def __post_init__(self):
