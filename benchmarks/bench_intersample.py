@@ -44,7 +44,7 @@ def main():
         build = time.perf_counter() - t0
         margin = 0.0 if mode == "paper" else sets.intersample_margins(cfg)[1][1] / cfg.limits.velocity[1] * 100
         resources = Resources(cfg)
-        resources._sets[aset.nbar] = aset
+        resources._sets[(0, aset.nbar)] = aset  # both axes share the model: one set (Resources.admissible_set)
         for cname in args.controllers:
             cells, worst = [], -np.inf
             for pname, (points, reference) in problems.items():
