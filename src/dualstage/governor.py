@@ -249,14 +249,7 @@ def prepare(first, plan, x, last, model_arrays, points, c_hat, j, reach, half, M
                 shifted[a, i] = plan[a, i]
             else:
                 shifted[a, i] = plan[a, source[i]] if source[i] >= 0 else 0.0
-        Y[a, 0] = x[a, 0]
-        for i in range(B):
-            s = 0.0
-            for k in range(n):
-                s += box_x[a, i, k] * x[a, k]
-            for k in range(nv):
-                s += box_w[a, i, k] * shifted[a, k]
-            Y[a, i + 1] = s
+        positions_into(x[a], shifted[a], box_x[a], box_w[a], Y[a])
     J = predict_indexes(points, j, Y, M, reach, stride)
     fill_stroke_boxes(points, J, half, UNBOUNDED, stride, box_lo, box_hi)
     last_point = c_hat.shape[0] - 1
@@ -322,22 +315,26 @@ def carry_active(lam, successor, sense):  # pragma: no cover - compiled
 @numba.njit(cache=True, fastmath=SUMS)
 def finish(x, plan, pos_x, pos_w, command):  # pragma: no cover - compiled
     """Predicted positions y(t_k..t_k+L) (2, L + 1) and the commands (2,) of the applied plan (pos_x, pos_w per axis)."""
-    L, n = pos_x.shape[1], x.shape[1]
-    nv = plan.shape[1]
-    Y = np.empty((2, L + 1))
+    Y = np.empty((2, pos_x.shape[1] + 1))
     v = np.zeros(2)
     for a in range(2):
-        Y[a, 0] = x[a, 0]
-        for ell in range(L):
-            s = 0.0
-            for k in range(n):
-                s += pos_x[a, ell, k] * x[a, k]
-            for k in range(nv):
-                s += pos_w[a, ell, k] * plan[a, k]
-            Y[a, ell + 1] = s
-        for k in range(nv):
+        positions_into(x[a], plan[a], pos_x[a], pos_w[a], Y[a])
+        for k in range(plan.shape[1]):
             v[a] += command[k] * plan[a, k]
     return Y, v
+
+
+@numba.njit(cache=True, fastmath=SUMS)
+def positions_into(x, w, maps_x, maps_w, out):  # pragma: no cover - compiled
+    """out = (y now, maps_x[i] x + maps_w[i] w for every i): one axis's predicted positions under plan w."""
+    out[0] = x[0]
+    for i in range(maps_x.shape[0]):
+        s = 0.0
+        for k in range(x.shape[0]):
+            s += maps_x[i, k] * x[k]
+        for k in range(w.shape[0]):
+            s += maps_w[i, k] * w[k]
+        out[i + 1] = s
 
 
 @dataclass(frozen=True)
