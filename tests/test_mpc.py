@@ -102,3 +102,36 @@ def test_shifted_solution_is_feasible(cfg, ctrl):
 def test_params_validated():
     with pytest.raises(ValueError, match="tracking_weight"):
         Params(tracking_weight=0.0)
+
+
+@pytest.mark.slow
+def test_a_fast_servo_builds_and_keeps_the_feasible_set():
+    """A 10 Hz servo's condensed rows once sent the redundancy removal into an endless loop (an LP answer
+    whose ray met an already kept row first, a near tie): it must end, and keep the feasible set."""
+    import signal
+
+    from dualstage.config import load_config
+    from dualstage.controllers import Resources
+    from dualstage.controllers.mpc import mpc_model
+
+    fast = load_config(overrides={"plant.slow.natural_frequency_hz": 10.0})
+    terminal = Resources(fast).admissible_set(0)
+
+    def stuck(signum, frame):
+        raise TimeoutError("mpc_model did not end in 300 s")
+
+    previous = signal.signal(signal.SIGALRM, stuck)
+    signal.alarm(300)  # seconds on this machine when idle; the loop never ended
+    try:
+        m = mpc_model(fast, Params(), terminal)
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+    full = mpc_model_rows(fast, terminal, m.horizon)
+    rng = np.random.default_rng(1)
+    H_kept = np.hstack([m.Gx, m.Gu])
+    for _ in range(10):
+        c = rng.normal(size=H_kept.shape[1])
+        a = scipy.optimize.linprog(-c, A_ub=H_kept, b_ub=m.g, bounds=(None, None), method="highs")
+        b = scipy.optimize.linprog(-c, A_ub=full[0], b_ub=full[1], bounds=(None, None), method="highs")
+        assert a.fun == pytest.approx(b.fun, rel=1e-7, abs=1e-9)

@@ -731,6 +731,9 @@ def remove_redundant(H: np.ndarray, h: np.ndarray, rays: int = 4000, seed: int =
                 break
             j, _ = first_hit(centre, (x - centre)[None, :])
             j = int(j[0]) if j.size else i
+            if irredundant[j]:  # no progress (a near tie at x, rounding): the same LP would come back; keep i
+                irredundant[i] = True
+                break
             irredundant[j] = True
             cost[j] = h[j]
             highs.changeColCost(j, h[j])
