@@ -8,7 +8,7 @@ Orders: 2, the default 4 Hz, zeta 0.8 servo; 4, that servo in series with a
 bound used (local vertices or the admitted states, sets.intersample_margins)
 and its acceleration margin, kstar, rows before and after redundancy removal,
 and the median wall time of `dualstage.sets.admissible_set` over the repeats
-(in process, after one warm-up; the margin cache is cleared before each run,
+(in process, after one warm-up; the margin and unshrunk-set caches are cleared before each run,
 so every time includes the margins).
 """
 
@@ -59,6 +59,7 @@ def main():
         runs = []
         for _ in range(args.repeats):
             sets._MARGINS.clear()
+            sets._UNSHRUNK.clear()
             runs.append(sets.admissible_set(cfg))
         med = {k: statistics.median(r.timings[k] for r in runs) for k in ("total_s", "margins_s", "redundancy_s")}
         a = runs[0]

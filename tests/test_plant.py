@@ -174,10 +174,9 @@ def test_normalize_scales_the_dc_gain_and_says_so(caplog):
 
 
 def test_perturbed_general_model_scales_time():
-    """A natural-frequency error e on a general model is G(s / (1 + e)); a damping error is refused."""
+    """A natural-frequency error e on a general model is G(s / (1 + e))."""
     import control
 
-    from dualstage.errors import InputError
     from dualstage.plant import perturbed
 
     m = _model({"model": "transfer_function", "num": NUM4, "den": DEN4.tolist()})
@@ -185,8 +184,34 @@ def test_perturbed_general_model_scales_time():
     for w in (2.0, W25):  # the same position response 10 % faster; its derivatives scale by 1.1 and 1.1^2
         expect = control.evalfr(slow_stage(m), 1j * w)[:, 0] * np.array([1.0, 1.1, 1.21])
         np.testing.assert_allclose(control.evalfr(fast, 1j * w * 1.1)[:, 0], expect, rtol=1e-9)
-    with pytest.raises(InputError, match="damping error"):
-        perturbed(m, 0.0, 0.1)
+
+
+def _observability(sys):
+    A, C = np.asarray(sys.A), np.asarray(sys.C)[:1]
+    return np.vstack([C @ np.linalg.matrix_power(A, i) for i in range(A.shape[0])])
+
+
+@pytest.mark.parametrize("fw, fz", [(0.0, 0.2), (0.1, -0.2), (-0.2, 0.2)])
+def test_perturbed_general_model_per_mode(fw, fz):
+    """Each pair's frequency and damping ratio scaled, DC gain 1, in the nominal model's coordinates (the
+    same state: the same output and free derivatives), and on a second-order model in another form exactly
+    the servo's perturbation."""
+    import control
+
+    from dualstage.plant import perturbed
+
+    m = _model({"model": "transfer_function", "num": NUM4, "den": DEN4.tolist()})
+    p = slow_stage(perturbed(m, fw, fz))
+    pairs = sorted((abs(q), -q.real / abs(q)) for q in p.poles() if q.imag > 0)
+    np.testing.assert_allclose(pairs, [(W4 * (1 + fw), Z4 * (1 + fz)), (W25 * (1 + fw), Z25 * (1 + fz))], rtol=1e-9)
+    np.testing.assert_allclose(dc_gain(p), [1.0, 0.0, 0.0], atol=1e-9)
+    nominal = slow_stage(m)
+    np.testing.assert_allclose(_observability(p), _observability(nominal), rtol=1e-9, atol=1e-9 * np.abs(_observability(nominal)).max())
+    servo = _model({"model": "transfer_function", "num": [W4**2], "den": [1.0, 2 * Z4 * W4, W4**2]})
+    exact = slow_stage(perturbed(SlowStage(4.0, 0.8), fw, fz))
+    general = slow_stage(perturbed(servo, fw, fz))
+    for w in (3.0, 30.0):
+        np.testing.assert_allclose(control.evalfr(general, 1j * w)[:, 0], control.evalfr(exact, 1j * w)[:, 0], rtol=1e-9)
 
 
 def test_per_axis_models():

@@ -374,19 +374,39 @@ def test_an_undersampled_mode_is_refused(resonant_cfg):
         sets.bounds_at_instants(coarse, 0)
 
 
-def test_robust_margins_refuse_an_unbounded_local_polytope():
-    """Order 6 (the resonant x axis with a second mode, 15 Hz zeta 0.1): one line naming 'robust', no traceback."""
-    from dualstage.errors import InputError
+@pytest.mark.slow
+def test_robust_margins_over_the_admitted_states():
+    """Order 6 (the resonant x axis with a second mode, 15 Hz zeta 0.1): the local polytope is unbounded, so the
+    robust margins are LP maxima over the states the unshrunk set admits; no sampled state of that set and no
+    perturbed plant of the bound's box strays further within a step (a second method: sampling)."""
+    import scipy.optimize
+
+    from dualstage.plant import perturbed, slow_stage
 
     w = 2 * np.pi * np.array([4.0, 25.0, 15.0])
     zeta = np.array([0.8, 0.05, 0.1])
     poles = [[-z * x, x * np.sqrt(1 - z**2)] for x, z in zip(w, zeta)]
     slow = {"model": "zeros_poles_gain", "zeros": [], "poles": poles, "gain": float(np.prod(w**2))}
-    cfg = load_config({"plant": {"slow": slow}}, overrides={"governor.nbar": 2, "robust.natural_frequency": 0.05})
+    cfg = load_config({"plant": {"slow": slow}}, overrides={"governor.nbar": 2, "robust.natural_frequency": 0.05, "robust.damping": 0.1})
     with pytest.raises(sets.UnboundedPolytope):
         sets.local_margins(cfg)
-    with pytest.raises(InputError, match="config key 'robust'.*order-6"):
-        sets.robust_margins(cfg)
+    margin = sets.robust_margins(cfg, samples=12)
+    assert np.all(np.isfinite(margin)) and np.all(margin > 0)
+    base = sets.unshrunk_set(cfg, 0, cfg.governor.nbar)
+    start = sets._start_maps(cfg, 0, base.nbar)[0]
+    nominal = slow_stage(cfg.plant.slow)
+    trues = [slow_stage(perturbed(cfg.plant.slow, fw, fz)) for fw in (-0.05, 0.05) for fz in (-0.1, 0.1)]
+    rng = np.random.default_rng(5)
+    worst = np.zeros(3)
+    for _ in range(40):  # vertices of the admitted states, in random directions
+        theta = scipy.optimize.linprog(rng.normal(size=base.dim), A_ub=base.H, b_ub=base.h, bounds=(None, None)).x
+        xi = start @ theta
+        for tau in np.linspace(0.0, cfg.timing.Ts, 13)[1:]:
+            g = sets.output_map(nominal, tau) @ xi
+            for true in trues:
+                worst = np.maximum(worst, np.abs(sets.output_map(true, tau) @ xi - g))
+    assert np.all(worst <= margin * (1 + 1e-6))
+    assert np.all(worst >= 0.2 * margin)  # and the LP bound is not loose by orders of magnitude
 
 
 def test_admitted_bound_refuses_a_repeated_pole():

@@ -25,3 +25,13 @@ plant:
     model: second_order
     natural_frequency_hz: 6.0
     damping: 0.7
+
+select:       # the comparison on two patterns (the sets of a fourth-order axis take minutes; add more as you like)
+  patterns: [paper_like, pcb]
+
+study:        # the mismatch sweep, per mode (dualstage.plant.perturbed; docs/robustness.md)
+  natural_frequency: [-0.1, -0.05, 0.0, 0.05, 0.1]
+  # the robust set for +-5 % on every mode's frequency (an identified mode's frequency is known to about 1 %,
+  # a payload shifts it by a few %) and +-20 % on its damping (known to 10-20 %); +-20 % on the 25 Hz mode's
+  # frequency leaves no acceleration: its robust margin alone is 12 m/s^2 of the 10 m/s^2 limit
+  robust_bound: {natural_frequency: 0.05, damping: 0.2, noise_position: 6.0e-5}

@@ -107,7 +107,9 @@ class LTIStage:
     Command to position, y = C x + D u, stable, unit DC gain, relative degree
     >= 2 (so D = 0); ``notes`` says what was reduced or scaled to get there;
     ``given`` is the model as configured, as JSON text (what is recorded and
-    signed; text keeps the model hashable).
+    signed; text keeps the model hashable). ``realised``: A, B, C, D are
+    already in the coordinates the package uses (a perturbed model,
+    :func:`dualstage.plant.perturbed`), not to be realised again.
     """
 
     form: str
@@ -117,6 +119,7 @@ class LTIStage:
     D: Matrix
     given: str
     notes: tuple[str, ...] = ()
+    realised: bool = False
 
     def as_config(self) -> dict[str, Any]:
         return json.loads(self.given)

@@ -29,6 +29,7 @@ from .config import FastStage, SlowModel, SlowStage
 from .errors import InputError
 
 OUTPUTS = ("position", "velocity", "acceleration")
+REAL_POLE_TOL = 1e-9  # a pole with |Im p| below this fraction of |p| is real (eigenvalues of a real matrix, rounded)
 
 
 @dataclass(frozen=True)
@@ -80,6 +81,8 @@ def position_model(params: SlowModel) -> realization.Realisation:
     """
     if isinstance(params, SlowStage):
         return realization.second_order(params.natural_frequency_hz, params.damping)
+    if params.realised:
+        return realization.Realisation(*(np.array(m, dtype=float) for m in (params.A, params.B, params.C, params.D)))
     A, B, C, D = balanced_realisation(*(np.array(m, dtype=float) for m in (params.A, params.B, params.C, params.D)))
     T = np.vstack([C, scipy.linalg.null_space(C).T])
     A = np.linalg.solve(T.T, (T @ A).T).T  # T A T^-1
@@ -137,23 +140,56 @@ def pad_columns(M: np.ndarray, n: int) -> np.ndarray:
 
 
 def perturbed(params: SlowModel, natural_frequency: float, damping: float) -> SlowModel:
-    """The model with relative errors in its natural frequency and damping (model mismatch).
+    """The model with relative errors in its natural frequency and damping (model mismatch), mode by mode.
 
-    For the second-order servo, w_n and zeta are scaled. For any other model a
-    natural-frequency error is a time scaling, G(s / (1 + e)): every pole and
-    zero moves by the factor, the DC gain stays 1. A damping error has no
-    single meaning for it and is refused.
+    For the second-order servo, w_n and zeta are scaled. Any other model is
+    perturbed the same way per mode, the usual reading of "the stage is 10 %
+    stiffer and 20 % less damped than modelled": each complex pole pair's
+    natural frequency |p| is scaled by (1 + natural_frequency) and its damping
+    ratio -Re p / |p| by (1 + damping); a real pole (a lag, no damping ratio)
+    and every zero move with the frequency scaling only; the gain is set again
+    for unit DC gain (the position still settles at the command). Without a
+    damping error this is the time scaling G(s / (1 + e)); for a second-order
+    model written in another form it is exactly the servo's scaling.
     """
     if isinstance(params, SlowStage):
         return SlowStage(params.natural_frequency_hz * (1.0 + natural_frequency), params.damping * (1.0 + damping))
-    if damping != 0.0:
-        raise InputError(
-            f"a damping error ({damping:+g}) is defined for the second-order slow stage only (plant.slow.model: "
-            f"second_order); the {params.form} model takes natural-frequency errors only"
-        )
+    if natural_frequency == 0.0 and damping == 0.0:
+        return params
+    r = position_model(params)
     k = 1.0 + natural_frequency
-    scale = lambda m: tuple(tuple(k * v for v in row) for row in m)  # noqa: E731
-    return dataclasses.replace(params, A=scale(params.A), B=scale(params.B))
+    poles = np.concatenate([_mode_perturbed(p, k, 1.0 + damping) for p in np.linalg.eigvals(r.A) if p.imag >= 0.0])
+    zeros = np.asarray(control.ss(r.A, r.B, r.C, r.D).zeros()) * k
+    num, den = np.poly(zeros).real, np.poly(poles).real
+    A, B, C, D = realization.companion(num * den[-1] / num[-1], den)  # DC gain num(0) / den(0) = 1
+    A, B, C = realization.balanced(A, B, C)
+    # In the nominal model's coordinates, so that a state means the same to the controller and to the
+    # simulated plant: x_nominal = O_nominal^-1 O x, O = (C, CA, ..., CA^(n-1)), which equates the output
+    # and its first n - 1 derivatives (their free parts); the rows scaled alike on both sides.
+    O_nom, O = _observability(r.A, r.C), _observability(A, C)
+    scale = np.linalg.norm(O_nom, axis=1, keepdims=True)
+    T = np.linalg.solve(O_nom / scale, O / scale)
+    A, B = np.linalg.solve(T.T, (T @ A).T).T, T @ B
+    matrix = lambda m: tuple(tuple(float(v) for v in row) for row in m)  # noqa: E731
+    return dataclasses.replace(params, A=matrix(A), B=matrix(B), C=matrix(r.C), D=matrix(r.D), realised=True)
+
+
+def _observability(A: np.ndarray, C: np.ndarray) -> np.ndarray:
+    rows = [C[0]]
+    for _ in range(A.shape[0] - 1):
+        rows.append(rows[-1] @ A)
+    return np.array(rows)
+
+
+def _mode_perturbed(pole: complex, frequency: float, damping: float) -> np.ndarray:
+    """The pole (a real one) or the pole pair (pole in the upper half plane) with w scaled and zeta scaled."""
+    w = abs(pole)
+    if pole.imag <= REAL_POLE_TOL * w:
+        return np.array([pole.real * frequency])
+    zeta = -pole.real / w * damping
+    w *= frequency
+    root = np.sqrt(complex(1.0 - zeta**2))  # imaginary past critical damping: two real poles
+    return np.array([w * (-zeta + 1j * root), w * (-zeta - 1j * root)])
 
 
 def fast_stage(params: FastStage) -> control.StateSpace:

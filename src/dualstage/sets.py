@@ -315,7 +315,7 @@ def admitted_margins(cfg: Config, axis: int = 0, nbar: int | None = None, grid: 
     A, B, C, D = (np.asarray(getattr(sys, k), dtype=float) for k in "ABCD")
     n, q = A.shape[0], constraint_points(cfg)[0]
     T = cfg.timing.Tp / q
-    base = _build(cfg, axis, margin_horizon(cfg, nbar), cfg.limits.z_lo, cfg.limits.z_hi, reduce=False)
+    base = unshrunk_set(cfg, axis, margin_horizon(cfg, nbar))
     starts = _start_maps(cfg, axis, base.nbar)  # (count, n + 1, dim): theta -> xi at each sub-interval start
     G0, GT = output_map(sys, 0.0), output_map(sys, T)
     taus = np.linspace(0.0, T, grid + 1)[1:-1]
@@ -414,30 +414,40 @@ def admissible_vertices(cfg: Config, interval: float | None = None, axis: int = 
     return _vertices(A_poly, b_poly)
 
 
-def robust_margins(cfg: Config, samples: int = 60, axis: int = 0) -> np.ndarray:
+def robust_margins(cfg: Config, samples: int = 60, axis: int = 0, nbar: int | None = None) -> np.ndarray:
     """How far the true outputs can stray from the nominal prediction during one T_s (both sides alike).
 
     The controller re-plans every T_s from the measured state, so within a
     step the true output differs from the nominal prediction (from the
     measured state) by (a) the model error, z_true(tau; x, v) - z_model(tau; x, v),
     for every true plant with |relative error| <= cfg.robust bounds in omega_n
-    and zeta (the corners and middles of that box), and (b) the measurement
+    and zeta (the corners and middles of that box; per mode for a model of
+    higher order, :func:`dualstage.plant.perturbed`), and (b) the measurement
     error, G_x(tau) (x - x_measured), with |errors| <= the noise bounds. (a) is
-    maximised over the vertices of :func:`admissible_vertices` (it is linear in
-    (x, v)), (b) by the triangle inequality, both over tau in (0, T_s].
-    Recursive feasibility is not guaranteed with mismatch: a step whose QP is
+    linear in (x, v), the state and the command held over the step; it is
+    maximised over a superset of the (x, v) a step can start from, chosen as
+    for the inter-sample margins (:func:`intersample_margins`): the vertices
+    of :func:`admissible_vertices` where that polytope is bounded and its
+    margins leave Y non-empty (second-order models), otherwise the states the
+    admissible set built without margins admits, with the first block's
+    command (LPs; ``nbar``: a horizon longer than governor.nbar to cover).
+    (b) by the triangle inequality, both over tau in (0, T_s]. Recursive
+    feasibility is not guaranteed with mismatch: a step whose QP is
     infeasible falls back to the shifted plan.
     """
+    key = (cfg.plant.slow_axis(axis), cfg.timing, cfg.limits, cfg.sets, cfg.reference_range, cfg.robust, margin_horizon(cfg, nbar), samples)
+    if key not in _ROBUST:
+        _ROBUST[key] = _robust_margins(cfg, samples, axis, nbar)
+    return _ROBUST[key]
+
+
+_ROBUST: dict = {}  # margins by the values they depend on (the admitted-states bound solves LPs over a set)
+
+
+def _robust_margins(cfg: Config, samples: int, axis: int, nbar: int | None) -> np.ndarray:
     rb = cfg.robust
     params = cfg.plant.slow_axis(axis)
     nominal = slow_stage(params)
-    try:
-        vertices = admissible_vertices(cfg, axis=axis)
-    except UnboundedPolytope:
-        raise InputError(
-            f"config key 'robust': the robust margins are bounded over the local polytope, which is unbounded for the "
-            f"order-{nominal.nstates} model of the {AXIS_NAMES[axis]} axis; use robust margins with a model of order <= 4"
-        ) from None
     taus = np.linspace(0.0, cfg.timing.Ts, samples + 1)[1:]
     trues = [
         slow_stage(perturbed(params, fw, fz))
@@ -447,14 +457,35 @@ def robust_margins(cfg: Config, samples: int = 60, axis: int = 0) -> np.ndarray:
     ]
     noise = state_noise(params, rb.noise_position, rb.noise_velocity, "robust.noise_velocity")
     n = nominal.nstates
-    margin = np.zeros(3)
-    for tau in taus:
-        G = output_map(nominal, tau)
-        margin = np.maximum(margin, np.abs(G[:, :n]) @ noise)  # measurement error, state part
-        for true in trues:
-            err = (output_map(true, tau) - G) @ vertices.T
-            margin = np.maximum(margin, np.abs(err).max(axis=1) + np.abs(G[:, :n]) @ noise)
+    G = [output_map(nominal, tau) for tau in taus]
+    errors = np.array([[output_map(true, tau) - g for true in trues] for tau, g in zip(taus, G)]).reshape(len(taus), len(trues), 3, n + 1)
+    noise_part = np.array([np.abs(g[:, :n]) @ noise for g in G])  # (taus, outputs)
+    try:
+        vertices = admissible_vertices(cfg, axis=axis)
+        model_part = np.abs(errors @ vertices.T).max(axis=(1, 3), initial=0.0)  # (taus, outputs)
+        margin = (model_part + noise_part).max(axis=0)
+        if np.any(cfg.limits.z_lo + margin >= cfg.limits.z_hi - margin):
+            raise UnboundedPolytope("the local bound leaves Y empty")
+    except UnboundedPolytope:
+        base = unshrunk_set(cfg, axis, margin_horizon(cfg, nbar))
+        start = _start_maps(cfg, axis, base.nbar)[0]  # theta -> (x, v) at the step's start
+        rows = (errors @ start).reshape(-1, base.dim)
+        reach = _Support(base.H, base.h).maximum(np.concatenate([rows, -rows])).reshape(2, len(taus), len(trues), 3)
+        model_part = np.maximum(reach.max(axis=(0, 2), initial=0.0), 0.0)
+        margin = (model_part + noise_part).max(axis=0)
     return margin
+
+
+def unshrunk_set(cfg: Config, axis: int, nbar: int) -> AdmissibleSet:
+    """The set with Y itself imposed at the constrained points, rows not reduced: a superset of every shrunk one
+    (the admitted states of :func:`admitted_margins` and :func:`robust_margins`), built once per configuration."""
+    key = (cfg.plant.slow_axis(axis), cfg.timing, cfg.limits, cfg.sets, cfg.reference_range, nbar)
+    if key not in _UNSHRUNK:
+        _UNSHRUNK[key] = _build(cfg, axis, nbar, cfg.limits.z_lo, cfg.limits.z_hi, reduce=False)
+    return _UNSHRUNK[key]
+
+
+_UNSHRUNK: dict = {}
 
 
 def _vertices(A: np.ndarray, b: np.ndarray, tol: float = 1e-9) -> np.ndarray:
@@ -484,13 +515,19 @@ def bounds_at_instants(cfg: Config, axis: int = 0, nbar: int | None = None) -> t
     if cfg.sets.intersample != "paper":
         lo_m, hi_m = intersample_margins(cfg, axis, nbar)
     if cfg.robust.active:
-        extra = robust_margins(cfg, axis=axis)
+        extra = robust_margins(cfg, axis=axis, nbar=nbar)
         lo_m, hi_m = lo_m + extra, hi_m + extra
     lo, hi = z_lo + lo_m, z_hi - hi_m
     if cfg.sets.steady_state_margin <= max(lo_m[0], hi_m[0]):
         raise InputError(
             f"config key 'sets.steady_state_margin': must exceed the inter-sample position margin "
             f"{max(lo_m[0], hi_m[0]):.3g} m so that V' lies inside the tightened Y (got {cfg.sets.steady_state_margin})"
+        )
+    if np.any(hi <= lo) and cfg.robust.active:
+        raise InputError(
+            f"config key 'robust': the robust margins (with the inter-sample ones) leave Y empty on the {AXIS_NAMES[axis]} axis "
+            f"({', '.join(f'{q} {m:.3g}' for q, m in zip(('position', 'velocity', 'acceleration'), hi_m))} of limits "
+            f"{', '.join(f'{v:.3g}' for v in z_hi)}); use smaller bounds"
         )
     if np.any(hi <= lo):
         raise InputError("config key 'sets.intersample': the inter-sample margins leave Y empty; use a smaller T_p (larger N)")

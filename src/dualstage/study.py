@@ -1,7 +1,8 @@
 """Model mismatch and measurement noise: a sweep of the closed loop, nominal against robust set.
 
 For every setting of the sweep (``study`` in the configuration) -- the
-simulated plant's natural frequency and damping off by a relative error,
+simulated plant's natural frequency and damping off by a relative error
+(mode by mode for a model of higher order: :func:`dualstage.plant.perturbed`),
 and Gaussian noise on the measured position -- the controller machines the
 study pattern twice: with the nominal admissible set, and with the robust
 option, the set whose constraints are tightened by
@@ -26,7 +27,7 @@ from .config import Config, Mismatch, Noise
 from .controllers import Resources
 from .controllers.base import STATUS_UNVERIFIED
 from .reference import minimal_motion_reference
-from .sets import robust_margins
+from .sets import AXIS_NAMES, robust_margins
 
 log = logging.getLogger(__name__)
 STEADY_STATE_FACTOR = 2.0  # V' keeps this multiple of the robust position margin from the limits
@@ -36,7 +37,7 @@ def robust_config(cfg: Config) -> Config:
     """The configuration of the robust option: the study's bound, V' shrunk to stay inside the tightened Y."""
     robust = cfg.study.robust_bound
     cfg = dataclasses.replace(cfg, robust=robust)
-    margin = robust_margins(cfg)[0] + cfg.sets.steady_state_margin
+    margin = max(robust_margins(cfg, axis=axis)[0] for axis in range(len(AXIS_NAMES))) + cfg.sets.steady_state_margin
     return dataclasses.replace(cfg, sets=dataclasses.replace(cfg.sets, steady_state_margin=max(cfg.sets.steady_state_margin, STEADY_STATE_FACTOR * margin)))
 
 
