@@ -44,9 +44,8 @@ def small_reference(cfg, small_pattern):
 SET_SOURCES = ("sets.py", "plant.py", "realization.py")
 
 
-@pytest.fixture(scope="session")
-def resources(cfg, request):
-    """Admissible sets computed once for the whole session, and kept between sessions in pytest's cache.
+def cached_resources(cfg, request):
+    """Admissible sets of ``cfg`` computed once for the whole session, and kept between sessions in pytest's cache.
 
     A cached set is keyed by its parameters and by the source of the modules
     that compute it, so an edit there recomputes it; ``-p no:cacheprovider``
@@ -72,6 +71,19 @@ def resources(cfg, request):
     package = Path(dualstage.__file__).parent
     code = hashlib.sha256(b"".join((package / name).read_bytes() for name in SET_SOURCES)).hexdigest()[:12]
     return CachedResources(cfg)
+
+
+@pytest.fixture(scope="session")
+def resources(cfg, request):
+    """The default configuration's sets (:func:`cached_resources`)."""
+    return cached_resources(cfg, request)
+
+
+@pytest.fixture(scope="session")
+def resonant(request):
+    """The shipped example with axes that differ (x: 4th order, 25 Hz zeta 0.05 mode; y: 6 Hz second order)."""
+    cfg = load_config("config/examples/resonant_stage.yaml")
+    return cfg, cached_resources(cfg, request)
 
 
 @pytest.fixture(scope="session")

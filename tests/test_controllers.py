@@ -106,28 +106,41 @@ def test_beyond_the_paper_keeps_every_limit_on_every_pattern(name, cfg, resource
 
 
 @pytest.fixture(scope="module")
-def resonant():
-    """The shipped example with axes that differ (x: 4th order, 25 Hz zeta 0.05 mode; y: 6 Hz second order)."""
-    from dualstage.controllers import Resources
+def resonant_patterns(resonant):
+    """The example's two patterns (select.patterns: paper_like, 4000 points, and pcb), with their references."""
+    from dualstage.patterns import make_pattern
+    from dualstage.reference import minimal_motion_reference
 
-    cfg = load_config("config/examples/resonant_stage.yaml")
-    return cfg, Resources(cfg)
+    cfg, _ = resonant
+    out = {}
+    for name in cfg.select.patterns:
+        spec = cfg.patterns[name]
+        points = make_pattern(name, spec.family, dict(spec.params), cfg.reference_range)
+        out[name] = points, minimal_motion_reference(points, cfg.stroke.half_width)
+    return out
+
+
+RESONANT_RUNS = [(c, p) for c in ("ecg", "ecg_track", "mpc", "offline", "freqsplit_tuned") for p in ("paper_like", "pcb")] + [("freqsplit", "pcb")]
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["ecg", "ecg_track", "mpc", "offline", "freqsplit_tuned"])  # freqsplit: open loop, pauses
-def test_every_controller_completes_the_resonant_stage_within_its_limits(name, resonant, small_pattern, small_reference):
-    """Each axis its own model and set: the pattern machined completely, no limit exceeded on the true T_f trajectory
-    of either axis (independent re-simulation, each axis with its own model)."""
+@pytest.mark.parametrize("name, pattern", RESONANT_RUNS)
+def test_every_controller_completes_the_resonant_stage_within_its_limits(name, pattern, resonant, resonant_patterns):
+    """The shipped example, both of its patterns in full, each axis its own model and set: the pattern machined
+    completely, no limit exceeded on the true T_f trajectory of either axis (independent re-simulation, each axis
+    with its own model). The plain split at the example's rate completes pcb (no constant rate completes
+    paper_like: docs/your-machine.md)."""
     from test_simulate import check_on_fine_grid
 
     cfg, resources = resonant
+    assert set(cfg.select.patterns) == {"paper_like", "pcb"}
+    points, reference = resonant_patterns[pattern]
     spec = cfg.controllers[name]
     ctrl = make(name, spec.kind, spec.params, cfg, resources)
-    run = experiment.run(cfg, small_pattern, ctrl, reference=small_reference, resources=resources)
+    run = experiment.run(cfg, points, ctrl, reference=reference, resources=resources)
     if ctrl.enforces_constraints:
         assert (run.steps["status"] == "optimal").all()
-    check_on_fine_grid(cfg, run, small_pattern)
+    check_on_fine_grid(cfg, run, points)
 
 
 def test_axes_with_one_model_share_one_set(cfg, resources):

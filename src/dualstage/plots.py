@@ -100,17 +100,25 @@ def set_slices(aset, cfg: Config, path: Path) -> Path:
     """Two slices of P-tilde (eq. 5), at x-bar = 0, with the constraint boundaries at the first instant.
 
     Left: at rest, initial position offset y - rho against rho. Right: at
-    rho = mid-range, offset against initial velocity. Y dashed, the bounds
-    imposed at the T_p instants (Y shrunk by the inter-sample margin) dotted.
+    rho = mid-range, offset against initial velocity (for a model of order
+    >= 3, with zero initial acceleration, the other states least). Y dashed,
+    the bounds imposed at the T_p instants (Y shrunk by the inter-sample
+    margin) dotted.
     """
     from .sets import initial_output_map, slice_polygon
 
-    dim = aset.dim
+    dim, n = aset.dim, aset.n
     mid = float(np.mean(aset.rho_range))
-    e_pos, e_vel, e_rho = np.eye(dim)[0], np.eye(dim)[1], np.eye(dim)[-1]
+    e_rho = np.eye(dim)[-1]
+    pad = lambda x: np.concatenate([x, np.zeros(dim - n)])  # noqa: E731  (a state as a point of theta-space)
+    A, B = aset.model.A, aset.model.B
+    rest = pad(np.linalg.solve(np.eye(n) - A, B[:, 0]))  # at rest at y = 1 (unit DC gain)
+    # the states with the given (y, dy/dt) and, from order 3, d2y/dt2 = 0 (least norm): (y, dy/dt) for the servo
+    rows = aset.model.C[: min(n, 3)]
+    e_pos, e_vel = (pad(np.linalg.pinv(rows) @ np.eye(len(rows))[i]) for i in (0, 1))
     panels = [
-        ("at rest: offset $y - \\rho$ [mm]", "$\\rho$ [m]", np.zeros(dim), np.column_stack([e_pos, e_pos + e_rho]), (1e3, 1.0)),
-        ("offset $y - \\rho$ [mm]", "initial velocity $\\dot y$ [m/s]", mid * (e_pos + e_rho), np.column_stack([e_pos, e_vel]), (1e3, 1.0)),
+        ("at rest: offset $y - \\rho$ [mm]", "$\\rho$ [m]", np.zeros(dim), np.column_stack([rest, rest + e_rho]), (1e3, 1.0)),
+        ("offset $y - \\rho$ [mm]", "initial velocity $\\dot y$ [m/s]", mid * (rest + e_rho), np.column_stack([e_pos, e_vel]), (1e3, 1.0)),
     ]
     G = initial_output_map(aset)
     fig, axs = plt.subplots(1, 2, figsize=(11, 5.6))
