@@ -214,6 +214,20 @@ def test_perturbed_general_model_per_mode(fw, fz):
         np.testing.assert_allclose(control.evalfr(general, 1j * w)[:, 0], control.evalfr(exact, 1j * w)[:, 0], rtol=1e-9)
 
 
+def test_perturbed_model_with_a_zero():
+    """The zero moves with the frequency scaling only, the relative degree stays (no spurious zero at infinity)."""
+    import control
+
+    from dualstage.plant import perturbed, position_model
+
+    m = _model({"model": "zeros_poles_gain", "zeros": [-60.0], "poles": [-30.0, [-20.0, 25.0]], "gain": 30 * 1025 / 60})
+    r = position_model(perturbed(m, 0.1, 0.2))
+    num = control.ss2tf(control.ss(r.A, r.B, r.C, r.D)).num[0][0]
+    num = num[np.abs(num) > 1e-9 * np.abs(num).max()]  # rounding of the coordinate change
+    np.testing.assert_allclose(np.roots(num), [-66.0], rtol=1e-9)
+    assert abs((r.C @ r.B)[0, 0]) < 1e-9 * np.linalg.norm(r.C) * np.linalg.norm(r.B)
+
+
 def test_per_axis_models():
     from dualstage.config import load_config
 

@@ -29,6 +29,7 @@ from .config import FastStage, SlowModel, SlowStage
 from .errors import InputError
 
 OUTPUTS = ("position", "velocity", "acceleration")
+FAR_ZERO = 1e8  # a computed zero this many times farther out than every pole is one at infinity (rounding)
 REAL_POLE_TOL = 1e-9  # a pole with |Im p| below this fraction of |p| is real (eigenvalues of a real matrix, rounded)
 
 
@@ -158,9 +159,11 @@ def perturbed(params: SlowModel, natural_frequency: float, damping: float) -> Sl
         return params
     r = position_model(params)
     k = 1.0 + natural_frequency
-    poles = np.concatenate([_mode_perturbed(p, k, 1.0 + damping) for p in np.linalg.eigvals(r.A) if p.imag >= 0.0])
-    zeros = np.asarray(control.ss(r.A, r.B, r.C, r.D).zeros()) * k
-    num, den = np.poly(zeros).real, np.poly(poles).real
+    nominal_poles = np.linalg.eigvals(r.A)
+    poles = np.concatenate([_mode_perturbed(p, k, 1.0 + damping) for p in nominal_poles if p.imag >= 0.0])
+    zeros = np.asarray(control.ss(r.A, r.B, r.C, r.D).zeros())
+    zeros = zeros[np.abs(zeros) < FAR_ZERO * np.abs(nominal_poles).max()] * k  # the solver's zeros at infinity dropped
+    num, den = np.atleast_1d(np.poly(zeros)).real, np.poly(poles).real
     A, B, C, D = realization.companion(num * den[-1] / num[-1], den)  # DC gain num(0) / den(0) = 1
     A, B, C = realization.balanced(A, B, C)
     # In the nominal model's coordinates, so that a state means the same to the controller and to the
