@@ -28,7 +28,7 @@ plant:
 
 controllers:  # the plain frequency split as set for this machine (docs/your-machine.md "Every controller on the example")
   freqsplit:
-    rate: 12.0      # points/s: the pcb pattern completes (bisection: 12.7 at most); no rate completes paper_like
+    rate: 12.0      # points/s: the pcb pattern completes (bisection: 12.4 at most); no rate completes paper_like
     derate: 0.75    # the saturation allows 75 % of v_max, a_max: at 100 % the servo's overshoot exceeds v_max
   freqsplit_fastest:
     derate: 0.75
