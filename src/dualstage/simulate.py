@@ -115,20 +115,30 @@ def _padded_responses(model, steps: int, n: int) -> tuple[np.ndarray, np.ndarray
 GREEDY = -1  # ``planned`` count of :func:`machine` that asks for greedy machining
 
 
-@numba.njit(cache=True)
-def machine(pos, points, j, delta, yf, lag, planned):  # pragma: no cover - compiled
+def machine(pos, points, j, delta, yf, lag, planned, at=None):
     """Machine points over one step's ticks 1..M; update the fast stage; return what happened.
 
     pos: slow-stage positions at ticks 0..M, shape (M + 1, 2). yf: fast-stage
     positions (2,), updated in place. lag = exp(-T_f / tau). planned: GREEDY
     (machine the next point whenever it is within delta on both axes), or the
     number of points the controller planned for this interval (machine exactly
-    those, one per tick from tick 1, wherever the slow stage is; one not within
-    delta is a stroke violation).
+    those, wherever the slow stage is; one not within delta is a stroke
+    violation), at the ticks ``at`` (increasing, in 1..M; default: one per
+    tick from tick 1).
     Returns (j, ticks of the machined points, their c_j - y_s per axis (count, 2), signed,
     max |y_f|, max tool error |y_s + y_f - c_j|, stroke violations, machining ticks whose
     fast-stage command was clipped to the stroke).
     """
+    M = pos.shape[0] - 1
+    if at is None:
+        at = np.arange(1, M + 1)
+    elif planned != GREEDY and not (len(at) == planned and np.all(np.diff(at) > 0) and (len(at) == 0 or (at[0] >= 1 and at[-1] <= M))):
+        raise ValueError(f"planned ticks: {planned} increasing ticks in 1..{M} expected (got {list(at)})")
+    return _machine(pos, points, j, delta, yf, lag, planned, np.asarray(at, dtype=np.int64))
+
+
+@numba.njit(cache=True)
+def _machine(pos, points, j, delta, yf, lag, planned, at):  # pragma: no cover - compiled; see machine
     M = pos.shape[0] - 1
     total = points.shape[0]
     ticks = np.empty(M, dtype=np.int64)
@@ -151,7 +161,7 @@ def machine(pos, points, j, delta, yf, lag, planned):  # pragma: no cover - comp
             ex = points[j, 0] - pos[m, 0]
             ey = points[j, 1] - pos[m, 1]
             within = abs(ex) <= delta and abs(ey) <= delta
-            if (planned == GREEDY and within) or count < planned:
+            if (planned == GREEDY and within) or (count < planned and m == at[count]):
                 violations += not within
                 clipped_ticks += clipped
                 err = max(abs(pos[m, 0] + yf[0] - points[j, 0]), abs(pos[m, 1] + yf[1] - points[j, 1]))
@@ -220,7 +230,8 @@ def simulate(controller: Controller, points: np.ndarray, reference: np.ndarray, 
         plans = planned_mode and decision.planned is not None
         planned = min(max(int(decision.planned[1]) - j, 0), M) if plans else GREEDY
         used.add("planned" if plans else "greedy")
-        j, ticks, strokes, fast_max, tool_error, violations, clipped = machine(pos, points, j, delta, yf, lag, planned)
+        at = decision.ticks if plans else None
+        j, ticks, strokes, fast_max, tool_error, violations, clipped = machine(pos, points, j, delta, yf, lag, planned, at)
         machined_j.extend(range(j_before, j))
         machined_t.extend(((k * M + ticks) * Tf).tolist())
         machined_e.append(strokes)

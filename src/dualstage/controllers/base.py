@@ -58,6 +58,7 @@ class Decision:
     status: str
     predicted: np.ndarray | None = None  # predicted positions at t_k, t_k+1, ... shape (2, L)
     planned: np.ndarray | None = None  # predicted machined counts j(k|k), j(k+1|k), ...: the points planned per T_s interval
+    ticks: np.ndarray | None = None  # the T_f ticks (1..M) of [t_k, t_k+1) at which its planned points are machined (None: 1, 2, ...)
 
 
 class Controller(abc.ABC):

@@ -55,6 +55,7 @@ import numpy as np
 from .base import REGISTRY, STATUS_OPTIMAL, Controller, Decision, Observation, Problem, register
 
 STATUS_HOLDING = "holding"  # after the plan: its last command, held
+MACHINING = ("planned", "greedy")  # the warm-start runs: a schedule of T_s intervals, or of ticks
 
 
 @dataclass(frozen=True)
@@ -62,34 +63,54 @@ class Params:
     max_rounds: int = 5000  # give up growing (or compressing) the schedule after this many LP rounds
     compress: bool = True  # phase 2 (remove and merge intervals while feasible)
     window: int = 8  # a merge is tested on a window of this many T_s intervals either side
-    warm_start: str = ""  # a configured planning controller whose schedule in planned machining starts the search ("": none)
+    warm_start: tuple = ()  # configured planning controllers whose runs start the search (none: the optimistic schedule)
+    starts: tuple = ("planned", "greedy")  # which of their runs: planned (a schedule of T_s intervals), greedy (of ticks)
 
     def __post_init__(self):
+        for key in ("warm_start", "starts"):  # a name or a list of names (YAML)
+            value = getattr(self, key)
+            object.__setattr__(self, key, (value,) if isinstance(value, str) and value else () if value == "" else tuple(value) if isinstance(value, (list, tuple)) else value)
         if not (isinstance(self.max_rounds, int) and self.max_rounds >= 1):
             raise ValueError(f"max_rounds: must be an integer >= 1 (got {self.max_rounds!r})")
         if not (isinstance(self.window, int) and self.window >= 0):
             raise ValueError(f"window: must be an integer >= 0 (got {self.window!r})")
         if not isinstance(self.compress, bool):
             raise ValueError(f"compress: must be true or false (got {self.compress!r})")
-        if not isinstance(self.warm_start, str):
-            raise ValueError(f"warm_start: must be the name of a configured controller, or empty (got {self.warm_start!r})")
+        if not (isinstance(self.warm_start, tuple) and all(isinstance(n, str) and n for n in self.warm_start)):
+            raise ValueError(f"warm_start: must be names of configured controllers, or empty (got {self.warm_start!r})")
+        if not (isinstance(self.starts, tuple) and self.starts and set(self.starts) <= set(MACHINING)):
+            raise ValueError(f"starts: must be a non-empty list of {', '.join(MACHINING)} (got {self.starts!r})")
 
 
 @dataclass
 class Plan:
-    """A feasible schedule and its commands."""
+    """A feasible schedule and its commands: interval k machines points J[k]..J[k+1]-1, point j at tick ticks[j]."""
 
-    J: np.ndarray  # interval k machines points J[k]..J[k+1]-1; shape (K + 1,)
+    J: np.ndarray  # shape (K + 1,)
     u: np.ndarray  # commands, shape (2, K)
     x: np.ndarray  # states at the interval boundaries t_0..t_K, shape (2, K + 1, n)
+    ticks: np.ndarray  # the T_f tick of every point counted from t_0, shape (J,): interval k holds ticks kM+1..(k+1)M
     rounds: dict  # LP solves (both axes) of each phase
     seconds: dict = None  # wall time of each phase
     grown: int = 0  # intervals after growing, before compressing
+    start: str = ""  # what the search started from
 
     @property
     def y(self) -> np.ndarray:
         """Positions at the interval boundaries, shape (2, K + 1)."""
         return self.x[:, :, 0]
+
+
+def interval_ticks(J: np.ndarray, M: int) -> np.ndarray:
+    """The ticks of a schedule of intervals machined as the simulator's planned mode does by default: 1, 2, ... in each."""
+    counts = np.diff(J)
+    k = np.repeat(np.arange(len(counts)), counts)
+    return k * M + np.arange(J[-1] - J[0]) - np.repeat(J[:-1] - J[0], counts) + 1
+
+
+def tick_intervals(ticks: np.ndarray, K: int, M: int) -> np.ndarray:
+    """The boundaries J of the intervals that hold the points' ticks (interval k: ticks kM+1..(k+1)M)."""
+    return np.searchsorted(ticks, np.arange(K + 1) * M, side="right")
 
 
 class AxisLP:
@@ -120,6 +141,12 @@ class AxisLP:
         self.T_H, self.T_h = terminal.H, terminal.h - tol
         self.lp_tol = cfg.tolerances.solver
         self.models: dict[int, tuple] = {}
+        from ..plant import discretize
+        from ..sets import axis_stage
+        from ..simulate import _responses
+
+        Phi, Gam = _responses(discretize(axis_stage(cfg, axis), cfg.timing.Tf), cfg.timing.M)
+        self.P_tick, self.G_tick = np.einsum("i,mij->mj", self.C[0], Phi), Gam @ self.C[0] + self.D[0]  # y(t_k + m T_f) = P_tick[m] x(t_k) + G_tick[m] u_k
 
     def _model(self, K: int):
         """(HiGHS model, first box row, first terminal row) for K intervals, built once."""
@@ -204,12 +231,27 @@ class AxisLP:
         self.models[K] = (h, box_row, term_row)
         return self.models[K]
 
-    def solve(self, x0: np.ndarray, J: np.ndarray, box_lo: np.ndarray, box_hi: np.ndarray, x_end: np.ndarray | None = None):
+    def solve(self, x0: np.ndarray, J: np.ndarray, box_lo: np.ndarray, box_hi: np.ndarray, x_end: np.ndarray | None = None, at=None):
         """(commands u (K,), states at the boundaries (K + 1, n), slack per interval (K,)) or None on failure.
 
         The run ends in the terminal set, or, given ``x_end``, exactly in that state (a window of a plan).
+        ``at`` = (k, m, lo, hi): hard boxes lo <= y(t_k + m T_f) <= hi at single ticks (of a schedule of
+        ticks; then pass boxes of +-inf), exact: the position at a tick is linear in x(t_k) and u_k.
         """
         import highspy
+
+        if at is not None:
+            h = self._model(len(J) - 1)[0]
+            k, m, lo, hi = at
+            n, K = self.n, len(J) - 1
+            idx = np.c_[K + (k * self.N * n)[:, None] + np.arange(n), k].astype(np.int32)
+            val = np.c_[self.P_tick[m], self.G_tick[m]]
+            first = h.getNumRow()
+            h.addRows(len(k), lo, hi, idx.size, np.arange(0, idx.size, n + 1, dtype=np.int32), idx.ravel(), val.ravel())
+            try:
+                return self.solve(x0, J, box_lo, box_hi, x_end)
+            finally:
+                h.deleteRows(len(k), np.arange(first, first + len(k), dtype=np.int32))
 
         K, N, n = len(J) - 1, self.N, self.n
         h, box_row, term_row = self._model(K)
@@ -285,16 +327,31 @@ class Planner:
         self.half = cfg.stroke.delta - cfg.tolerances.stroke_box_margin - chord_bound(cfg)  # boxes at every T_p instant
         self.span = 2 * self.half - cfg.stroke.eps  # a box keeps eps of room, as the reference does (eq. 20)
         self.slack_tol = cfg.tolerances.accept
+        self.tick_half = cfg.stroke.delta - cfg.tolerances.verify  # exact at the tick: only the LP's vertex needs room
 
-    def _solve(self, points, x0, J, x_end=None):
-        """Both axes' LPs for schedule J from states x0 (2, n): (u, x, slack per interval, worst axis)."""
-        lo, hi = stroke_boxes(points, J, self.half)
+    def _solve(self, points, x0, J, x_end=None, at=None):
+        """Both axes' LPs for schedule J from states x0 (2, n): (u, x, slack per interval, worst axis).
+
+        ``at`` = (k, m, targets (count, 2)): a schedule of ticks instead, hard boxes of half width
+        ``tick_half`` around each target at tick m of interval k and the tick before (so the fast stage,
+        commanded from the position one tick earlier, is never clipped); J then only gives K.
+        """
         from ..plant import pad_columns
 
+        if at is None:
+            lo, hi = stroke_boxes(points, J, self.half)
+        else:
+            lo = hi = np.full((len(J) - 1, 2), np.nan)  # unused: no interval boxes (J empty intervals)
+            J = np.zeros_like(J)
+            k, m, c = at
+            k2, m2, c2 = np.r_[k, k], np.r_[m, m - 1], np.r_[c, c]  # tick m - 1 >= 0 of the same interval (0: its start)
         n = [lp.n for lp in self.lps]  # an axis's own state: x0 and x_end are padded to the larger order (plant.padded)
-        out = [lp.solve(x0[a, : n[a]], J, lo[:, a], hi[:, a], None if x_end is None else x_end[a, : n[a]]) for a, lp in enumerate(self.lps)]
-        if any(o is None for o in out):
-            return None
+        out = []
+        for a, lp in enumerate(self.lps):
+            rows = None if at is None else (k2, m2, c2[:, a] - self.tick_half, c2[:, a] + self.tick_half)
+            out.append(lp.solve(x0[a, : n[a]], J, lo[:, a], hi[:, a], None if x_end is None else x_end[a, : n[a]], rows))
+            if out[-1] is None:
+                return None
         states = np.array([pad_columns(o[1], x0.shape[1]) for o in out])
         return np.array([o[0] for o in out]), states, np.max([o[2] for o in out], axis=0)
 
@@ -318,7 +375,8 @@ class Planner:
             if rounds["grow"] >= self.params.max_rounds:
                 raise RuntimeError(f"offline planner: no feasible schedule after {rounds['grow']} rounds (offline.max_rounds)")
             J = split(J, bad)
-        plan = Plan(J, u, x, rounds, {"grow": time.perf_counter() - t0}, len(J) - 1)
+        M = self.cfg.timing.M
+        plan = Plan(J, u, x, interval_ticks(J, M), rounds, {"grow": time.perf_counter() - t0}, len(J) - 1, "optimistic" if start is None else "planned")
         if self.params.compress:
             t0 = time.perf_counter()
             self._compress(points, plan)
@@ -328,8 +386,98 @@ class Planner:
             if out is None or out[2].max() > self.slack_tol:
                 raise RuntimeError("offline planner: the compressed schedule does not solve as a whole")
             plan.u, plan.x = out[0], out[1]
+            plan.ticks = interval_ticks(plan.J, M)
             plan.seconds.update(compress=t1 - t0, final=time.perf_counter() - t1)
         return plan
+
+    def plan_ticks(self, points: np.ndarray, x0: np.ndarray, u: np.ndarray, ticks: np.ndarray) -> Plan:
+        """Compress a schedule of ticks: commands ``u`` (2, K) that machine point j at tick ``ticks[j]``
+        (within delta there), e.g. an online controller's greedy run.
+
+        Each test removes one T_s interval from a window of ``window`` intervals either side of
+        interval c: the window's ticks are scaled by (L - 1) / L (rounded up, kept increasing), and an
+        LP over the window's commands with boxes at exactly those ticks must go from the plan's state
+        at the window's start to exactly its state at the window's end (the terminal set at the end of
+        the run); the rest of the plan is shifted one interval earlier. A success is tried again at the
+        same c, a failure moves on; passes repeat until one removes nothing (or ``max_rounds``). The
+        result is re-simulated exactly (the T_f model of the commands), every point within delta at
+        its tick (:meth:`check_ticks`).
+        """
+        import time
+
+        t0 = time.perf_counter()
+        M, w = self.cfg.timing.M, self.params.window
+        ticks = np.asarray(ticks, dtype=np.int64)
+        K = u.shape[1]
+        plan = Plan(tick_intervals(ticks, K, M), np.asarray(u, dtype=float), self.boundary_states(x0, u), ticks,
+                    {"grow": 0, "compress": 0, "final": 0}, {"grow": 0.0}, K, "greedy")  # fmt: skip
+        removed = True
+        while removed and self.params.compress:
+            removed, c = False, 0
+            while c < plan.u.shape[1]:
+                if plan.rounds["compress"] >= self.params.max_rounds:
+                    removed = False
+                    break
+                if self._remove(points, plan, c, w):
+                    removed = True
+                else:
+                    c += 1
+        t1 = time.perf_counter()
+        plan.rounds["final"] += 1
+        self.check_ticks(points, plan)
+        plan.seconds.update(compress=t1 - t0, final=time.perf_counter() - t1)
+        return plan
+
+    def boundary_states(self, x0: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """The states at t_0..t_K under commands u (2, K), exact (the nominal T_f model), shape (2, K + 1, n)."""
+        from ..simulate import TickModel
+
+        tick = TickModel(self.cfg)
+        X = [np.asarray(x0, dtype=float)]
+        for k in range(u.shape[1]):
+            X.append(tick.ticks(X[-1], u[:, k])[-1])
+        return np.stack(X, axis=1)
+
+    def check_ticks(self, points: np.ndarray, plan: Plan) -> None:
+        """Re-simulate the plan's commands exactly: every point within delta at its tick, the states as planned."""
+        from ..simulate import TickModel
+
+        tick, M = TickModel(self.cfg), self.cfg.timing.M
+        X = plan.x[:, 0]
+        for k in range(plan.u.shape[1]):
+            states = tick.ticks(X, plan.u[:, k])
+            sel = slice(plan.J[k], plan.J[k + 1])
+            gap = np.abs(points[sel] - states[plan.ticks[sel] - k * M, :, 0])
+            if gap.size and gap.max() > self.cfg.stroke.delta:
+                raise RuntimeError(f"offline planner: point {plan.J[k] + int(np.argmax(gap.max(axis=1)))} is {gap.max():.6g} m from the slow stage at its tick")
+            X = states[-1]
+            if not np.allclose(X, plan.x[:, k + 1], rtol=0.0, atol=self.cfg.tolerances.verify):
+                raise RuntimeError(f"offline planner: the state at t_{k + 1} is not the planned one")
+
+    def _remove(self, points, plan: Plan, c: int, w: int) -> bool:
+        """Remove one interval from the window around interval c if its LP is feasible (:meth:`plan_ticks`)."""
+        M, K = self.cfg.timing.M, plan.u.shape[1]
+        a, b = max(0, c - w), min(K, c + w + 1)
+        L = b - a
+        if L < 2:
+            return False
+        i0, i1 = plan.J[a], plan.J[b]
+        rel = plan.ticks[i0:i1] - a * M
+        new = -((-rel * (L - 1)) // L)  # ceil
+        idx = np.arange(len(new))
+        new = np.maximum.accumulate(new - idx) + idx  # one point a tick at most, in order
+        if len(new) and new[-1] > (L - 1) * M:
+            return False
+        k = (new - 1) // M
+        plan.rounds["compress"] += 1
+        out = self._solve(points, plan.x[:, a], np.zeros(L, dtype=np.int64), None if b == K else plan.x[:, b], (k, new - k * M, points[i0:i1]))
+        if out is None:
+            return False
+        plan.u = np.concatenate([plan.u[:, :a], out[0], plan.u[:, b:]], axis=1)
+        plan.x = np.concatenate([plan.x[:, :a], out[1], plan.x[:, b + 1 :]], axis=1)
+        plan.ticks = np.r_[plan.ticks[:i0], new + a * M, plan.ticks[i1:] - M]
+        plan.J = tick_intervals(plan.ticks, K - 1, M)
+        return True
 
     def _compress(self, points, plan: Plan) -> None:
         """Merge neighbouring intervals (an empty one into its neighbour: removing it) while feasible.
@@ -409,49 +557,72 @@ class OfflinePlanner(Controller):
 
     @classmethod
     def horizons(cls, cfg, params):
-        start = () if not params.warm_start else warm_start_spec(cfg, params.warm_start)
-        return tuple(sorted({0, *(REGISTRY[start.kind].horizons(cfg, start.params) if start else ())}))  # 0: the terminal set
+        starts = [warm_start_spec(cfg, name) for name in params.warm_start]
+        return tuple(sorted({0, *(h for spec in starts for h in REGISTRY[spec.kind].horizons(cfg, spec.params))}))  # 0: the terminal set
 
     def __init__(self, name, params, cfg, resources):
         super().__init__(name, params, cfg, resources)
         self.planner = Planner(cfg, [resources.admissible_set(0, a) for a in range(2)], params)
-        self.start = warm_start_spec(cfg, params.warm_start) if params.warm_start else None
+        self.starts = {n: warm_start_spec(cfg, n) for n in params.warm_start}
 
     def reset(self, problem: Problem) -> None:
         key = (np.asarray(problem.points, dtype=float).tobytes(), np.asarray(problem.x0, dtype=float).tobytes())
         if getattr(self, "_planned_for", None) != key:  # the same problem again (another machining rule): same plan
-            points = np.ascontiguousarray(problem.points, dtype=float)
-            self.result = self.planner.plan(points, problem.x0, self.warm_schedule(problem))
+            self.result = self.plan(problem)
             self._planned_for = key
 
-    def warm_schedule(self, problem: Problem) -> np.ndarray | None:
-        """The schedule the warm-start controller machines in planned mode on the nominal plant (None: no warm start,
-        or it did not finish): a feasible assignment the planner only has to compress."""
-        if self.start is None:
-            return None
+    def plan(self, problem: Problem) -> Plan:
+        """The fastest plan over the starts: each warm-start controller's run in each ``starts`` mode, compressed
+        (a schedule of intervals from a planned run, of ticks from a greedy one); without warm start, grown from
+        the optimistic schedule."""
+        import time
+
+        points = np.ascontiguousarray(problem.points, dtype=float)
+        if not self.starts:
+            return self.planner.plan(points, problem.x0)
+        plans = []
+        for name in self.starts:
+            for mode in self.params.starts:
+                t0 = time.perf_counter()
+                run = self.warm_run(problem, name, mode)
+                warm_s = time.perf_counter() - t0
+                if len(run.machined["j"]) < len(points):
+                    continue  # it did not finish: no start
+                if mode == "planned":
+                    plan = self.planner.plan(points, problem.x0, np.r_[run.steps["j"], len(points)])
+                else:
+                    u = np.array([run.steps["vx"], run.steps["vy"]])
+                    plan = self.planner.plan_ticks(points, problem.x0, u, np.rint(run.machined["t"] / self.cfg.timing.Tf).astype(np.int64))
+                plan.start = f"{name} {mode}"
+                plan.seconds["warm"] = warm_s
+                plans.append(plan)
+        self.candidates = plans  # every start's plan (benchmarks/bench_offline.py reports them)
+        if not plans:
+            return self.planner.plan(points, problem.x0)
+        return min(plans, key=lambda p: p.ticks[-1])
+
+    def warm_run(self, problem: Problem, name: str, mode: str):
+        """A run of the warm-start controller ``name`` on the nominal plant, machining by ``mode``."""
         import dataclasses
 
         from ..simulate import simulate
         from . import make
 
-        sim = dataclasses.replace(self.cfg.simulation, machining="planned", mismatch=type(self.cfg.simulation.mismatch)(),
+        sim = dataclasses.replace(self.cfg.simulation, machining=mode, mismatch=type(self.cfg.simulation.mismatch)(),
                                   noise=type(self.cfg.simulation.noise)())  # fmt: skip
         cfg = dataclasses.replace(self.cfg, simulation=sim)
-        ctrl = make(self.params.warm_start, self.start.kind, self.start.params, cfg, self.resources)
-        run = simulate(ctrl, problem.points, problem.reference, cfg)
-        if len(run.machined["j"]) < len(problem.points):
-            return None
-        return np.r_[run.steps["j"], len(problem.points)]
+        spec = self.starts[name]
+        return simulate(make(name, spec.kind, spec.params, cfg, self.resources), problem.points, problem.reference, cfg)
 
     def step(self, obs: Observation) -> Decision:
         p = self.result
         K = p.u.shape[1]
         k = min(obs.k, K - 1)
         status = STATUS_OPTIMAL if obs.k < K else STATUS_HOLDING
-        until = p.J[min(obs.k + 1, K)]
-        planned = np.array([obs.j, max(obs.j, until)])
+        until = max(obs.j, p.J[min(obs.k + 1, K)])
+        ticks = p.ticks[obs.j : until] - obs.k * self.cfg.timing.M
         ends = p.y[:, [min(obs.k, K), min(obs.k + 1, K)]]
-        return Decision(command=p.u[:, k].copy(), status=status, predicted=ends, planned=planned)
+        return Decision(command=p.u[:, k].copy(), status=status, predicted=ends, planned=np.array([obs.j, until]), ticks=ticks)
 
 
 def warm_start_spec(cfg, name: str):
