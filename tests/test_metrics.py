@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dualstage.metrics import forced_legs, leg_time, lower_bound, stops_time
+from dualstage.metrics import chain_bound, forced_legs, leg_time, lower_bound, stops_time
 from dualstage.simulate import GREEDY, machine
 
 SYM_V, SYM_A = (-0.1, 0.1), (-10.0, 10.0)
@@ -204,8 +204,48 @@ def test_no_admissible_double_integrator_beats_the_bound(seed, n, spread):
     j, machined, *_ = machine(pos, points, 0, delta, np.zeros(2), 0.0, GREEDY)
     b = lower_bound(points, points[0], delta, v_lim, a_lim, Tf)
     assert j == n
-    assert machined[-1] * Tf >= b["lower_bound_stops_s"] - 1e-12
+    assert machined[-1] * Tf >= b["lower_bound_tightest_s"] - 1e-12
     assert b["lower_bound_stops_s"] >= b["lower_bound_s"] - 1e-12
+    assert b["lower_bound_tightest_s"] == max(b["lower_bound_stops_s"], b["lower_bound_chain_s"])
+
+
+def test_chain_bound_by_hand():
+    """Start at rest at (0, 0); a hop of 0.1 m in x, then 0.1 m in y, stroke 0.02, v 0.1 (down 0.05), a 10:
+    the first point no sooner than from rest over 0.08 (0.8 + v/2a = 0.805 s), the second 0.06/0.1 later
+    (y must move from within 0.02 of 0 to within 0.02 of 0.1 after x got there); the per-axis bounds see
+    each axis alone (0.805 s). Down the same hop takes 0.06/0.05. A window of 0 keeps the start and rate terms."""
+    points = np.array([[0.1, 0.0], [0.1, 0.1]])
+    v, a = (-0.05, 0.1), (-10.0, 10.0)
+    assert chain_bound(points, np.zeros(2), 0.02, v, a, Tf=1e-6) == pytest.approx(0.805 + 0.6)
+    back = np.array([[0.1, 0.1], [0.1, 0.0]])
+    assert chain_bound(back, np.array([0.0, 0.1]), 0.02, v, a, Tf=1e-6) == pytest.approx(0.805 + 1.2)
+    assert chain_bound(points, np.zeros(2), 0.02, v, a, Tf=1e-6, window=0) == pytest.approx(0.805)
+    b = lower_bound(points, np.zeros(2), 0.02, v, a, Tf=1e-6)
+    assert b["lower_bound_stops_s"] == pytest.approx(0.805) and b["lower_bound_tightest_s"] == pytest.approx(1.405)
+    assert chain_bound(np.tile([0.0, 0.0], (7, 1)), np.zeros(2), 0.02, v, a, Tf=0.1) == pytest.approx(0.7)  # the rate alone
+
+
+def test_chain_bound_is_tight_for_a_hop_in_x_then_y(cfg):
+    """(0, 0), then (L, 0), then (L, L): a double integrator sweeps x at full speed to L - delta (braking after),
+    while y, started so that it passes delta at full speed just after, sweeps on: it machines the last point
+    within a few ticks of the chain bound (L - delta)/v + v/(2a) + (L - 2 delta)/v, far above the per-axis bounds."""
+    delta, Tf = cfg.stroke.delta, cfg.timing.Tf
+    v, a = cfg.limits.velocity[1], cfg.limits.acceleration[1]
+    L = 0.2
+    points = np.array([[0.0, 0.0], [L, 0.0], [L, L]])
+    b = lower_bound(points, points[0], delta, cfg.limits.velocity, cfg.limits.acceleration, Tf)
+    t1 = (L - delta) / v + v / (2 * a)
+    exact = t1 + (L - 2 * delta) / v
+    assert b["lower_bound_chain_s"] == pytest.approx(exact, rel=1e-12)
+    assert b["lower_bound_stops_s"] == pytest.approx(t1, rel=1e-12) and b["lower_bound_tightest_s"] == b["lower_bound_chain_s"]
+    t = np.arange(int(1.2 * exact / Tf)) * Tf
+    x = np.where(t < t1, bang_coast(a, v, t), L - delta + v * (t - t1) - 0.5 * a * np.minimum(t - t1, v / a) ** 2 - v * np.maximum(t - t1 - v / a, 0.0))
+    reach = (delta - v * v / (2 * a)) / v + v / a  # bang-coast time to delta
+    t_s = t1 - reach + 2 * Tf  # y passes delta two ticks after t1
+    y = bang_coast(a, v, np.maximum(t - t_s, 0.0))
+    j, machined, *_ = machine(np.column_stack([x, y]), points, 0, delta, np.zeros(2), 0.0, GREEDY)
+    assert j == 3
+    assert exact <= machined[-1] * Tf <= exact + 4 * Tf
 
 
 def test_runs_respect_the_bounds(ecg_run, small_pattern, cfg):

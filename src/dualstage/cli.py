@@ -267,7 +267,7 @@ def cmd_run(args: argparse.Namespace) -> None:
     if m["complete"]:
         outcome = (
             f"machined {n}/{total} points in {m['machining_time_s']:.3f} s "
-            f"(lower bound {m['lower_bound_s']:.3f} s, ratio {m['time_over_bound']:.3f}; stops bound {m['lower_bound_stops_s']:.3f} s)"
+            f"(lower bound {m['lower_bound_s']:.3f} s, ratio {m['time_over_bound']:.3f}; stops bound {m['lower_bound_stops_s']:.3f} s, tightest {m['lower_bound_tightest_s']:.3f} s)"
         )
     else:
         outcome = f"INCOMPLETE: stuck after point {n} of {total} (lower bound {m['lower_bound_s']:.3f} s)"

@@ -44,15 +44,42 @@ the last level is reached at tau_I, at least T_fr(d_I) after the rest at
 s_(I-1). Summing the disjoint legs, t_J >= tau_I >= sum. The bound is tight
 for a double integrator (a bang-coast profile on a straight sweep achieves
 it); it ignores the servo's lag, which is why the offline plan stays above it.
+
+``lower_bound_chain_s`` (the axes coupled through the common machining times),
+b_(J-1) of the recursion over the points j = 0..J-1 (machined at t_j):
+
+    b_j = max( (j + 1) T_f,  S_j,  max over i in [j - W, j) of  b_i + s_ij )
+    s_ij = max( (j - i) T_f,  max over the axes of (|c_j - c_i| - 2 delta)^+ / v )
+    S_j  = max over the axes of T_fr((|c_j - y_0| - delta)^+)
+
+(v: v_up if c_j > c_i on that axis, else v_dn; T_fr with the direction of
+c_j - y_0). Proof, by induction: b_j <= t_j for every admissible trajectory.
+t_j >= (j + 1) T_f (one point a tick, the first at T_f); from rest at y_0 the
+axis reaches within delta of c_j, at least (|c_j - y_0| - delta)^+ away, no
+sooner than T_fr of that distance; and between t_i and t_j every axis moves
+from within delta of c_i to within delta of c_j, at least
+(|c_j - c_i| - 2 delta)^+ in the direction of c_j - c_i, at most at that
+direction's speed, while the j - i points between take a tick each; so
+t_j >= t_i + s_ij >= b_i + s_ij. Any window W gives a bound (a maximum over
+fewer chains); ``CHAIN_WINDOW`` points give the full recursion's value on
+every shipped pattern (docs/yardstick.md), at O(J W). Unlike the per-axis
+bounds, it charges a move its slower axis: a sequence of diagonal hops far
+apart (hackrf's holes) costs the sum of the hops' larger axis times, where
+the per-axis bounds see each axis's travel alone. It ignores acceleration
+between points (free velocities at t_i, t_j); the tightest bound is the
+larger of the two (``lower_bound_tightest_s``).
 """
 
 from __future__ import annotations
 
 from typing import Any, Mapping
 
+import numba
 import numpy as np
 
 from .reference import least_travel
+
+CHAIN_WINDOW = 2000  # segments of the chain bound span at most this many points (a bound for any; module docstring)
 
 
 def forced_legs(c: np.ndarray, start: float, delta: float) -> np.ndarray:
@@ -85,6 +112,34 @@ def stops_time(legs: np.ndarray, velocity, acceleration) -> float:
     return float(rest_to_rest + leg_time(d[-1:], v[-1], a_1[-1], None)[0])
 
 
+def chain_bound(points: np.ndarray, start: np.ndarray, delta: float, velocity, acceleration, Tf: float, window: int = CHAIN_WINDOW) -> float:
+    """The chain bound (module docstring) [s]."""
+    c = np.ascontiguousarray(points, dtype=float)
+    first = np.zeros(len(c))
+    for a in range(c.shape[1]):
+        gap = c[:, a] - start[a]
+        up = gap > 0
+        d = np.maximum(np.abs(gap) - delta, 0.0)
+        first = np.maximum(first, np.where(up, leg_time(d, velocity[1], acceleration[1], None), leg_time(d, -velocity[0], -acceleration[0], None)))
+    return float(_chain(c, first, delta, float(velocity[1]), float(-velocity[0]), Tf, window)) if len(c) else 0.0
+
+
+@numba.njit(cache=True)
+def _chain(c, first, delta, v_up, v_dn, Tf, window):  # pragma: no cover - compiled; see chain_bound
+    J = c.shape[0]
+    b = np.empty(J)
+    for j in range(J):
+        best = max((j + 1) * Tf, first[j])
+        for i in range(max(0, j - window), j):
+            s = (j - i) * Tf
+            for a in range(c.shape[1]):
+                gap = c[j, a] - c[i, a]
+                s = max(s, (abs(gap) - 2.0 * delta) / (v_up if gap > 0 else v_dn))
+            best = max(best, b[i] + s)
+        b[j] = best
+    return b[J - 1]
+
+
 def lower_bound(points: np.ndarray, start: np.ndarray, delta: float, velocity, acceleration, Tf: float) -> dict[str, float]:
     """Both machining-time lower bounds and their parts [s].
 
@@ -103,11 +158,14 @@ def lower_bound(points: np.ndarray, start: np.ndarray, delta: float, velocity, a
         travel[axis] = float(up + down)
         by_travel = max(by_travel, up / velocity[1] - down / velocity[0])
         by_stops = max(by_stops, stops_time(legs, velocity, acceleration))
+    by_chain = chain_bound(points, start, delta, velocity, acceleration, Tf)
     return {
         "lower_bound_s": max(by_travel, by_rate),
         "lower_bound_travel_s": float(by_travel),
         "lower_bound_rate_s": by_rate,
         "lower_bound_stops_s": max(by_stops, by_rate),
+        "lower_bound_chain_s": by_chain,
+        "lower_bound_tightest_s": max(by_stops, by_rate, by_chain),
         "least_travel_m": travel,
     }
 
@@ -148,6 +206,7 @@ def run_metrics(
         **bound,
         "time_over_bound": t_last / bound["lower_bound_s"] if n_machined == len(points) else float("nan"),
         "time_over_stops_bound": t_last / bound["lower_bound_stops_s"] if n_machined == len(points) else float("nan"),
+        "time_over_tightest_bound": t_last / bound["lower_bound_tightest_s"] if n_machined == len(points) else float("nan"),
         "max_velocity_tf": float(np.max(steps["vel_max_tf"])),
         "max_acceleration_tf": float(np.max(steps["acc_max_tf"])),
         "max_velocity_tp": float(np.max(steps["vel_max_tp"])),
