@@ -4,7 +4,8 @@
 
 Runs the ECG, the tracking ECG, the MPC and the offline plan in both machining modes (greedy,
 planned) on each configured pattern, and writes gaps.csv, gaps.md (time over
-the offline plan in planned mode and over the stops bound) and gaps.png.
+the offline plan in planned mode and over the tightest bound, the best online run
+against the offline plan) and gaps.png.
 """
 
 from __future__ import annotations
@@ -59,6 +60,8 @@ def main() -> None:
                     "stroke_violations": m["stroke_violations"], "clip_ticks": m["clip_engaged_ticks"],
                     "max_excess_tf": max(m["max_excess_tf"].values()),
                     "bound_s": m["lower_bound_s"], "stops_bound_s": m["lower_bound_stops_s"],
+                    "chain_bound_s": m["lower_bound_chain_s"], "tightest_bound_s": m["lower_bound_tightest_s"],
+                    "start": getattr(ctrl, "result", None).start if name == "offline" else "",
                     "wall_s": time.perf_counter() - t0,
                 })  # fmt: skip
                 print(rows[-1], flush=True)
@@ -66,10 +69,11 @@ def main() -> None:
 
 
 def report(df: pd.DataFrame, out: Path) -> None:
-    """Gaps over the offline plan and the stops bound; gaps.csv, gaps.md, gaps.png."""
+    """Gaps over the offline plan and the tightest bound; gaps.csv, gaps.md, gaps.png."""
     offline = df[(df.controller == "offline") & (df.machining == "planned")].set_index("pattern").time_s
     df["over_offline"] = df.time_s / df.pattern.map(offline)
     df["over_stops_bound"] = df.time_s / df.stops_bound_s
+    df["over_tightest_bound"] = df.time_s / df.tightest_bound_s
     df.to_csv(out / "gaps.csv", index=False)
     (out / "gaps.md").write_text(markdown(df) + "\n")
     print(markdown(df))
@@ -77,19 +81,24 @@ def report(df: pd.DataFrame, out: Path) -> None:
 
 
 def markdown(df: pd.DataFrame) -> str:
-    """One row per pattern: bounds, offline plan, and each controller's time / offline (time / stops bound)."""
-    head = ["pattern", "points", "bound [s]", "stops bound [s]", "offline [s]", "offline / stops bound"]
+    """One row per pattern: bounds, offline plan, best online run, each controller's time / offline (time / tightest bound)."""
+    head = ["pattern", "points", "bound [s]", "stops bound [s]", "chain bound [s]", "offline [s] (start)", "offline / tightest bound",
+            "best online [s]", "offline / best online"]  # fmt: skip
     runs = [(c, m) for c in CONTROLLERS if c != "offline" for m in MODES]
-    head += [f"{c} {m}: time [s], / offline, / stops bound" for c, m in runs] + ["stroke violations (planned)"]
+    head += [f"{c} {m}: time [s], / offline, / tightest bound" for c, m in runs] + ["stroke violations, clip ticks (planned)"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for pat, g in df.groupby("pattern", sort=False):
+        online = g[(g.controller != "offline") & g.complete]
+        best = online.loc[online.time_s.idxmin()]
         g = g.set_index(["controller", "machining"])
         off = g.loc[("offline", "planned")]
-        cells = [pat, str(int(off.points)), f"{off.bound_s:.2f}", f"{off.stops_bound_s:.2f}", f"{off.time_s:.2f}", f"{off.over_stops_bound:.2f}"]
+        cells = [pat, str(int(off.points)), f"{off.bound_s:.2f}", f"{off.stops_bound_s:.2f}", f"{off.chain_bound_s:.2f}",
+                 f"{off.time_s:.3f} ({off.start})", f"{off.over_tightest_bound:.2f}",
+                 f"{best.time_s:.3f} ({best.controller} {best.machining})", f"{off.time_s / best.time_s:.3f}"]  # fmt: skip
         for c, m in runs:
             r = g.loc[(c, m)]
-            cells.append(f"{r.time_s:.2f}, {r.over_offline:.2f}, {r.over_stops_bound:.2f}" if r.complete else "incomplete")
-        cells.append(", ".join(f"{c} {int(g.loc[(c, 'planned')].stroke_violations)}" for c in CONTROLLERS))
+            cells.append(f"{r.time_s:.2f}, {r.over_offline:.2f}, {r.over_tightest_bound:.2f}" if r.complete else "incomplete")
+        cells.append(", ".join(f"{c} {int(g.loc[(c, 'planned')].stroke_violations)}, {int(g.loc[(c, 'planned')].clip_ticks)}" for c in CONTROLLERS))
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -102,7 +111,7 @@ def figure(df: pd.DataFrame, path: Path) -> None:
     fig, axes = plt.subplots(1, 2, figsize=(13, 4.8), sharey=False)
     width = 0.8 / len(runs)
     x = np.arange(len(pats))
-    for ax, col, title in ((axes[0], "over_offline", "machining time / offline plan"), (axes[1], "over_stops_bound", "machining time / stops bound")):
+    for ax, col, title in ((axes[0], "over_offline", "machining time / offline plan"), (axes[1], "over_tightest_bound", "machining time / tightest bound")):
         for i, (c, m) in enumerate(runs):
             sel = df[(df.controller == c) & (df.machining == m)].set_index("pattern").reindex(pats)
             ax.bar(x + (i - (len(runs) - 1) / 2) * width, sel[col], width, label=f"{c} ({m})", color=f"C{i}")

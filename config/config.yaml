@@ -159,8 +159,10 @@ controllers:        # name -> kind (a registered controller) and its parameters;
     kind: offline   # the whole pattern known in advance: one LP per axis over all of it; docs/yardstick.md
     max_rounds: 5000  # give up growing (or compressing) the schedule after this many LP solves; our choice
     compress: true  # remove and merge intervals while the LP stays feasible
-    warm_start: ecg_track  # start from this controller's schedule in planned machining (it meets the same boxes
-                    # and Y, so growing seldom splits it); our choice, the fastest online controller
+    warm_start: [ecg_track, mpc]  # start from these controllers' runs (the plan is the fastest compressed one):
+                    # our choice, the fastest online controllers, so the plan is never slower than either
+    starts: [planned, greedy]  # which of their runs: planned machining gives a schedule of T_s intervals (it meets
+                    # the same boxes and Y, so growing seldom splits it), greedy one of ticks (docs/yardstick.md)
     window: 8       # a merge is tested on an LP over this many T_s either side (exact splice); our
                     # choice, about the servo's settling time (0.3 s at 4 Hz, zeta 0.8)
   freqsplit:

@@ -409,8 +409,10 @@ class Planner:
         M, w = self.cfg.timing.M, self.params.window
         ticks = np.asarray(ticks, dtype=np.int64)
         K = u.shape[1]
-        plan = Plan(tick_intervals(ticks, K, M), np.asarray(u, dtype=float), self.boundary_states(x0, u), ticks,
-                    {"grow": 0, "compress": 0, "final": 0}, {"grow": 0.0}, K, "greedy")  # fmt: skip
+        x = self.boundary_states(x0, u)
+        ticks = self.unclipped(points, self.positions(x, u), ticks)
+        plan = Plan(tick_intervals(ticks, K, M), np.asarray(u, dtype=float), x, ticks,
+                    {"grow": 0, "compress": 0, "final": 0}, {"grow": time.perf_counter() - t0}, K, "greedy")  # fmt: skip
         removed = True
         while removed and self.params.compress:
             removed, c = False, 0
@@ -427,6 +429,30 @@ class Planner:
         self.check_ticks(points, plan)
         plan.seconds.update(compress=t1 - t0, final=time.perf_counter() - t1)
         return plan
+
+    def positions(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Slow-stage positions at every tick 0..KM of commands u (2, K) from boundary states x, shape (KM + 1, 2)."""
+        from ..simulate import TickModel
+
+        tick, M = TickModel(self.cfg), self.cfg.timing.M
+        P = [tick.ticks(x[:, k], u[:, k])[:M, :, 0] for k in range(u.shape[1])]
+        return np.concatenate([*P, x[None, :, -1, 0]])
+
+    def unclipped(self, points: np.ndarray, P: np.ndarray, ticks: np.ndarray) -> np.ndarray:
+        """Ticks, each no earlier than given, at which every point is within ``tick_half`` of the slow stage at its
+        tick and the tick before (greedy machining takes a point on the tick it comes in reach, where the fast
+        stage, commanded from the tick before, may be clipped): later by as few ticks as that takes, in order.
+        The given ticks if the commands end first."""
+        out = np.empty_like(ticks)
+        prev, h = 0, self.tick_half
+        for j, t in enumerate(ticks.tolist()):
+            t = max(t, prev + 1)
+            while t < len(P) and not np.all(np.abs(P[t - 1 : t + 1] - points[j]) <= h):
+                t += 1
+            if t >= len(P):
+                return ticks
+            out[j] = prev = t
+        return out
 
     def boundary_states(self, x0: np.ndarray, u: np.ndarray) -> np.ndarray:
         """The states at t_0..t_K under commands u (2, K), exact (the nominal T_f model), shape (2, K + 1, n)."""
