@@ -9,7 +9,7 @@ import pytest
 
 from dualstage.controllers import make
 from dualstage.controllers.base import Problem
-from dualstage.controllers.offline import Params, Planner, split, stroke_boxes
+from dualstage.controllers.offline import Params, Planner, interval_ticks, split, stroke_boxes, tick_intervals
 from dualstage.metrics import lower_bound
 from dualstage.simulate import TickModel, initial_state, simulate
 from test_simulate import check_on_fine_grid
@@ -46,25 +46,62 @@ def test_plan_machines_everything_within_the_limits(planned_cfg, offline, small_
     assert run.steps["violations"].sum() == 0 and run.steps["clipped"].sum() == 0
 
 
+def plan_of(ctrl, start):
+    """The candidate plan of ``ctrl`` that started from a run in machining mode ``start``."""
+    (plan,) = [p for p in ctrl.candidates if p.start.endswith(start) and p.start.startswith("ecg_track")]
+    return plan
+
+
 @pytest.mark.slow
 def test_plan_checked_by_exact_resimulation(planned_cfg, offline, small_pattern):
-    """The LP's answer against a second model: the exact T_f response of its commands. The predicted boundary
-    states match, and every point of an interval is within the stroke box of the slow stage at *every* tick of
-    its interval (what the inter-sample bound a T_p^2/8 promises), not only where it is machined."""
+    """The LP's answers against a second model: the exact T_f response of the commands. The boundary states
+    match; a schedule of intervals (from a planned run) has every point of an interval within the stroke box
+    of the slow stage at *every* tick of its interval (what the inter-sample bound a T_p^2/8 promises), not only
+    where it is machined; a schedule of ticks (from a greedy run) every point within delta at its tick and at
+    the tick before (so the fast stage's command is not clipped)."""
     ctrl, _ = offline
-    plan = ctrl.result
-    tick = TickModel(planned_cfg)
-    X = plan.x[:, 0].copy()
-    worst = 0.0
-    for k in range(plan.u.shape[1]):
-        states = tick.ticks(X, plan.u[:, k])
-        pts = small_pattern[plan.J[k] : plan.J[k + 1]]
-        if len(pts):
-            gap = np.abs(pts[:, None, :] - states[None, :, :, 0]).max()
-            worst = max(worst, gap)
-        X = states[-1]
-        np.testing.assert_allclose(X, plan.x[:, k + 1], atol=1e-9)
-    assert worst <= planned_cfg.box_half_width
+    tick, M = TickModel(planned_cfg), planned_cfg.timing.M
+    for start in ("planned", "greedy"):
+        plan = plan_of(ctrl, start)
+        X = plan.x[:, 0].copy()
+        worst = 0.0
+        for k in range(plan.u.shape[1]):
+            states = tick.ticks(X, plan.u[:, k])
+            sel = slice(plan.J[k], plan.J[k + 1])
+            pts = small_pattern[sel]
+            if len(pts) and start == "planned":
+                worst = max(worst, np.abs(pts[:, None, :] - states[None, :, :, 0]).max())
+            elif len(pts):
+                m = plan.ticks[sel] - k * M
+                assert m.min() >= 1 and m.max() <= M
+                worst = max(worst, np.abs(pts - states[m, :, 0]).max(), np.abs(pts - states[m - 1, :, 0]).max())
+            X = states[-1]
+            np.testing.assert_allclose(X, plan.x[:, k + 1], atol=1e-9)
+        # to the LP's feasibility tolerance: its vertex sits on the box, which keeps tolerances.verify inside delta
+        assert worst <= (planned_cfg.box_half_width if start == "planned" else planned_cfg.stroke.delta - planned_cfg.tolerances.verify + planned_cfg.tolerances.solver)
+
+
+def test_ticks_and_intervals():
+    J = np.array([0, 2, 2, 5])
+    np.testing.assert_array_equal(interval_ticks(J, 10), [1, 2, 21, 22, 23])  # 1, 2, ... in each interval
+    np.testing.assert_array_equal(tick_intervals(np.array([1, 10, 11, 25, 30]), 3, 10), [0, 2, 3, 5])  # tick 10 ends interval 0
+
+
+@pytest.mark.slow
+def test_schedule_of_ticks_is_compressed_and_checked(planned_cfg, resources, offline, small_pattern, small_reference):
+    """From the greedy run the window LPs remove intervals, never making the plan slower than the run; the exact
+    re-simulation refuses a plan that leaves a point out of reach at its tick."""
+    ctrl, _ = offline
+    plan = plan_of(ctrl, "greedy")
+    greedy = ctrl.warm_run(Problem(points=small_pattern, reference=small_reference, x0=plan.x[:, 0]), "ecg_track", "greedy")
+    assert plan.rounds["compress"] > 0 and plan.u.shape[1] < plan.grown == len(greedy.steps["k"])
+    assert plan.ticks[-1] * planned_cfg.timing.Tf <= greedy.machined["t"][-1] - planned_cfg.timing.Ts  # one interval at least
+    moved = small_pattern.copy()
+    mid = len(moved) // 2
+    moved[mid, 1] += 2 * planned_cfg.stroke.delta  # one point a stroke's width off the plan: out of reach at its tick
+    with pytest.raises(RuntimeError, match=f"point {mid} is .* from the slow stage at its tick"):
+        ctrl.planner.check_ticks(moved, plan)
+    ctrl.planner.check_ticks(small_pattern, plan)
 
 
 @pytest.mark.slow
@@ -87,21 +124,31 @@ def test_bad_params():
         Params(max_rounds=0)
     with pytest.raises(ValueError, match="window"):
         Params(window=-1)
+    with pytest.raises(ValueError, match="starts"):
+        Params(starts=["planned", "fast"])
+    with pytest.raises(ValueError, match="starts"):
+        Params(starts=[])
+    assert Params(warm_start="ecg").warm_start == ("ecg",) and Params(warm_start="").warm_start == ()
+    assert Params(warm_start=["ecg", "mpc"], starts="greedy").starts == ("greedy",)
 
 
 @pytest.mark.slow
-def test_warm_start_is_never_slower_than_the_planners(planned_cfg, resources, offline, small_pattern, small_reference):
-    """Warm-started from the tracking ECG's planned schedule, the plan is at least as fast as every planning
-    controller machining what it plans (their runs: planned mode, the same pattern)."""
+def test_plan_is_never_slower_than_the_planners(planned_cfg, resources, offline, small_pattern, small_reference):
+    """Warm-started from the tracking ECG's and the MPC's runs, the plan (machined in planned mode) is at least as
+    fast as every planning controller in either machining mode (their runs: the same pattern)."""
     from test_planning import planning_controllers
 
     ctrl, run = offline
-    assert ctrl.params.warm_start == "ecg_track"
+    assert set(ctrl.params.warm_start) == {"ecg_track", "mpc"} and ctrl.params.starts == ("planned", "greedy")
+    assert len(ctrl.candidates) == 4 and ctrl.result in ctrl.candidates
     times = {}
     for name in planning_controllers():
         spec = planned_cfg.controllers[name]
-        times[name] = simulate(make(name, spec.kind, spec.params, planned_cfg, resources), small_pattern, small_reference, planned_cfg).machined["t"][-1]
+        for mode in ("planned", "greedy"):
+            c = dataclasses.replace(planned_cfg, simulation=dataclasses.replace(planned_cfg.simulation, machining=mode))
+            times[name, mode] = simulate(make(name, spec.kind, spec.params, c, resources), small_pattern, small_reference, c).machined["t"][-1]
     assert run.machined["t"][-1] <= min(times.values()) + 1e-9, times
+    assert run.machined["t"][-1] == pytest.approx(ctrl.result.ticks[-1] * planned_cfg.timing.Tf, abs=1e-12)
 
 
 @pytest.mark.slow
@@ -109,7 +156,7 @@ def test_a_model_re_solved_with_new_bounds_agrees_with_a_fresh_one(planned_cfg, 
     """The kept HiGHS model of a K, hot-started from another schedule's basis, gives the same least slack (the L1
     objective is unique, its argmin need not be) as a new model, for a feasible and an infeasible schedule."""
     ctrl, _ = offline
-    plan = ctrl.result
+    plan = plan_of(ctrl, "planned")
     J = plan.J[:13]  # a window of 12 intervals, from the plan's start to its state at t_12
     squeezed = np.r_[J[0], J[np.minimum(np.arange(4, 15), 12)], J[-1]]  # every point three intervals earlier
 

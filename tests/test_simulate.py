@@ -59,6 +59,19 @@ def test_planned_machining_rule():
     assert j == 0 and len(ticks) == 0  # nothing planned: nothing machined, even in reach
 
 
+def test_planned_machining_at_given_ticks():
+    """The planned points at the ticks the controller gives (a schedule of ticks): point 2 waits until tick 8, in reach."""
+    pos = np.column_stack([np.linspace(0.0, 0.01, 11), np.zeros(11)])
+    points = np.array([[0.0, 0.0], [0.0, 0.0], [0.05, 0.0], [0.0, 0.03]])
+    j, ticks, strokes, _, _, violations, clipped = machine(pos, points, 0, 0.045, np.zeros(2), 0.0, 3, np.array([1, 4, 8]))
+    assert j == 3 and list(ticks) == [1, 4, 8] and violations == 0 and clipped == 0
+    j, ticks, _, _, _, violations, _ = machine(pos, points, 0, 0.045, np.zeros(2), 0.0, 3, np.array([1, 2, 3]))
+    assert list(ticks) == [1, 2, 3] and violations == 1  # the default's ticks, given
+    for bad in ([1, 4], [1, 4, 4], [0, 4, 8], [1, 4, 11]):
+        with pytest.raises(ValueError, match="planned ticks"):
+            machine(pos, points, 0, 0.045, np.zeros(2), 0.0, 3, np.array(bad))
+
+
 class Replay(Controller):
     """A controller that replays given commands (for checking the simulator alone)."""
 

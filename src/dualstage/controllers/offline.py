@@ -82,7 +82,7 @@ class Params:
             raise ValueError(f"starts: must be a non-empty list of {', '.join(MACHINING)} (got {self.starts!r})")
 
 
-@dataclass
+@dataclass(eq=False)  # arrays: a plan is equal only to itself
 class Plan:
     """A feasible schedule and its commands: interval k machines points J[k]..J[k+1]-1, point j at tick ticks[j]."""
 
