@@ -250,5 +250,6 @@ def test_chain_bound_is_tight_for_a_hop_in_x_then_y(cfg):
 
 def test_runs_respect_the_bounds(ecg_run, small_pattern, cfg):
     b = lower_bound(small_pattern, small_pattern[0], cfg.stroke.delta, cfg.limits.velocity, cfg.limits.acceleration, cfg.timing.Tf)
-    assert b["lower_bound_s"] <= b["lower_bound_stops_s"] <= ecg_run.metrics["machining_time_s"]
+    assert b["lower_bound_s"] <= b["lower_bound_stops_s"] <= b["lower_bound_tightest_s"] <= ecg_run.metrics["machining_time_s"]
+    assert ecg_run.metrics["time_over_tightest_bound"] == ecg_run.metrics["machining_time_s"] / b["lower_bound_tightest_s"]
 

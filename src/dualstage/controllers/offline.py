@@ -30,20 +30,38 @@ is too fast.
 The schedule is found in two phases (a heuristic over the integer
 assignment; each test is the convex program above):
 
-1. *grow*: start from an optimistic schedule (each point at the least time
-   its travel and the point rate allow, intervals cut at M points or when
-   the points would not fit one stroke box); while some interval needs slack,
-   split every such interval in two (one empty interval before it if it has
-   one point) and solve again;
+1. *grow*: start from a schedule (a warm-start controller's in planned
+   machining, or an optimistic one: each point at the least time its travel
+   and the point rate allow, intervals cut at M points or when the points
+   would not fit one stroke box); while some interval needs slack, split
+   every such interval in two (one empty interval before it if it has one
+   point) and solve again;
 2. *compress*: remove empty intervals and merge neighbours (at most M points,
    fitting one box) while the LP stays feasible, testing candidates in
    batches and halving a batch that fails.
 
+*A schedule of ticks* (:meth:`Planner.plan_ticks`) is the finer assignment
+greedy machining makes: point j at one T_f tick g_j, within delta of the slow
+stage there, not over a whole interval. Started from a warm-start
+controller's greedy run (its commands, and each point moved to the first tick
+at or after the run's where it is in reach at that tick and the one before,
+so that the fast stage is not clipped), it is compressed by the same program
+with the interval boxes replaced by exact boxes at the ticks: the position at
+tick m of interval k is linear in x(t_k) and u_k, so |y - c_j| <= delta -
+tolerances.verify there is a pair of rows (no chord margin). Each test takes a
+window of 2 ``window`` + 1 intervals, scales its ticks by (L - 1) / L and asks
+whether its commands can still go from the plan's state at the window's start
+to exactly its state at the window's end. The plan is the fastest over every
+warm-start controller and start (``starts``): never slower than their runs,
+since compression only removes time.
+
 Complexity: the LP has about K (2 + nN) variables and K N (4 p + 4) rows
-(p = 3 outputs, n = 2 states), banded; each round solves it for both axes
-(HiGHS). The number of rounds grows slowly with the pattern (the split is
-done everywhere at once, compression in batches); benchmarks/bench_offline.py
-measures 1e3 to 1e5 points.
+(p = 3 outputs, n = 2 states), banded; HiGHS solves it. Growing is a handful
+of whole-pattern LPs (one from a warm start), compressing one window LP
+(about 2 ``window`` + 1 intervals, constant size) per tested merge or
+removal: linear in the pattern per pass, capped at ``max_rounds`` solves a
+start; a warm start costs one closed-loop run. benchmarks/bench_offline.py
+measures 1e3 to 1e5 points (docs/yardstick.md).
 """
 
 from __future__ import annotations
