@@ -154,8 +154,10 @@ class AxisLP:
         lo, hi = bounds_at_instants(cfg, axis)  # Y shrunk for the set's constrained points: impose it at the same points
         Gx, Gv = offset_maps(cfg, axis)
         self.inner = [(Gx[s], Gv[s]) for s in range(1, len(Gx) - 1)]  # the points inside each T_p sub-step
-        tol = cfg.tolerances.verify  # an LP vertex sits on its bounds: keep it off Y by the acceptance tolerance
-        self.z_lo, self.z_hi = lo + tol, hi - tol
+        # Y as the online controllers accept it (a QP answer is applied if it meets the shrunk Y to verify): a window
+        # of a plan that starts from their state, at a speed limit, must be feasible; the shrink keeps the true Y
+        tol = cfg.tolerances.verify
+        self.z_lo, self.z_hi = lo - tol, hi + tol
         self.T_H, self.T_h = terminal.H, terminal.h - tol
         self.lp_tol = cfg.tolerances.solver
         self.models: dict[int, tuple] = {}
@@ -442,6 +444,8 @@ class Planner:
                     removed = True
                 else:
                     c += 1
+        if self.params.compress:
+            self._trim_tail(points, plan, 2 * w + 1)
         t1 = time.perf_counter()
         plan.rounds["final"] += 1
         self.check_ticks(points, plan)
@@ -459,8 +463,9 @@ class Planner:
     def unclipped(self, points: np.ndarray, P: np.ndarray, ticks: np.ndarray) -> np.ndarray:
         """Ticks, each no earlier than given, at which every point is within ``tick_half`` of the slow stage at its
         tick and the tick before (greedy machining takes a point on the tick it comes in reach, where the fast
-        stage, commanded from the tick before, may be clipped): later by as few ticks as that takes, in order.
-        The given ticks if the commands end first."""
+        stage, commanded from the tick before, may be clipped): later by as few ticks as that takes, in order;
+        but the last point keeps its given tick if shifting it would delay it (the plan is never slower than the
+        run), with the points before it whose shifts would collide with it. The given ticks if the commands end first."""
         out = np.empty_like(ticks)
         prev, h = 0, self.tick_half
         for j, t in enumerate(ticks.tolist()):
@@ -470,6 +475,12 @@ class Planner:
             if t >= len(P):
                 return ticks
             out[j] = prev = t
+        j = len(out) - 1
+        if out[j] > ticks[j]:  # shifting the last point would delay the run: it keeps the run's tick, and so does
+            out[j] = ticks[j]  # every point before it whose shift would now collide
+            while j > 0 and out[j - 1] >= out[j]:
+                j -= 1
+                out[j] = ticks[j]
         return out
 
     def boundary_states(self, x0: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -497,6 +508,34 @@ class Planner:
             X = states[-1]
             if not np.allclose(X, plan.x[:, k + 1], rtol=0.0, atol=self.cfg.tolerances.verify):
                 raise RuntimeError(f"offline planner: the state at t_{k + 1} is not the planned one")
+
+    def _trim_tail(self, points, plan: Plan, L: int) -> None:
+        """Bring the last point d ticks earlier (d = M/2, halved on failure down to 1 tick), the last L intervals'
+        ticks scaled to match, while the LP over them stays feasible: the run's end is not tied to the T_s grid,
+        so it can gain less than an interval. The LP has ``window`` more intervals after them in which to reach
+        the terminal set (a greedy run ends on its last point, mid-motion): they lengthen the plan, not its
+        machining time."""
+        M, w = self.cfg.timing.M, self.params.window
+        a = max(0, plan.u.shape[1] - L)
+        i0, extra = plan.J[a], w
+        d = M // 2
+        while d >= 1 and plan.rounds["compress"] < self.params.max_rounds and len(plan.ticks) > i0:
+            K = plan.u.shape[1]
+            rel = plan.ticks[i0:] - a * M
+            new = -((-rel * (rel[-1] - d)) // rel[-1])  # ceil: the last point d ticks earlier
+            idx = np.arange(len(new))
+            new = np.maximum.accumulate(new - idx) + idx
+            k = (new - 1) // M
+            plan.rounds["compress"] += 1
+            out = None if new[-1] >= rel[-1] else self._solve(points, plan.x[:, a], np.zeros(K - a + extra + 1, dtype=np.int64), None, (k, new - k * M, points[i0:]))
+            if out is None:
+                d //= 2
+                continue
+            plan.u = np.concatenate([plan.u[:, :a], out[0]], axis=1)
+            plan.x = np.concatenate([plan.x[:, :a], out[1]], axis=1)
+            plan.ticks = np.r_[plan.ticks[:i0], new + a * M]
+            plan.J = tick_intervals(plan.ticks, plan.u.shape[1], M)
+            extra = 0
 
     def _remove(self, points, plan: Plan, c: int, w: int) -> bool:
         """Remove one interval from the window around interval c if its LP is feasible (:meth:`plan_ticks`)."""
