@@ -39,11 +39,14 @@ def test_split_and_boxes():
 
 @pytest.mark.slow
 def test_plan_machines_everything_within_the_limits(planned_cfg, offline, small_pattern):
-    """Planned machining of the plan: every point, in its interval, on the T_f grid within Y, no violation, no clip."""
+    """Planned machining of the plan: every point, in its interval, on the T_f grid within Y, no violation; the clip
+    engaged at most on the last point's tick (which keeps the greedy run's tick: one tick later would make the plan
+    slower than the run)."""
     _, run = offline
     assert run.machining == "planned"
     check_on_fine_grid(planned_cfg, run, small_pattern)
-    assert run.steps["violations"].sum() == 0 and run.steps["clipped"].sum() == 0
+    assert run.steps["violations"].sum() == 0
+    assert run.steps["clipped"][:-1].sum() == 0 and run.steps["clipped"][-1] <= 1
 
 
 def plan_of(ctrl, start):
@@ -57,8 +60,8 @@ def test_plan_checked_by_exact_resimulation(planned_cfg, offline, small_pattern)
     """The LP's answers against a second model: the exact T_f response of the commands. The boundary states
     match; a schedule of intervals (from a planned run) has every point of an interval within the stroke box
     of the slow stage at *every* tick of its interval (what the inter-sample bound a T_p^2/8 promises), not only
-    where it is machined; a schedule of ticks (from a greedy run) every point within delta at its tick and at
-    the tick before (so the fast stage's command is not clipped)."""
+    where it is machined; a schedule of ticks (from a greedy run) every point within delta at its tick and, but
+    the last, at the tick before (so the fast stage's command is not clipped)."""
     ctrl, _ = offline
     tick, M = TickModel(planned_cfg), planned_cfg.timing.M
     for start in ("planned", "greedy"):
@@ -74,7 +77,8 @@ def test_plan_checked_by_exact_resimulation(planned_cfg, offline, small_pattern)
             elif len(pts):
                 m = plan.ticks[sel] - k * M
                 assert m.min() >= 1 and m.max() <= M
-                worst = max(worst, np.abs(pts - states[m, :, 0]).max(), np.abs(pts - states[m - 1, :, 0]).max())
+                before = m[:-1] if plan.J[k + 1] == len(small_pattern) else m  # the last point may keep the run's tick
+                worst = max(worst, np.abs(pts - states[m, :, 0]).max(), np.abs(pts[: len(before)] - states[before - 1, :, 0]).max())
             X = states[-1]
             np.testing.assert_allclose(X, plan.x[:, k + 1], atol=1e-9)
         # to the LP's feasibility tolerance: its vertex sits on the box, which keeps tolerances.verify inside delta
