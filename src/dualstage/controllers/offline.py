@@ -51,7 +51,8 @@ tick m of interval k is linear in x(t_k) and u_k, so |y - c_j| <= delta -
 tolerances.verify there is a pair of rows (no chord margin). Each test takes a
 window of 2 ``window`` + 1 intervals, scales its ticks by (L - 1) / L and asks
 whether its commands can still go from the plan's state at the window's start
-to exactly its state at the window's end. The plan is the fastest over every
+to exactly its state at the window's end; last, the tail is trimmed by
+fractions of an interval (the run's end is not on the T_s grid). The plan is the fastest over every
 warm-start controller and start (``starts``): never slower than their runs,
 since compression only removes time.
 
