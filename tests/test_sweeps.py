@@ -133,7 +133,7 @@ def test_row_has_exactly_the_issue_columns():
     spec = e.runs[0]
     metrics = {
         "machining_time_s": 3.0, "complete": True, "n_machined": 10, "lower_bound_s": 2.0, "lower_bound_stops_s": 2.5,
-        "time_over_bound": 1.5, "time_over_stops_bound": 1.2, "machining": "greedy", "stroke_violations": 0,
+        "lower_bound_tightest_s": 2.5, "time_over_bound": 1.5, "time_over_stops_bound": 1.2, "time_over_tightest_bound": 1.2, "machining": "greedy", "stroke_violations": 0,
         "max_excess_tf": {"pos": -1.0, "vel": 2e-3, "acc": -0.5}, "max_stroke_m": 0.02, "path_length_m": {"x": 1.0, "y": 1.0},
         "controller_time_median_s": 1e-4, "controller_time_p99_s": 2e-3, "fallbacks": 1,
     }  # fmt: skip
