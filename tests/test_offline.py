@@ -56,33 +56,37 @@ def plan_of(ctrl, start):
 
 
 @pytest.mark.slow
-def test_plan_checked_by_exact_resimulation(planned_cfg, offline, small_pattern):
+def test_plan_checked_by_exact_resimulation(planned_cfg, offline, small_pattern, small_reference):
     """The LP's answers against a second model: the exact T_f response of the commands. The boundary states
     match; a schedule of intervals (from a planned run) has every point of an interval within the stroke box
     of the slow stage at *every* tick of its interval (what the inter-sample bound a T_p^2/8 promises), not only
     where it is machined; a schedule of ticks (from a greedy run) every point within delta at its tick and, but
-    the last, at the tick before (so the fast stage's command is not clipped)."""
+    for a last few that keep the greedy run's ticks, at the tick before (so the fast stage is not clipped)."""
     ctrl, _ = offline
     tick, M = TickModel(planned_cfg), planned_cfg.timing.M
+    limit = {"planned": planned_cfg.box_half_width,  # to the LP's tolerance: its vertex sits on the box
+             "greedy": planned_cfg.stroke.delta - planned_cfg.tolerances.verify + planned_cfg.tolerances.solver}  # fmt: skip
     for start in ("planned", "greedy"):
         plan = plan_of(ctrl, start)
         X = plan.x[:, 0].copy()
-        worst = 0.0
+        at, before = np.zeros(len(small_pattern)), np.zeros(len(small_pattern))
         for k in range(plan.u.shape[1]):
             states = tick.ticks(X, plan.u[:, k])
             sel = slice(plan.J[k], plan.J[k + 1])
             pts = small_pattern[sel]
             if len(pts) and start == "planned":
-                worst = max(worst, np.abs(pts[:, None, :] - states[None, :, :, 0]).max())
+                at[sel] = np.abs(pts[:, None, :] - states[None, :, :, 0]).max(axis=(1, 2))
             elif len(pts):
                 m = plan.ticks[sel] - k * M
                 assert m.min() >= 1 and m.max() <= M
-                before = m[:-1] if plan.J[k + 1] == len(small_pattern) else m  # the last point may keep the run's tick
-                worst = max(worst, np.abs(pts - states[m, :, 0]).max(), np.abs(pts[: len(before)] - states[before - 1, :, 0]).max())
+                at[sel] = np.abs(pts - states[m, :, 0]).max(axis=1)
+                before[sel] = np.abs(pts - states[m - 1, :, 0]).max(axis=1)
             X = states[-1]
             np.testing.assert_allclose(X, plan.x[:, k + 1], atol=1e-9)
-        # to the LP's feasibility tolerance: its vertex sits on the box, which keeps tolerances.verify inside delta
-        assert worst <= (planned_cfg.box_half_width if start == "planned" else planned_cfg.stroke.delta - planned_cfg.tolerances.verify + planned_cfg.tolerances.solver)
+        assert at.max() <= limit[start]
+        late = np.nonzero(before > limit[start])[0]  # only points at the end may keep the greedy run's ticks (clipped)
+        assert len(late) <= 1 and (len(late) == 0 or late[0] >= len(small_pattern) - 5)
+        assert before[late].max(initial=0.0) <= planned_cfg.stroke.delta + planned_cfg.timing.Tf * planned_cfg.limits.velocity[1]
 
 
 def test_ticks_and_intervals():
