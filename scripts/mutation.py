@@ -1,10 +1,28 @@
 """Mutation testing of the modules that carry the paper's equations (slow: minutes per module; not in CI).
 
-Usage (from the project root, after ``sh scripts/setup.sh``; installs cosmic-ray from the lock if missing):
+Usage (from the project root, after ``sh scripts/setup.sh``; installs cosmic-ray from
+requirements-mutation.lock if missing). Run it with ``nice -n 19``: one mutant at a time.
 
-    .venv/bin/python scripts/mutation.py                 # every module below
+    .venv/bin/python scripts/mutation.py                 # every module below, every mutant
     .venv/bin/python scripts/mutation.py reference metrics
+    .venv/bin/python scripts/mutation.py --sample 40 --seed 1 sets   # a seeded uniform sample of 40 mutants
     .venv/bin/python scripts/mutation.py --report governor   # the scores so far of a stopped session, no run
+    .venv/bin/python scripts/mutation.py --retest sets       # run a session's survivors again (after new tests)
+
+``--sample K --seed S`` (new sessions only) runs K mutants drawn uniformly from
+the module's mutants (after the operator filter), ordered by place and operator
+so the same source, seed and K draw the same mutants; the others are marked
+skipped in the session database. Its score is a sample's: reported with K and a
+95 % Wilson interval, never as a full run.
+
+Each mutant's test command is ``scripts/mutation.py --test MODULE``: the
+module's test files without their slow tests first (``-x``: most mutants fail
+in seconds), then, only if all of that passed, the slow tests of the module's
+own test files. The admissible sets the tests build are kept in a pytest cache
+of the mutation runs (``results/mutation/pytest_cache``, keyed by the source of
+the modules that compute them, as ``tests/conftest.py`` does), so a mutant of
+``simulate`` does not rebuild them; a mutant of ``sets`` changes that source
+and builds them afresh.
 
 Why cosmic-ray (not mutmut): it mutates the real source files one mutant at a
 time and runs an ordinary test command, so numba-compiled functions (the index
@@ -26,8 +44,11 @@ Writes ``results/mutation/{module}.sqlite`` (resumable sessions),
 
 from __future__ import annotations
 
+import argparse
 import json
+import math
 import os
+import random
 import re
 import subprocess
 import sys
@@ -37,25 +58,28 @@ ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "results" / "mutation"
 BIN = Path(sys.executable).parent
 
-# module -> the tests that pin it (run with -x: the first failure kills the mutant)
+# module -> (the tests that pin it, fastest first, run without their slow tests; the files whose slow
+# tests also run when all of those passed). -x: the first failure kills the mutant.
 MODULES = {
-    "reference": ["tests/test_reference.py"],
-    "metrics": ["tests/test_metrics.py"],
-    "governor": ["tests/test_governor.py", "tests/test_golden.py", "tests/test_planning.py"],  # its unit tests first: most mutants fail one
-    "sets": ["tests/test_golden.py", "tests/test_sets.py"],
-    "simulate": ["tests/test_golden.py", "tests/test_simulate.py"],
-    "controllers/ecg": ["tests/test_golden.py", "tests/test_controllers.py"],
-    "controllers/mpc": ["tests/test_mpc.py", "tests/test_controllers.py"],
-    "controllers/freqsplit": ["tests/test_freqsplit.py", "tests/test_controllers.py"],
-    "controllers/base": ["tests/test_controllers.py"],
+    "reference": (["tests/test_reference.py"], ["tests/test_reference.py"]),
+    "metrics": (["tests/test_metrics.py"], ["tests/test_metrics.py"]),
+    "governor": (["tests/test_governor.py", "tests/test_golden.py", "tests/test_planning.py"], ["tests/test_governor.py"]),
+    "sets": (["tests/test_golden.py", "tests/test_sets.py"], ["tests/test_sets.py"]),
+    "simulate": (["tests/test_simulate.py", "tests/test_golden.py"], ["tests/test_simulate.py"]),
+    "controllers/ecg": (["tests/test_golden.py", "tests/test_controllers.py", "tests/test_planning.py"], ["tests/test_planning.py"]),
+    "controllers/mpc": (["tests/test_mpc.py", "tests/test_controllers.py"], ["tests/test_mpc.py"]),
+    "controllers/freqsplit": (["tests/test_freqsplit.py", "tests/test_controllers.py"], ["tests/test_freqsplit.py"]),
+    "controllers/base": (["tests/test_controllers.py", "tests/test_bad_input.py"], []),
 }
+SET_MODULES = {"sets"}  # a mutant of these changes the sets' cache key: nothing cached is reused
 KEEP_BINARY = {("Add", "Sub"), ("Sub", "Add"), ("Mul", "Div"), ("Div", "Mul"), ("Pow", "Mul"), ("FloorDiv", "Div"), ("Mod", "FloorDiv")}
 KEEP_COMPARISON = {
     ("Lt", "LtE"), ("LtE", "Lt"), ("Gt", "GtE"), ("GtE", "Gt"), ("Lt", "Gt"), ("Gt", "Lt"), ("LtE", "GtE"),
     ("GtE", "LtE"), ("Eq", "NotEq"), ("NotEq", "Eq"), ("Is", "IsNot"), ("IsNot", "Is"), ("In", "NotIn"), ("NotIn", "In"),
 }  # fmt: skip
 DROP = ("core/VariableInserter", "core/VariableReplacer", "core/RemoveDecorator")  # name swaps, and @njit removal (equivalent)
-TIMEOUT_S = 120  # several times the slowest test command on a loaded machine; a mutant that hangs is killed
+TIMEOUT_S = 600  # several times the slowest test command (slow tests included) on a loaded machine; a mutant that hangs is killed
+NOT_SAMPLED = "mutation.py: not in the sample"  # the output of a work item --sample skipped
 
 
 def excluded_operators() -> list[str]:
@@ -70,7 +94,6 @@ def excluded_operators() -> list[str]:
 
 
 def config(module: str) -> Path:
-    tests = " ".join(MODULES[module])
     path = OUT / f"{module.replace('/', '.')}.toml"
     exclude = ",\n    ".join(json.dumps(e) for e in excluded_operators())
     path.write_text(
@@ -78,11 +101,49 @@ def config(module: str) -> Path:
         f'module-path = "src/dualstage/{module}.py"\n'
         f"timeout = {TIMEOUT_S}\n"
         "excluded-modules = []\n"
-        f'test-command = "{BIN / "python"} -m pytest -x -q -p no:cacheprovider {tests}"\n'
+        f'test-command = "{BIN / "python"} {Path(__file__).resolve()} --test {module}"\n'
         '[cosmic-ray.distributor]\nname = "local"\n'
         f"[cosmic-ray.filters.operators-filter]\nexclude-operators = [\n    {exclude}\n]\n"
     )
     return path
+
+
+def test(module: str) -> int:
+    """The test command of one mutant: 0 if the module's tests pass (the mutant survives), else non-zero."""
+    fast, slow = MODULES[module]
+    cache = ["-p", "no:cacheprovider"] if module in SET_MODULES else ["-o", f"cache_dir={OUT / 'pytest_cache'}"]
+    base = [str(BIN / "python"), "-m", "pytest", "-x", "-q", "--no-header", "-p", "no:randomly", *cache]
+    status = subprocess.run([*base, "-m", "not slow", *fast], cwd=ROOT).returncode
+    if status == 0 and slow:
+        status = subprocess.run([*base, "-m", "slow", *slow], cwd=ROOT).returncode
+        status = 0 if status == 5 else status  # no slow test in those files: nothing more to run
+    return status
+
+
+def sample(db: Path, size: int, seed: int) -> None:
+    """Keep ``size`` of the session's pending mutants, drawn uniformly with ``seed``; mark the rest skipped."""
+    from cosmic_ray.work_db import WorkDB, use_db
+    from cosmic_ray.work_item import WorkerOutcome, WorkResult
+
+    with use_db(str(db), WorkDB.Mode.open) as work_db:
+        # a stable order (the job ids are random): place, then operator
+        items = sorted(work_db.pending_work_items, key=lambda w: place(w.mutations[0]))
+        keep = set(random.Random(seed).sample(range(len(items)), min(size, len(items))))
+        skip = [w.job_id for i, w in enumerate(items) if i not in keep]
+        work_db.set_multiple_results(skip, WorkResult(worker_outcome=WorkerOutcome.SKIPPED, output=f"{NOT_SAMPLED} (--sample {size} --seed {seed})"))
+
+
+def place(mutation) -> tuple:
+    return tuple(mutation.start_pos), tuple(mutation.end_pos), mutation.operator_name, mutation.occurrence
+
+
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """The 95 % Wilson score interval of a proportion k / n."""
+    if n == 0:
+        return float("nan"), float("nan")
+    p, d = k / n, 1 + z * z / n
+    centre, half = (p + z * z / (2 * n)) / d, z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 def equivalent() -> dict[tuple[str, str, str], str]:
@@ -101,22 +162,36 @@ def original_line(diff: str) -> str:
     return next((d[1:].strip() for d in diff.splitlines() if d.startswith("-") and not d.startswith("---")), "")
 
 
-def run(module: str, execute: bool = True) -> dict:
+def forget_survivors(db: Path) -> int:
+    """Drop the results of the session's surviving mutants, so that the next exec runs them again."""
+    import sqlite3
+
+    with sqlite3.connect(db) as con:
+        return con.execute("DELETE FROM work_results WHERE test_outcome = 'SURVIVED'").rowcount
+
+
+def run(module: str, execute: bool = True, size: int | None = None, seed: int = 0, retest: bool = False) -> dict:
     cfg = config(module)
     db = OUT / f"{module.replace('/', '.')}.sqlite"
     if not db.exists() and not execute:
         raise SystemExit(f"mutation.py: {db}: no session to report on (run the module first)")
     if not db.exists():
+        if test(module) != 0:  # on the unmutated source: a failing baseline would count every mutant killed
+            raise SystemExit(f"mutation.py: the tests of {module} fail without a mutant; fix them first")
         subprocess.run([BIN / "cosmic-ray", "init", cfg, db], check=True, cwd=ROOT)
         subprocess.run([BIN / "cr-filter-operators", db, cfg], check=True, cwd=ROOT)
         subprocess.run([BIN / "cr-filter-pragma", db], check=True, cwd=ROOT)
+        if size is not None:
+            sample(db, size, seed)
+    if retest:
+        print(f"{module}: {forget_survivors(db)} survivors to run again", flush=True)
     # this tree's src first, so that a copy of the project (one per parallel session) tests its own mutants
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
     if execute:
         subprocess.run([BIN / "cosmic-ray", "exec", cfg, db], check=True, cwd=ROOT, env=env)
     dump = subprocess.run([BIN / "cosmic-ray", "dump", db], capture_output=True, text=True, check=True, cwd=ROOT).stdout
     eq = equivalent()
-    counts = {"mutants": 0, "killed": 0, "survived": 0, "equivalent": 0, "incompetent": 0, "not_run": 0}
+    counts = {"mutants": 0, "killed": 0, "survived": 0, "equivalent": 0, "incompetent": 0, "not_run": 0, "not_sampled": 0}
     survivors = []
     for line in dump.splitlines():
         item, result = json.loads(line)
@@ -124,6 +199,7 @@ def run(module: str, execute: bool = True) -> dict:
             counts["not_run"] += 1  # a stopped session: the score is of the mutants run so far
             continue
         if result.get("worker_outcome") == "skipped":
+            counts["not_sampled"] += (result.get("output") or "").startswith(NOT_SAMPLED)
             continue
         mutation = item["mutations"][0]
         key = (module, mutation["operator_name"], original_line(result.get("diff") or ""))
@@ -140,27 +216,47 @@ def run(module: str, execute: bool = True) -> dict:
     (OUT / f"{module.replace('/', '.')}.survivors.txt").write_text("\n".join(survivors))
     judged = counts["killed"] + counts["incompetent"] + counts["survived"]
     counts["score"] = (counts["killed"] + counts["incompetent"]) / judged if judged else float("nan")
+    counts["interval"] = wilson(counts["killed"] + counts["incompetent"], judged)
+    counts["total"] = counts["mutants"] + counts["not_run"] + counts["not_sampled"]
     return counts
 
 
 def main(argv: list[str]) -> int:
-    if not (BIN / "cosmic-ray").exists():
-        subprocess.run([BIN / "python", "-m", "pip", "install", "-q", "-c", ROOT / "requirements.lock", "cosmic-ray"], check=True)
-    OUT.mkdir(parents=True, exist_ok=True)
-    execute = "--report" not in argv
-    modules = [a for a in argv if a != "--report"] or list(MODULES)
-    unknown = sorted(set(modules) - set(MODULES))
+    parser = argparse.ArgumentParser(description="Mutation testing of the modules that carry the paper's equations.")
+    parser.add_argument("modules", nargs="*", metavar="MODULE", help=f"default: all ({', '.join(MODULES)})")
+    parser.add_argument("--report", action="store_true", help="print the scores of the sessions so far, run nothing")
+    parser.add_argument("--sample", type=int, metavar="K", help="a new session runs K mutants drawn uniformly (the rest skipped)")
+    parser.add_argument("--retest", action="store_true", help="run the surviving mutants of the sessions again (new tests)")
+    parser.add_argument("--seed", type=int, default=0, help="the sample's seed (default 0)")
+    parser.add_argument("--test", metavar="MODULE", help=argparse.SUPPRESS)  # one mutant's test command (cosmic-ray calls it)
+    args = parser.parse_args(argv)
+    if args.test:
+        return test(args.test)
+    if args.sample is not None and args.sample < 1:
+        parser.error(f"--sample: must be >= 1 (got {args.sample})")
+    unknown = sorted(set(args.modules) - set(MODULES))
     if unknown:
-        print(f"mutation.py: unknown module {unknown[0]!r} (known: {', '.join(MODULES)})", file=sys.stderr)
-        return 2
-    rows = ["| module | mutants run | not run yet | killed | no-run | survived | equivalent | score |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
-    for module in modules:
-        c = run(module, execute)
+        parser.error(f"unknown module {unknown[0]!r} (known: {', '.join(MODULES)})")
+    if not (BIN / "cosmic-ray").exists():
+        lock = "requirements.lock" if sys.version_info[:2] == (3, 11) else "requirements-py%d.%d.lock" % sys.version_info[:2]
+        pip = [BIN / "python", "-m", "pip", "install", "-q", "-c", ROOT / lock, "-r", ROOT / "requirements-mutation.lock"]
+        subprocess.run(pip, check=True)
+    OUT.mkdir(parents=True, exist_ok=True)
+    rows = [
+        "| module | mutants | run | not run yet | killed | no-run | survived | equivalent | score | 95 % interval |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|",
+    ]
+    for module in args.modules or list(MODULES):
+        c = run(module, not args.report, args.sample, args.seed, args.retest)
+        lo, hi = c["interval"]
+        what = f"{c['mutants']} (sample)" if c["not_sampled"] else str(c["mutants"])
         rows.append(
-            f"| {module} | {c['mutants']} | {c['not_run']} | {c['killed']} | {c['incompetent']} | {c['survived']} | {c['equivalent']} | {c['score']:.0%} |"
+            f"| {module} | {c['total']} | {what} | {c['not_run']} | {c['killed']} | {c['incompetent']} | {c['survived']} | {c['equivalent']} "
+            f"| {c['score']:.1%} | {lo:.1%} – {hi:.1%} |"
         )
         print(rows[-1], flush=True)
-    (OUT / "summary.md").write_text("\n".join(rows) + "\n")
+    summary = OUT / "summary.md"
+    summary.write_text("\n".join(rows) + "\n")
     print("\n".join(rows))
     return 0
 
