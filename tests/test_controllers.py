@@ -133,3 +133,68 @@ def test_every_controller_completes_the_resonant_stage_within_its_limits(name, r
 def test_axes_with_one_model_share_one_set(cfg, resources):
     """The y axis asks for the x axis's set when the models are equal (one set, computed once)."""
     assert resources.admissible_set(cfg.governor.nbar, 1) is resources.admissible_set(cfg.governor.nbar, 0)
+
+
+def test_unknown_parameter_names_the_allowed_ones():
+    """The message lists every parameter the kind takes (what the user should have written)."""
+
+    def error(key, problem):
+        return ConfigError(f"{key}: {problem}")
+
+    allowed = sorted(f.name for f in dataclasses.fields(REGISTRY["ecg"].Params))
+    with pytest.raises(ConfigError) as info:
+        params_from("ecg", {"colour": 1}, error)
+    assert f"(allowed: {', '.join(allowed)})" in str(info.value)
+
+
+def test_a_kind_is_registered_once():
+    """Registering the same class again is harmless; another class under a taken kind is refused (and changes nothing)."""
+    from dualstage.controllers.base import register
+
+    ecg = REGISTRY["ecg"]
+    assert register(ecg) is ecg and REGISTRY["ecg"] is ecg
+    impostor = type("Impostor", (ecg,), {"kind": "ecg"})
+    with pytest.raises(ValueError, match="controller kind 'ecg' registered twice"):
+        register(impostor)
+    assert REGISTRY["ecg"] is ecg
+
+
+def test_a_set_file_serves_its_horizon_without_a_computation(tmp_path, cfg, resources):
+    """A set given as a file is the one used: nothing is computed for its nbar (on either axis, as they share a model)."""
+    from dualstage import sets
+    from dualstage.controllers import Resources
+
+    nbar = cfg.governor.nbar
+    sets.save(resources.admissible_set(nbar), tmp_path / "s.npz")
+
+    class NoCompute(Resources):
+        def compute(self, nbar, axis):
+            raise AssertionError(f"computed nbar {nbar} axis {axis}, though a file was given")
+
+    given = NoCompute(cfg, [str(tmp_path / "s.npz")])
+    expect = resources.admissible_set(nbar)
+    for axis in (0, 1):
+        got = given.admissible_set(nbar, axis)
+        assert np.array_equal(got.H, expect.H) and np.array_equal(got.h, expect.h)
+    with pytest.raises(AssertionError, match="computed nbar 2"):
+        given.admissible_set(2)  # a horizon no file was given for is computed
+
+
+def test_a_set_is_computed_for_its_own_axis_and_horizon(cfg):
+    """Axes with one model ask for the x axis's set once; axes that differ ask for each axis's (nbar, axis)."""
+    from dualstage.controllers import Resources
+
+    class Recording(Resources):
+        def compute(self, nbar, axis):
+            calls.append((nbar, axis))
+            return (nbar, axis)
+
+    calls = []
+    shared = Recording(cfg)
+    assert shared.admissible_set(5, 1) == (5, 0) and shared.admissible_set(5, 0) == (5, 0)
+    assert calls == [(5, 0)]
+    slow_y = {"model": "second_order", "natural_frequency_hz": 2.5, "damping": 1.0}
+    calls = []
+    differ = Recording(load_config(overrides={"plant.slow_y": slow_y}))
+    assert differ.admissible_set(5, 1) == (5, 1) and differ.admissible_set(5, 0) == (5, 0)
+    assert calls == [(5, 1), (5, 0)]
