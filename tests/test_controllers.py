@@ -198,3 +198,40 @@ def test_a_set_is_computed_for_its_own_axis_and_horizon(cfg):
     differ = Recording(load_config(overrides={"plant.slow_y": slow_y}))
     assert differ.admissible_set(5, 1) == (5, 1) and differ.admissible_set(5, 0) == (5, 0)
     assert calls == [(5, 1), (5, 0)]
+
+
+def test_what_a_controller_is_given_and_returns_is_frozen(small_pattern, small_reference):
+    """Problem, Observation and Decision cannot be changed after the fact (the run's record is what was decided)."""
+    x0 = initial_state(small_reference)
+    for value, field in [
+        (Problem(points=small_pattern, reference=small_reference, x0=x0), "x0"),
+        (Observation(k=0, t=0.0, x=x0, j=0), "j"),
+        (Decision(command=np.zeros(2), status="optimal"), "status"),
+    ]:
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            setattr(value, field, None)
+
+
+def test_bad_parameter_values_are_config_errors():
+    """A parameter of the wrong type (a TypeError inside Params) and several unknown ones: one clear error each."""
+
+    def error(key, problem):
+        return ConfigError(f"{key}: {problem}")
+
+    with pytest.raises(ConfigError, match="not supported between"):
+        params_from("freqsplit", {"rate": "fast"}, error)
+    with pytest.raises(ConfigError, match="^colour: unknown parameter"):  # the first unknown key, in sorted order
+        params_from("ecg", {"zebra": 1, "colour": 2}, error)
+
+
+def test_a_stale_set_file_says_what_differs_from_the_x_axis(tmp_path):
+    """Axes with different models: a file that is neither's is refused, naming what differs from the x axis's set."""
+    from dualstage import sets
+    from dualstage.controllers import Resources
+    from dualstage.errors import InputError
+
+    slow_y = {"plant.slow_y": {"model": "second_order", "natural_frequency_hz": 2.5, "damping": 1.0}, "governor.nbar": 1}
+    other = load_config(overrides={**slow_y, "limits.acceleration": [-5.0, 5.0]})
+    sets.save(sets.admissible_set(other, axis=0), tmp_path / "s.npz")
+    with pytest.raises(InputError, match=r"built from other parameters \(limits differ\)"):
+        Resources(load_config(overrides=slow_y), [str(tmp_path / "s.npz")])
