@@ -197,7 +197,8 @@ def test_a_set_is_computed_for_its_own_axis_and_horizon(cfg):
     calls = []
     differ = Recording(load_config(overrides={"plant.slow_y": slow_y}))
     assert differ.admissible_set(5, 1) == (5, 1) and differ.admissible_set(5, 0) == (5, 0)
-    assert calls == [(5, 1), (5, 0)]
+    assert differ.admissible_set(6) == (6, 0)  # no axis named: the x axis's
+    assert calls == [(5, 1), (5, 0), (6, 0)]
 
 
 def test_what_a_controller_is_given_and_returns_is_frozen(small_pattern, small_reference):
@@ -220,6 +221,8 @@ def test_bad_parameter_values_are_config_errors():
 
     with pytest.raises(ConfigError, match="not supported between"):
         params_from("freqsplit", {"rate": "fast"}, error)
+    with pytest.raises(ConfigError, match=r"^derate: must be in \(0, 1\] \(got 2.0\)"):  # Params' "<key>: <problem>"
+        params_from("freqsplit", {"derate": 2.0}, error)
     with pytest.raises(ConfigError, match="^colour: unknown parameter"):  # the first unknown key, in sorted order
         params_from("ecg", {"zebra": 1, "colour": 2}, error)
 
@@ -235,3 +238,20 @@ def test_a_stale_set_file_says_what_differs_from_the_x_axis(tmp_path):
     sets.save(sets.admissible_set(other, axis=0), tmp_path / "s.npz")
     with pytest.raises(InputError, match=r"built from other parameters \(limits differ\)"):
         Resources(load_config(overrides=slow_y), [str(tmp_path / "s.npz")])
+
+
+def test_only_the_controllers_that_check_admissibility_claim_the_constraints():
+    """A controller claims to enforce Y and the stroke only by saying so: the open-loop frequency split does not
+    (the contract tests would hold it to a guarantee it does not give), the ECG family does."""
+    from dualstage.controllers.base import Controller
+
+    class Bare(Controller):
+        kind, Params = "bare-test", REGISTRY["ecg"].Params
+
+        def reset(self, problem): ...
+
+        def step(self, obs): ...
+
+    assert not Bare.enforces_constraints
+    assert not REGISTRY["freqsplit"].enforces_constraints and not REGISTRY["freqsplit_tuned"].enforces_constraints
+    assert REGISTRY["ecg"].enforces_constraints and REGISTRY["mpc"].enforces_constraints
