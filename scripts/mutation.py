@@ -9,11 +9,12 @@ requirements-mutation.lock if missing). Run it with ``nice -n 19``: one mutant a
     .venv/bin/python scripts/mutation.py --report governor   # the scores so far of a stopped session, no run
     .venv/bin/python scripts/mutation.py --retest sets       # run a session's survivors again (after new tests)
 
-``--sample K --seed S`` (new sessions only) runs K mutants drawn uniformly from
-the module's mutants (after the operator filter), ordered by place and operator
-so the same source, seed and K draw the same mutants; the others are marked
-skipped in the session database. Its score is a sample's: reported with K and a
-95 % Wilson interval, never as a full run.
+``--sample K --seed S`` runs the first K of a seeded permutation of the module's
+mutants (after the operator filter; ordered by place and operator first, so the
+same source and seed give the same permutation): a uniform sample of K, which
+a later call with a larger K and the same seed extends (a smaller K shrinks
+it). The others are marked skipped in the session database. Its score is a
+sample's: reported with K and a 95 % Wilson interval, never as a full run.
 
 Each mutant's test command is ``scripts/mutation.py --test MODULE``: the
 module's test files without their slow tests first (``-x``: most mutants fail
@@ -121,16 +122,28 @@ def test(module: str) -> int:
 
 
 def sample(db: Path, size: int, seed: int) -> None:
-    """Keep ``size`` of the session's pending mutants, drawn uniformly with ``seed``; mark the rest skipped."""
+    """Keep the first ``size`` of a seeded permutation of the session's mutants; mark the rest skipped.
+
+    A permutation's prefix is a uniform sample, and a larger ``size`` with the same seed extends it
+    (a smaller one shrinks it: the results outside it are dropped), so a session can grow with the time at hand.
+    """
+    import sqlite3
+
     from cosmic_ray.work_db import WorkDB, use_db
     from cosmic_ray.work_item import WorkerOutcome, WorkResult
 
     with use_db(str(db), WorkDB.Mode.open) as work_db:
+        results = {item.job_id: result for item, result in work_db.completed_work_items}
+        filtered = {j for j, r in results.items() if r.worker_outcome == WorkerOutcome.SKIPPED and not (r.output or "").startswith(NOT_SAMPLED)}
         # a stable order (the job ids are random): place, then operator
-        items = sorted(work_db.pending_work_items, key=lambda w: place(w.mutations[0]))
-        keep = set(random.Random(seed).sample(range(len(items)), min(size, len(items))))
-        skip = [w.job_id for i, w in enumerate(items) if i not in keep]
-        work_db.set_multiple_results(skip, WorkResult(worker_outcome=WorkerOutcome.SKIPPED, output=f"{NOT_SAMPLED} (--sample {size} --seed {seed})"))
+        items = sorted((w for w in work_db.work_items if w.job_id not in filtered), key=lambda w: place(w.mutations[0]))
+        order = random.Random(seed).sample(range(len(items)), len(items))
+        keep = {items[i].job_id for i in order[:size]}
+        out = [w.job_id for w in items if w.job_id not in keep]
+        work_db.set_multiple_results(out, WorkResult(worker_outcome=WorkerOutcome.SKIPPED, output=f"{NOT_SAMPLED} (--sample {size} --seed {seed})"))
+    back = [j for j in keep if j in results and (results[j].output or "").startswith(NOT_SAMPLED)]
+    with sqlite3.connect(db) as con:  # in the sample again: pending, so that the next exec runs them
+        con.executemany("DELETE FROM work_results WHERE job_id = ?", [(j,) for j in back])
 
 
 def place(mutation) -> tuple:
@@ -181,8 +194,8 @@ def run(module: str, execute: bool = True, size: int | None = None, seed: int = 
         subprocess.run([BIN / "cosmic-ray", "init", cfg, db], check=True, cwd=ROOT)
         subprocess.run([BIN / "cr-filter-operators", db, cfg], check=True, cwd=ROOT)
         subprocess.run([BIN / "cr-filter-pragma", db], check=True, cwd=ROOT)
-        if size is not None:
-            sample(db, size, seed)
+    if size is not None and execute:
+        sample(db, size, seed)
     if retest:
         print(f"{module}: {forget_survivors(db)} survivors to run again", flush=True)
     # this tree's src first, so that a copy of the project (one per parallel session) tests its own mutants
@@ -225,7 +238,7 @@ def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(description="Mutation testing of the modules that carry the paper's equations.")
     parser.add_argument("modules", nargs="*", metavar="MODULE", help=f"default: all ({', '.join(MODULES)})")
     parser.add_argument("--report", action="store_true", help="print the scores of the sessions so far, run nothing")
-    parser.add_argument("--sample", type=int, metavar="K", help="a new session runs K mutants drawn uniformly (the rest skipped)")
+    parser.add_argument("--sample", type=int, metavar="K", help="run the first K of a seeded permutation of the mutants (a uniform sample; the rest skipped)")
     parser.add_argument("--retest", action="store_true", help="run the surviving mutants of the sessions again (new tests)")
     parser.add_argument("--seed", type=int, default=0, help="the sample's seed (default 0)")
     parser.add_argument("--test", metavar="MODULE", help=argparse.SUPPRESS)  # one mutant's test command (cosmic-ray calls it)
