@@ -396,3 +396,40 @@ def test_admitted_bound_refuses_a_repeated_pole():
     cfg = load_config({"plant": {"slow": {"model": "transfer_function", "num": [400.0], "den": [1.0, 40.0, 400.0]}}}, overrides={"governor.nbar": 2})
     with pytest.raises(InputError, match="config key 'plant.slow': a repeated pole"):
         sets.admitted_margins(cfg)
+
+
+def test_initial_outputs_are_those_of_the_first_command(aset):
+    """z(0) = C x + D (x-bar_1 + rho), eq. (12) at k = 0, and C x + D rho without a register (the RG set)."""
+    rng = np.random.default_rng(3)
+    n, C, D = aset.n, aset.model.C, aset.model.D[:, 0]
+    for nbar in (aset.nbar, 1, 0):
+        shaped = dataclasses.replace(aset, nbar=nbar)  # the map depends only on the model and the horizon
+        theta = rng.normal(size=(5, shaped.dim))
+        command = theta[:, -1] + (theta[:, n] if nbar else 0.0)
+        np.testing.assert_allclose(theta @ sets.initial_output_map(shaped).T, theta[:, :n] @ C.T + np.outer(command, D), atol=1e-12)
+
+
+def test_normalise_scales_rows_and_drops_exact_repeats():
+    """Unit rows, each distinct row once with its bound (repeats scaled by powers of two, so exactly equal when scaled)."""
+    rng = np.random.default_rng(4)
+    base, bound = rng.normal(size=(6, 4)), rng.uniform(1.0, 2.0, size=6)
+    which = rng.permutation(np.repeat(np.arange(6), 3))
+    scale = 2.0 ** rng.integers(-2, 3, size=len(which))
+    H, h = sets.normalise(np.vstack([base[which] * scale[:, None], np.zeros((1, 4))]), np.r_[bound[which] * scale, 1.0])
+    norms = np.linalg.norm(base, axis=1)
+    want = sorted(zip(map(tuple, base / norms[:, None]), bound / norms))
+    got = sorted(zip(map(tuple, H), h))
+    assert len(got) == len(want) and all(np.allclose(g[0], w[0], atol=1e-15) and np.isclose(g[1], w[1]) for g, w in zip(got, want))
+    # rows that share their bound and some of their entries, interleaved: grouped by the whole row, not by a part of it
+    a, b = np.array([0.6, 0.0, 0.8, 0.0]), np.array([0.8, 0.0, 0.6, 0.0])
+    H, h = sets.normalise(np.array([a, b, a, b, a]), np.ones(5))
+    assert sorted(map(tuple, H)) == [tuple(a), tuple(b)] and np.all(h == 1.0)
+    with pytest.raises(RuntimeError, match="zero row with a negative bound"):
+        sets.normalise(np.zeros((1, 4)), np.array([-1.0]))
+
+
+@pytest.mark.xfail(strict=True, reason="found by mutation testing: normalise sorts by the bound before the row, so a repeat "
+                   "with a looser bound is kept, not dropped as its docstring says (the set is the same: remove_redundant drops it)")
+def test_normalise_keeps_the_tighter_of_two_repeats():
+    H, h = sets.normalise(np.array([[1.0, 0.0], [0.0, 1.0], [2.0, 0.0]]), np.array([2.0, 1.5, 1.0]))
+    assert sorted(zip(map(tuple, H), h)) == [((0.0, 1.0), 1.5), ((1.0, 0.0), 0.5)]
