@@ -433,3 +433,50 @@ def test_normalise_scales_rows_and_drops_exact_repeats():
 def test_normalise_keeps_the_tighter_of_two_repeats():
     H, h = sets.normalise(np.array([[1.0, 0.0], [0.0, 1.0], [2.0, 0.0]]), np.array([2.0, 1.5, 1.0]))
     assert sorted(zip(map(tuple, H), h)) == [((0.0, 1.0), 1.5), ((1.0, 0.0), 0.5)]
+
+
+def test_robust_margin_is_the_largest_deviation_of_a_true_plant_and_a_measurement_error():
+    """The robust margin (Sec. IV-A.3 extension) against trajectories: from each vertex of the local polytope, every
+    corner and middle of the mismatch box, the measurement error of the worst sign, the true output minus the
+    nominal prediction from the measured state over (0, T_s], by the matrix exponential. The margin is the
+    largest such deviation: none exceeds it, and one reaches it."""
+    from dualstage.plant import perturbed, state_noise
+
+    samples = 12
+    cfg = load_config(overrides={"robust.natural_frequency": 0.1, "robust.damping": 0.1, "robust.noise_position": 2e-5, "robust.noise_velocity": 1e-3})
+    margin = sets.robust_margins(cfg, samples=samples)
+    params, rb = cfg.plant.slow, cfg.robust
+    vertices = sets.admissible_vertices(cfg)  # (x, v) rows
+    noise = state_noise(params, rb.noise_position, rb.noise_velocity, "robust.noise_velocity")
+
+    def outputs(sys, tau, x, v):
+        """z(tau) from state x with v held: expm of the augmented system, then C x(tau) + D v."""
+        A, B, C, D = (np.asarray(getattr(sys, k), dtype=float) for k in "ABCD")
+        n = A.shape[0]
+        F = scipy.linalg.expm(tau * np.block([[A, B], [np.zeros((1, n + 1))]]))
+        xt = x @ F[:n, :n].T + v[:, None] * F[:n, n]
+        return xt @ C.T + v[:, None] * D[:, 0]
+
+    nominal = slow_stage(params)
+    n = nominal.nstates
+    worst = np.zeros(3)
+    for tau in np.linspace(0.0, cfg.timing.Ts, samples + 1)[1:]:
+        x, v = vertices[:, :n], vertices[:, n]
+        Gx = np.asarray(nominal.C) @ scipy.linalg.expm(tau * np.asarray(nominal.A))  # how a state error moves z(tau)
+        for fw in (-rb.natural_frequency, 0.0, rb.natural_frequency):
+            for fz in (-rb.damping, 0.0, rb.damping):
+                if (fw, fz) == (0.0, 0.0):
+                    continue
+                err = outputs(slow_stage(perturbed(params, fw, fz)), tau, x, v) - outputs(nominal, tau, x, v)
+                for p in range(3):  # the measurement error that adds to the model error of output p
+                    e = -np.sign(err[:, p])[:, None] * np.sign(Gx[p])[None, :] * noise
+                    deviation = outputs(slow_stage(perturbed(params, fw, fz)), tau, x, v)[:, p] - outputs(nominal, tau, x + e, v)[:, p]
+                    worst[p] = max(worst[p], np.abs(deviation).max())
+    np.testing.assert_allclose(worst, margin, rtol=1e-9)
+
+
+def test_the_fallback_lp_returns_the_maximiser_or_nothing():
+    """remove_redundant's second solver: max c.x over H x <= h, the point itself; None when there is no maximum."""
+    H, h = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, -1.0]]), np.array([1.0, 2.0, 0.0])
+    np.testing.assert_allclose(sets._retry_maximise(np.array([1.0, 1.0]), H, h), [1.0, 2.0], atol=1e-7)
+    assert sets._retry_maximise(np.array([-1.0, 0.0]), H[:2], h[:2]) is None  # unbounded below in x
