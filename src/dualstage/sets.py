@@ -114,28 +114,6 @@ def set_axes(cfg: Config) -> tuple[int, ...]:
     return (0, 1) if axes_differ(cfg) else (0,)
 
 
-def register_outputs(model: DiscreteModel, N: int, nbar: int, steps: int) -> np.ndarray:
-    """Output maps Phi_k with z(k) = Phi_k theta for k = 0..steps-1.
-
-    Returns
-    -------
-    numpy.ndarray
-        Shape (steps, p, n + nbar + 1).
-    """
-    A, B, C, D = model.A, model.B, model.C, model.D
-    n, dim = model.n, model.n + nbar + 1
-    X = np.hstack([np.eye(n), np.zeros((n, nbar + 1))])  # x(k) = X theta
-    out = np.empty((steps, C.shape[0], dim))
-    for k in range(steps):
-        E = np.zeros((1, dim))  # v(k) = E theta
-        E[0, -1] = 1.0
-        if k < nbar * N:
-            E[0, n + k // N] = 1.0
-        out[k] = C @ X + D @ E
-        X = A @ X + B @ E
-    return out
-
-
 def constraint_points(cfg: Config) -> tuple[int, bool]:
     """(q, left_limits): Y is imposed at q points per T_p interval and, if ``left_limits``, also at the
     acceleration's left limit at each block end (the old command's), see :func:`constrained_outputs`."""
