@@ -218,3 +218,22 @@ def test_planned_violations_are_counted_not_deferred(planned_cfg, small_pattern,
     assert len(run.machined["j"]) == len(small_pattern)  # five a step, whatever the reach
     assert run.steps["violations"].sum() == far.sum() > 0
     assert run.steps["clipped"].sum() == far.sum()
+
+
+def test_after_the_last_point_the_fast_stage_stays_at_it():
+    """Once every point is machined the fast stage keeps its command towards the last point (c_J - y_s, within the
+    stroke), the first-order lag y_f <- lag y_f + (1 - lag) u tick by tick. The pattern is a view into a longer
+    array whose next rows are far away, so a command that read past the last point would be seen (the compiled
+    rule does not check its indexes)."""
+    M, lag, delta = 8, 0.5, 0.045
+    buffer = np.array([[0.001, 0.0], [0.002, 0.0], [1.0, 1.0], [1.0, 1.0]])
+    points = buffer[:2]
+    pos = np.zeros((M + 1, 2))
+    yf = np.zeros(2)
+    j, ticks, _, fast_max, *_ = machine(pos, points, 0, delta, yf, lag, GREEDY)
+    assert j == 2 and list(ticks) == [1, 2]
+    want = np.zeros(2)
+    for u in [points[0], *[points[1]] * (M - 1)]:  # tick 1 towards c_1, then towards c_2 = c_J to the end
+        want = lag * want + (1 - lag) * u
+    np.testing.assert_allclose(yf, want, rtol=0, atol=1e-15)
+    assert fast_max == pytest.approx(want[0], abs=1e-15)
