@@ -84,3 +84,23 @@ def test_rate_search_is_the_controllers_own_hook(cfg, resources, small_pattern, 
     assert run.info["params"]["bisect"] is True  # run.json keeps the configured parameters
     plain = experiment.run(cfg, small_pattern, "freqsplit", reference=small_reference, resources=resources)
     assert "tuning" not in plain.info  # a controller that searches nothing records nothing
+
+
+def test_the_defaults_are_valid_and_bad_values_refused():
+    """Both kinds work with no parameters given; a zero cut-off (no pass band) is refused."""
+    from dualstage.controllers.freqsplit import TunedParams
+
+    tuned = TunedParams()
+    assert all(0 < d <= 1 for d in tuned.derates) and Params().cutoff_hz > 0
+    with pytest.raises(ValueError, match=r"cutoff_hz: must be > 0 \(got 0.0\)"):
+        Params(cutoff_hz=0.0)
+
+
+def test_a_rate_search_settles_the_rate_once(cfg, resources):
+    """tune() searches once: the rate found is the controller's, and it does not search again."""
+    points = np.column_stack([0.1 + 1e-3 * np.arange(5), np.full(5, 0.12)])  # within the stroke of the start: the full rate completes
+    problem = Problem(points, points, initial_state(points))
+    ctrl = make("f", "freqsplit", Params(bisect=True), cfg, resources)
+    record = ctrl.tune(problem)
+    assert record["completes"] and record["value"] == pytest.approx(1 / cfg.timing.Tf) and len(record["history"]) == 1
+    assert ctrl.params.rate == record["value"] and ctrl.tune(problem) is None
