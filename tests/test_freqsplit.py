@@ -104,3 +104,15 @@ def test_a_rate_search_settles_the_rate_once(cfg, resources):
     record = ctrl.tune(problem)
     assert record["completes"] and record["value"] == pytest.approx(1 / cfg.timing.Tf) and len(record["history"]) == 1
     assert ctrl.params.rate == record["value"] and ctrl.tune(problem) is None
+
+
+def test_a_search_that_finds_nothing_keeps_the_slowest_rate_tried(cfg, resources):
+    """When no rate completes, the run is at the slowest rate tried (the most likely to get furthest), recorded as such."""
+    short = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, time_limit_s=0.2))
+    points = np.array([[0.08, 0.08], [0.18, 0.18]])  # 0.14 m apart: more than the slow stage travels in 0.2 s
+    problem = Problem(points, points, initial_state(points))
+    ctrl = make("f", "freqsplit", Params(bisect=True), short, resources)
+    record = ctrl.tune(problem)
+    rates = [h["rate"] for h in record["history"]]
+    assert not record["completes"] and not any(h["complete"] for h in record["history"])
+    assert record["value"] == ctrl.params.rate == min(rates) == pytest.approx(len(points) / (0.9 * 0.2))
