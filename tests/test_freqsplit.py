@@ -94,6 +94,10 @@ def test_the_defaults_are_valid_and_bad_values_refused():
     assert all(0 < d <= 1 for d in tuned.derates) and Params().cutoff_hz > 0
     with pytest.raises(ValueError, match=r"cutoff_hz: must be > 0 \(got 0.0\)"):
         Params(cutoff_hz=0.0)
+    assert TunedParams(derates=(1.0,)).derates == (1.0,) and Params(derate=1.0).derate == 1.0  # no derating: allowed
+    for bad in (1.5, 0.0):
+        with pytest.raises(ValueError, match="derates: must be a non-empty list of values in"):
+            TunedParams(derates=(bad,))
 
 
 def test_a_rate_search_settles_the_rate_once(cfg, resources):
