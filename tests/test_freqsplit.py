@@ -98,6 +98,9 @@ def test_the_defaults_are_valid_and_bad_values_refused():
     for bad in (1.5, 0.0):
         with pytest.raises(ValueError, match="derates: must be a non-empty list of values in"):
             TunedParams(derates=(bad,))
+    assert TunedParams(rates=2).rates == 2  # the two ends of the rate range
+    with pytest.raises(ValueError, match=r"rates: must be an integer >= 2 \(got 1\)"):
+        TunedParams(rates=1)
 
 
 def test_a_rate_search_settles_the_rate_once(cfg, resources):
