@@ -123,3 +123,37 @@ def test_a_search_that_finds_nothing_keeps_the_slowest_rate_tried(cfg, resources
     rates = [h["rate"] for h in record["history"]]
     assert not record["completes"] and not any(h["complete"] for h in record["history"])
     assert record["value"] == ctrl.params.rate == min(rates) == pytest.approx(len(points) / (0.9 * 0.2))
+
+
+def test_the_default_filter_has_no_lag():
+    """The pattern is known in advance, so by default the low-pass is zero-phase: a ramp comes out as the ramp
+    (away from its ends), where a causal filter would trail it by its group delay."""
+    from dualstage.controllers.freqsplit import filtered_path
+
+    rate = 200.0
+    points = np.column_stack([np.linspace(0.05, 0.25, 2000), np.full(2000, 0.1)])
+    t, low = filtered_path(points, rate, Params())
+    middle = slice(800, 1200)
+    np.testing.assert_allclose(low[middle], points[middle], atol=1e-5)  # what is left of the end transients
+    _, causal = filtered_path(points, rate, Params(zero_phase=False))
+    assert np.abs(causal[middle, 0] - points[middle, 0]).min() > 1e-3  # the causal one lags (by about 9 mm here)
+
+
+def test_the_tuned_split_tries_rates_from_the_slowest_that_fits_the_time_limit_to_the_full_rate(cfg, resources, small_pattern, small_reference, monkeypatch):
+    """The rates tried are log-spaced from J / (0.9 T_limit) (the whole pattern within 0.9 of the time limit) to 1/T_f."""
+    from dualstage import tuning
+    from dualstage.controllers.freqsplit import TunedParams
+
+    tried = []
+
+    def record(kind, candidates, problem, cfg, resources):
+        tried.extend(candidates)
+        return candidates[0], {"completes": True, "history": []}
+
+    monkeypatch.setattr(tuning, "fastest_setting", record)
+    params = TunedParams(rates=5, cutoffs_hz=(1.0,), derates=(0.9,))
+    ctrl = make("t", "freqsplit_tuned", params, cfg, resources)
+    ctrl.tune(Problem(small_pattern, small_reference, initial_state(small_reference)))
+    rates = sorted({c.rate for c in tried})
+    J, T = len(small_pattern), cfg.simulation.time_limit_s
+    np.testing.assert_allclose(rates, np.geomspace(J / (0.9 * T), 1 / cfg.timing.Tf, 5), rtol=1e-12)
