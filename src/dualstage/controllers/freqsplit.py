@@ -100,15 +100,6 @@ def saturate(v: np.ndarray, start: np.ndarray, vel: tuple, acc: tuple, Ts: float
     return np.array([sat(target) for target in v])
 
 
-def slow_command(points: np.ndarray, start: np.ndarray, rate: float, params: Params, cfg) -> np.ndarray:
-    """The open-loop slow-stage command at t_k = k T_s for the whole run, shape (steps, 2), from rest at ``start``."""
-    t_points, low = filtered_path(points, rate, params)
-    Ts = cfg.timing.Ts
-    t_k = np.arange(int(np.ceil(t_points[-1] / Ts)) + 2) * Ts
-    v = np.column_stack([np.interp(t_k, t_points, low[:, a]) for a in range(2)])
-    return saturate(np.clip(v, *cfg.reference_range), start, cfg.limits.velocity, cfg.limits.acceleration, Ts)
-
-
 @register
 class FrequencySplit(Controller):
     kind = "freqsplit"
