@@ -160,19 +160,28 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
 
 
 def equivalent() -> dict[tuple[str, str, str], str]:
-    """(module, operator, the original source line, stripped) -> reason, from scripts/mutation_equivalent.txt."""
+    """(module, operator, the original source line[, the mutated line]) -> reason, from scripts/mutation_equivalent.txt.
+
+    A source field ``ORIGINAL => MUTATED`` names one mutant of the line (where the same operator makes
+    several there, e.g. numbers, and only one is equivalent); a plain one, every mutant of that operator there.
+    """
     table = {}
     path = ROOT / "scripts" / "mutation_equivalent.txt"
     for line in path.read_text().splitlines() if path.exists() else []:
         if line.strip() and not line.startswith("#"):
             module, operator, source, reason = (part.strip() for part in line.split(" | ", 3))
-            table[(module, operator, source)] = reason
+            table[(module, operator, *(part.strip() for part in source.split(" => ", 1)))] = reason
     return table
 
 
 def original_line(diff: str) -> str:
     """The source line a mutant changed (the diff's removed line), stripped."""
     return next((d[1:].strip() for d in diff.splitlines() if d.startswith("-") and not d.startswith("---")), "")
+
+
+def mutated_line(diff: str) -> str:
+    """The line the mutant put in its place (the diff's added line), stripped."""
+    return next((d[1:].strip() for d in diff.splitlines() if d.startswith("+") and not d.startswith("+++")), "")
 
 
 def forget_survivors(db: Path) -> int:
@@ -221,7 +230,7 @@ def run(module: str, execute: bool = True, size: int | None = None, seed: int = 
             counts["incompetent"] += 1  # the mutant does not import or run at all: killed, counted apart
         elif result["test_outcome"] == "killed":
             counts["killed"] += 1
-        elif key in eq:
+        elif key in eq or (*key, mutated_line(result.get("diff") or "")) in eq:
             counts["equivalent"] += 1
         else:
             counts["survived"] += 1
