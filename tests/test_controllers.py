@@ -146,3 +146,125 @@ def test_every_controller_completes_the_resonant_stage_within_its_limits(name, p
 def test_axes_with_one_model_share_one_set(cfg, resources):
     """The y axis asks for the x axis's set when the models are equal (one set, computed once)."""
     assert resources.admissible_set(cfg.governor.nbar, 1) is resources.admissible_set(cfg.governor.nbar, 0)
+
+
+def test_unknown_parameter_names_the_allowed_ones():
+    """The message lists every parameter the kind takes (what the user should have written)."""
+
+    def error(key, problem):
+        return ConfigError(f"{key}: {problem}")
+
+    allowed = sorted(f.name for f in dataclasses.fields(REGISTRY["ecg"].Params))
+    with pytest.raises(ConfigError) as info:
+        params_from("ecg", {"colour": 1}, error)
+    assert f"(allowed: {', '.join(allowed)})" in str(info.value)
+
+
+def test_a_kind_is_registered_once():
+    """Registering the same class again is harmless; another class under a taken kind is refused (and changes nothing)."""
+    from dualstage.controllers.base import register
+
+    ecg = REGISTRY["ecg"]
+    assert register(ecg) is ecg and REGISTRY["ecg"] is ecg
+    impostor = type("Impostor", (ecg,), {"kind": "ecg"})
+    with pytest.raises(ValueError, match="controller kind 'ecg' registered twice"):
+        register(impostor)
+    assert REGISTRY["ecg"] is ecg
+
+
+def test_a_set_file_serves_its_horizon_without_a_computation(tmp_path, cfg, resources):
+    """A set given as a file is the one used: nothing is computed for its nbar (on either axis, as they share a model)."""
+    from dualstage import sets
+    from dualstage.controllers import Resources
+
+    nbar = cfg.governor.nbar
+    sets.save(resources.admissible_set(nbar), tmp_path / "s.npz")
+
+    class NoCompute(Resources):
+        def compute(self, nbar, axis):
+            raise AssertionError(f"computed nbar {nbar} axis {axis}, though a file was given")
+
+    given = NoCompute(cfg, [str(tmp_path / "s.npz")])
+    expect = resources.admissible_set(nbar)
+    for axis in (0, 1):
+        got = given.admissible_set(nbar, axis)
+        assert np.array_equal(got.H, expect.H) and np.array_equal(got.h, expect.h)
+    with pytest.raises(AssertionError, match="computed nbar 2"):
+        given.admissible_set(2)  # a horizon no file was given for is computed
+
+
+def test_a_set_is_computed_for_its_own_axis_and_horizon(cfg):
+    """Axes with one model ask for the x axis's set once; axes that differ ask for each axis's (nbar, axis)."""
+    from dualstage.controllers import Resources
+
+    class Recording(Resources):
+        def compute(self, nbar, axis):
+            calls.append((nbar, axis))
+            return (nbar, axis)
+
+    calls = []
+    shared = Recording(cfg)
+    assert shared.admissible_set(5, 1) == (5, 0) and shared.admissible_set(5, 0) == (5, 0)
+    assert calls == [(5, 0)]
+    slow_y = {"model": "second_order", "natural_frequency_hz": 2.5, "damping": 1.0}
+    calls = []
+    differ = Recording(load_config(overrides={"plant.slow_y": slow_y}))
+    assert differ.admissible_set(5, 1) == (5, 1) and differ.admissible_set(5, 0) == (5, 0)
+    assert differ.admissible_set(6) == (6, 0)  # no axis named: the x axis's
+    assert calls == [(5, 1), (5, 0), (6, 0)]
+
+
+def test_what_a_controller_is_given_and_returns_is_frozen(small_pattern, small_reference):
+    """Problem, Observation and Decision cannot be changed after the fact (the run's record is what was decided)."""
+    x0 = initial_state(small_reference)
+    for value, field in [
+        (Problem(points=small_pattern, reference=small_reference, x0=x0), "x0"),
+        (Observation(k=0, t=0.0, x=x0, j=0), "j"),
+        (Decision(command=np.zeros(2), status="optimal"), "status"),
+    ]:
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            setattr(value, field, None)
+
+
+def test_bad_parameter_values_are_config_errors():
+    """A parameter of the wrong type (a TypeError inside Params) and several unknown ones: one clear error each."""
+
+    def error(key, problem):
+        return ConfigError(f"{key}: {problem}")
+
+    with pytest.raises(ConfigError, match="not supported between"):
+        params_from("freqsplit", {"rate": "fast"}, error)
+    with pytest.raises(ConfigError, match=r"^derate: must be in \(0, 1\] \(got 2.0\)"):  # Params' "<key>: <problem>"
+        params_from("freqsplit", {"derate": 2.0}, error)
+    with pytest.raises(ConfigError, match="^colour: unknown parameter"):  # the first unknown key, in sorted order
+        params_from("ecg", {"zebra": 1, "colour": 2}, error)
+
+
+def test_a_stale_set_file_says_what_differs_from_the_x_axis(tmp_path):
+    """Axes with different models: a file that is neither's is refused, naming what differs from the x axis's set."""
+    from dualstage import sets
+    from dualstage.controllers import Resources
+    from dualstage.errors import InputError
+
+    slow_y = {"plant.slow_y": {"model": "second_order", "natural_frequency_hz": 2.5, "damping": 1.0}, "governor.nbar": 1}
+    other = load_config(overrides={**slow_y, "limits.acceleration": [-5.0, 5.0]})
+    sets.save(sets.admissible_set(other, axis=0), tmp_path / "s.npz")
+    with pytest.raises(InputError, match=r"built from other parameters \(limits differ\)"):
+        Resources(load_config(overrides=slow_y), [str(tmp_path / "s.npz")])
+
+
+def test_only_the_controllers_that_check_admissibility_claim_the_constraints():
+    """A controller claims to enforce Y and the stroke only by saying so: the open-loop frequency split does not
+    (the contract tests would hold it to a guarantee it does not give), the ECG family does."""
+    from dualstage.controllers.base import Controller
+
+    class Bare(Controller):
+        kind, Params = "bare-test", REGISTRY["ecg"].Params
+
+        def reset(self, problem): ...
+
+        def step(self, obs): ...
+
+    assert not Bare.enforces_constraints
+    assert not REGISTRY["freqsplit"].enforces_constraints and not REGISTRY["freqsplit_tuned"].enforces_constraints
+    assert REGISTRY["ecg"].enforces_constraints and REGISTRY["mpc"].enforces_constraints

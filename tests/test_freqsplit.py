@@ -84,3 +84,76 @@ def test_rate_search_is_the_controllers_own_hook(cfg, resources, small_pattern, 
     assert run.info["params"]["bisect"] is True  # run.json keeps the configured parameters
     plain = experiment.run(cfg, small_pattern, "freqsplit", reference=small_reference, resources=resources)
     assert "tuning" not in plain.info  # a controller that searches nothing records nothing
+
+
+def test_the_defaults_are_valid_and_bad_values_refused():
+    """Both kinds work with no parameters given; a zero cut-off (no pass band) is refused."""
+    from dualstage.controllers.freqsplit import TunedParams
+
+    tuned = TunedParams()
+    assert all(0 < d <= 1 for d in tuned.derates) and Params().cutoff_hz > 0
+    with pytest.raises(ValueError, match=r"cutoff_hz: must be > 0 \(got 0.0\)"):
+        Params(cutoff_hz=0.0)
+    assert TunedParams(derates=(1.0,)).derates == (1.0,) and Params(derate=1.0).derate == 1.0  # no derating: allowed
+    for bad in (1.5, 0.0):
+        with pytest.raises(ValueError, match="derates: must be a non-empty list of values in"):
+            TunedParams(derates=(bad,))
+    assert TunedParams(rates=2).rates == 2  # the two ends of the rate range
+    with pytest.raises(ValueError, match=r"rates: must be an integer >= 2 \(got 1\)"):
+        TunedParams(rates=1)
+
+
+def test_a_rate_search_settles_the_rate_once(cfg, resources):
+    """tune() searches once: the rate found is the controller's, and it does not search again."""
+    points = np.column_stack([0.1 + 1e-3 * np.arange(5), np.full(5, 0.12)])  # within the stroke of the start: the full rate completes
+    problem = Problem(points, points, initial_state(points))
+    ctrl = make("f", "freqsplit", Params(bisect=True), cfg, resources)
+    record = ctrl.tune(problem)
+    assert record["completes"] and record["value"] == pytest.approx(1 / cfg.timing.Tf) and len(record["history"]) == 1
+    assert ctrl.params.rate == record["value"] and ctrl.tune(problem) is None
+
+
+def test_a_search_that_finds_nothing_keeps_the_slowest_rate_tried(cfg, resources):
+    """When no rate completes, the run is at the slowest rate tried (the most likely to get furthest), recorded as such."""
+    short = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, time_limit_s=0.2))
+    points = np.array([[0.08, 0.08], [0.18, 0.18]])  # 0.14 m apart: more than the slow stage travels in 0.2 s
+    problem = Problem(points, points, initial_state(points))
+    ctrl = make("f", "freqsplit", Params(bisect=True), short, resources)
+    record = ctrl.tune(problem)
+    rates = [h["rate"] for h in record["history"]]
+    assert not record["completes"] and not any(h["complete"] for h in record["history"])
+    assert record["value"] == ctrl.params.rate == min(rates) == pytest.approx(len(points) / (0.9 * 0.2))
+
+
+def test_the_default_filter_has_no_lag():
+    """The pattern is known in advance, so by default the low-pass is zero-phase: a ramp comes out as the ramp
+    (away from its ends), where a causal filter would trail it by its group delay."""
+    from dualstage.controllers.freqsplit import filtered_path
+
+    rate = 200.0
+    points = np.column_stack([np.linspace(0.05, 0.25, 2000), np.full(2000, 0.1)])
+    t, low = filtered_path(points, rate, Params())
+    middle = slice(800, 1200)
+    np.testing.assert_allclose(low[middle], points[middle], atol=1e-5)  # what is left of the end transients
+    _, causal = filtered_path(points, rate, Params(zero_phase=False))
+    assert np.abs(causal[middle, 0] - points[middle, 0]).min() > 1e-3  # the causal one lags (by about 9 mm here)
+
+
+def test_the_tuned_split_tries_rates_from_the_slowest_that_fits_the_time_limit_to_the_full_rate(cfg, resources, small_pattern, small_reference, monkeypatch):
+    """The rates tried are log-spaced from J / (0.9 T_limit) (the whole pattern within 0.9 of the time limit) to 1/T_f."""
+    from dualstage import tuning
+    from dualstage.controllers.freqsplit import TunedParams
+
+    tried = []
+
+    def record(kind, candidates, problem, cfg, resources):
+        tried.extend(candidates)
+        return candidates[0], {"completes": True, "history": []}
+
+    monkeypatch.setattr(tuning, "fastest_setting", record)
+    params = TunedParams(rates=5, cutoffs_hz=(1.0,), derates=(0.9,))
+    ctrl = make("t", "freqsplit_tuned", params, cfg, resources)
+    ctrl.tune(Problem(small_pattern, small_reference, initial_state(small_reference)))
+    rates = sorted({c.rate for c in tried})
+    J, T = len(small_pattern), cfg.simulation.time_limit_s
+    np.testing.assert_allclose(rates, np.geomspace(J / (0.9 * T), 1 / cfg.timing.Tf, 5), rtol=1e-12)
