@@ -100,8 +100,14 @@ def test_schedule_of_ticks_is_compressed_and_checked(planned_cfg, resources, off
     """From the greedy run the window LPs remove intervals, never making the plan slower than the run; the exact
     re-simulation refuses a plan that leaves a point out of reach at its tick."""
     ctrl, _ = offline
-    plan = plan_of(ctrl, "greedy")
-    greedy = ctrl.warm_run(Problem(points=small_pattern, reference=small_reference, x0=plan.x[:, 0]), "ecg_track", "greedy")
+    # from the paper ECG's greedy run, which lags: there is time to take out (the tracking ECG's run on this
+    # small pattern may leave none)
+    spec = planned_cfg.controllers["offline"]
+    slow = make("offline", spec.kind, dataclasses.replace(spec.params, warm_start=("ecg",), starts=("greedy",)), planned_cfg, resources)
+    problem = Problem(points=small_pattern, reference=small_reference, x0=initial_state(small_reference))
+    slow.reset(problem)
+    (plan,) = slow.candidates
+    greedy = slow.warm_run(problem, "ecg", "greedy")
     assert plan.rounds["compress"] > 0 and plan.u.shape[1] < plan.grown == len(greedy.steps["k"])
     assert plan.ticks[-1] * planned_cfg.timing.Tf <= greedy.machined["t"][-1] - planned_cfg.timing.Ts  # one interval at least
     moved = small_pattern.copy()

@@ -54,8 +54,8 @@ rule sweep_point:
 
 
 rule sweep_artifact_config:
-    """The configuration a shared set or pattern file is built from: that of any point that reads it, not
-    an input naming one (which point comes first changes with the grid and the sweeps configured)."""
+    # not an input naming a point's file: which point comes first changes with the grid and the sweeps configured
+    """The configuration a shared set or pattern file is built from: that of any point that reads it."""
     output:
         "{artifact}.config.yaml",
     wildcard_constraints:
