@@ -49,9 +49,9 @@ def test_sets_are_shared_by_signature():
     delta = sweeps.expand(load_config({"sweeps": {"d": {"patterns": ["paper_like", "pcb"], "controllers": ["ecg", "mpc"],
                                                          "grid": {"stroke.delta": [0.01, 0.02, 0.03, 0.04]}}}}), "d")  # fmt: skip
     assert len(delta.runs) == 16
-    assert sorted(n for _, n in delta.sets().values()) == [0, 40]  # ECG's nbar = 40 and the MPC's terminal set
+    assert sorted(delta.sets().values()) == [0, 40]  # ECG's nbar = 40 and the MPC's terminal set
     nbar = sweeps.expand(with_sweep(grid={"governor.nbar": [5, 10, 20]}), "s")
-    assert sorted(n for _, n in nbar.sets().values()) == [5, 10, 20]
+    assert sorted(nbar.sets().values()) == [5, 10, 20]
     servo = sweeps.expand(with_sweep(grid={"plant.slow.natural_frequency_hz": [2.0, 4.0]}), "s")
     assert len(servo.sets()) == 2 and len(servo.patterns()) == 1  # the set depends on the plant; the pattern does not
     margin = sweeps.expand(with_sweep(grid={"sets.steady_state_margin": [0.001, 0.002]}), "s")

@@ -208,16 +208,12 @@ class Expansion:
     def point(self, pid: str) -> Point:
         return next(p for p in self.points if p.id == pid)
 
-    def sets(self) -> dict[str, tuple[Point, int]]:
-        """Distinct admissible sets: signature -> (a point whose configuration builds it, nbar)."""
-        out: dict[str, tuple[Point, int]] = {}
-        for run in self.runs:
-            for need in run.sets:
-                out.setdefault(need.signature, (run.point, need.nbar))
-        return out
+    def sets(self) -> dict[str, int]:
+        """Distinct admissible sets: signature -> nbar (the workflow builds each from :func:`point_for`)."""
+        return {need.signature: need.nbar for run in self.runs for need in run.sets}
 
     def patterns(self) -> dict[tuple[str, str], Point]:
-        """Distinct pattern files: (signature, pattern) -> a point whose configuration builds it."""
+        """Distinct pattern files: (signature, pattern) -> a point that reads it (its pattern's parameters)."""
         out: dict[tuple[str, str], Point] = {}
         for run in self.runs:
             out.setdefault((run.pattern_signature, run.pattern), run.point)

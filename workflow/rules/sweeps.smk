@@ -11,7 +11,7 @@ try:  # every point of every sweep validated before any work
     SWEEPS = {name: ds.expand(CFG, name) for name in CFG.sweeps}
 except ConfigError as err:
     sys.exit(f"dualstage: error: {err}")
-SWEEP_SETS = {sig: need for e in SWEEPS.values() for sig, need in e.sets().items()}  # sig -> (point, nbar)
+SWEEP_SETS = {sig: nbar for e in SWEEPS.values() for sig, nbar in e.sets().items()}  # sig -> nbar
 SWEEP_PATTERNS = {key: point for e in SWEEPS.values() for key, point in e.patterns().items()}  # (sig, pattern) -> point
 # a shared file, by its path without the suffix -> the path (their configurations are named after them)
 SWEEP_ARTIFACTS = {str(f.with_suffix("")): str(f) for f in [*map(ds.set_path, SWEEP_SETS), *(ds.pattern_path(*k) for k in SWEEP_PATTERNS)]}
@@ -108,7 +108,7 @@ rule sweep_set:
         mem_mb=2000,
         runtime=30,
     params:
-        nbar=lambda w: SWEEP_SETS[w.ssig][1],
+        nbar=lambda w: SWEEP_SETS[w.ssig],
         code=dw.code_signature(),
         dualstage=DUALSTAGE,
     log:
