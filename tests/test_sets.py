@@ -448,9 +448,8 @@ def test_normalise_scales_rows_and_drops_exact_repeats():
         sets.normalise(np.zeros((1, 4)), np.array([-1.0]))
 
 
-@pytest.mark.xfail(strict=True, reason="found by mutation testing: normalise sorts by the bound before the row, so a repeat "
-                   "with a looser bound is kept, not dropped as its docstring says (the set is the same: remove_redundant drops it)")
 def test_normalise_keeps_the_tighter_of_two_repeats():
+    """Found by mutation testing: sorting by the bound before the row kept a looser repeat."""
     H, h = sets.normalise(np.array([[1.0, 0.0], [0.0, 1.0], [2.0, 0.0]]), np.array([2.0, 1.5, 1.0]))
     assert sorted(zip(map(tuple, H), h)) == [((0.0, 1.0), 1.5), ((1.0, 0.0), 0.5)]
 

@@ -666,7 +666,7 @@ def normalise(H: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         raise RuntimeError("a zero row with a negative bound: the constraint set is empty")
     H, h = H[keep] / norms[keep, None], h[keep] / norms[keep]
     key = np.round(H, 12)
-    order = np.lexsort(np.column_stack([h, key]).T[::-1])  # group equal rows, tightest bound first
+    order = np.lexsort((h, *key.T[::-1]))  # the row's entries are the primary keys (equal rows adjacent), h breaks ties: tightest first
     key, H, h = key[order], H[order], h[order]
     first = np.ones(len(h), dtype=bool)
     first[1:] = np.any(key[1:] != key[:-1], axis=1)
