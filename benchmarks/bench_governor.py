@@ -1,6 +1,7 @@
 """Benchmark: controller time per step (both axes), with the QP's share, for the ECG (both QP paths), the tracking ECG and the MPC.
 
-    python benchmarks/bench_governor.py [--pattern results/patterns/paper_like.csv] [--repeats 3]
+    python benchmarks/bench_governor.py [--pattern results/patterns/paper_like.csv] [--repeats 3] [--no-reference]
+                                        [--set sets.intersample_points=3 ...]
 
 Runs the closed loop on the pattern (default: the configured default
 pattern, generated if no file is given). Per T_s step it measures the
@@ -20,6 +21,7 @@ import statistics
 import time
 
 import numpy as np
+import yaml
 
 from dualstage import experiment
 from dualstage.config import load_config
@@ -74,8 +76,10 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--pattern", help="pattern CSV (default: generate the configured default pattern)")
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--no-reference", action="store_true", help="skip the reference (cvxpy) path, which takes minutes")
+    ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="configuration overrides (YAML values)")
     args = ap.parse_args()
-    cfg = load_config()
+    cfg = load_config(overrides={k: yaml.safe_load(v) for k, v in (item.split("=", 1) for item in args.set)})
     if args.pattern:
         points = read_csv(args.pattern)
     else:
@@ -93,7 +97,7 @@ def main():
     )
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     ecg = cfg.controllers["ecg"]
-    cases = [("ecg (fast)", "ecg", ecg.params, args.repeats), ("ecg (reference)", "ecg", Params(qp="reference"), 1)]
+    cases = [("ecg (fast)", "ecg", ecg.params, args.repeats)] + ([] if args.no_reference else [("ecg (reference)", "ecg", Params(qp="reference"), 1)])
     cases += [(name, cfg.controllers[name].kind, cfg.controllers[name].params, args.repeats) for name in ("ecg_track", "mpc")]
     medians = {}
     for label, kind, params, repeats in cases:

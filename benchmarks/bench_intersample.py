@@ -1,9 +1,9 @@
 """Benchmark: the inter-sample treatment (config `sets`) against machining time, set size and step time.
 
-    python benchmarks/bench_intersample.py [--points 1 2 4] [--controllers ecg ecg_track]
+    python benchmarks/bench_intersample.py [--points 1 2 4] [--hull 2 3] [--patterns pcb ...] [--controllers ecg ecg_track]
 
-For the paper's sampling (`intersample: paper`, Y at the T_p instants only)
-and for `tightened` with each number of constrained points per T_p interval:
+For the paper's sampling (`intersample: paper`, Y at the T_p instants only),
+for `tightened` and for `hull` with each number of constrained points per T_p interval:
 the margins, the set's rows and build time, and per shipped pattern the
 machining time of each controller and the largest excess over the limits on
 the T_f grid. One run per case (the runs are deterministic).
@@ -26,12 +26,16 @@ from dualstage.reference import minimal_motion_reference
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--points", nargs="*", type=int, default=[1, 2, 4])
+    ap.add_argument("--hull", nargs="*", type=int, default=[2, 3])
+    ap.add_argument("--patterns", nargs="*", default=None, help="default: every shipped pattern")
     ap.add_argument("--controllers", nargs="*", default=["ecg", "ecg_track"])
     args = ap.parse_args()
     base = load_config()
-    cases = [("paper", 1)] + [("tightened", q) for q in args.points]
+    cases = [("paper", 1)] + [("tightened", q) for q in args.points] + [("hull", q) for q in args.hull]
     problems = {}
     for name, spec in base.patterns.items():
+        if args.patterns and name not in args.patterns:
+            continue
         points = make_pattern(spec.name, spec.family, spec.params, base.reference_range)
         problems[name] = (points, minimal_motion_reference(points, base.stroke.half_width))
     totals = {}

@@ -24,8 +24,9 @@ FINE = 8  # evaluation points per T_p for the inter-sample check
 
 @pytest.fixture(scope="module", params=[8, pytest.param(40, marks=pytest.mark.slow)], ids=["nbar8", "nbar40"])
 def small_cfg(request):
-    """A short horizon, and the paper's nbar = 40; N = 3 as in the paper."""
-    return load_config(overrides={"governor.nbar": request.param})
+    """A short horizon, and the paper's nbar = 40; N = 3 as in the paper; Y at q instants per T_p with the margins
+    (``tightened``: the default ``hull`` has its own tests below, and uses the same construction)."""
+    return load_config(overrides={"governor.nbar": request.param, "sets.intersample": "tightened"})
 
 
 @pytest.fixture(scope="module")
@@ -308,7 +309,8 @@ def test_local_bound_fails_for_the_resonant_axis_and_the_admitted_bound_is_used(
     assert hi_local[2] > a_hi  # larger than the whole limit: Y would be empty
     lo_m, hi_m = sets.intersample_margins(resonant_cfg, 0)
     assert 0 < hi_m[2] < 0.3 * a_hi and 0 < lo_m[2] < 0.3 * a_hi
-    np.testing.assert_array_equal(sets.intersample_margins(resonant_cfg, 1)[1], sets.local_margins(resonant_cfg, 1)[1])
+    tightened = dataclasses.replace(resonant_cfg, sets=dataclasses.replace(resonant_cfg.sets, intersample="tightened"))
+    np.testing.assert_array_equal(sets.intersample_margins(tightened, 1)[1], sets.local_margins(tightened, 1)[1])
 
 
 @pytest.fixture(scope="module")
@@ -499,3 +501,94 @@ def test_the_fallback_lp_returns_the_maximiser_or_nothing():
     H, h = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, -1.0]]), np.array([1.0, 2.0, 0.0])
     np.testing.assert_allclose(sets._retry_maximise(np.array([1.0, 1.0]), H, h), [1.0, 2.0], atol=1e-7)
     assert sets._retry_maximise(np.array([-1.0, 0.0]), H[:2], h[:2]) is None  # unbounded below in x
+
+
+# -- the hull: Y at the vertices of a polygon that contains each output's path (2-state models) ----------------
+
+
+def hull_cfg(base, points=2):
+    return dataclasses.replace(base, sets=dataclasses.replace(base.sets, intersample="hull", intersample_points=points))
+
+
+@pytest.mark.parametrize("points", [2, 3, 4])
+def test_hull_vertices_bound_every_output_between_the_instants(points):
+    """For random states and commands, z on a grid of T_p / 400 (an independent matrix exponential) lies between the
+    least and the largest of its values at the vertices, and the vertices are not loose by more than the path's
+    own bulge over its end values."""
+    cfg = hull_cfg(load_config(), points)
+    sys = slow_stage(cfg.plant.slow)
+    Gx, Gv = sets.box_maps(cfg)  # every output's vertices (Y takes the position at the instants only)
+    assert len(Gx) == points + 1 and sets.uses_hull(cfg)
+    big = np.zeros((3, 3))
+    big[:2, :2], big[:2, 2:] = sys.A, sys.B
+    grid = np.linspace(0.0, cfg.timing.Tp, 401)
+    rng = np.random.default_rng(11)
+    xi = rng.normal(size=(500, 3)) * [0.02, 0.1, 0.02]
+    xi[:, 2] += xi[:, 0]  # commands near the position, as the set admits
+    path = []
+    for t in grid:
+        E = scipy.linalg.expm(big * t)
+        state = xi[:, :2] @ E[:2, :2].T + xi[:, 2:] * E[:2, 2]
+        path.append(state @ np.asarray(sys.C).T + xi[:, 2:] * np.asarray(sys.D)[:, 0])
+    path = np.array(path)  # (grid, states, outputs)
+    vertices = np.array([xi[:, :2] @ Gx[s].T + xi[:, 2:] * Gv[s] for s in range(points + 1)])
+    scale = np.abs(path).max(axis=(0, 1))
+    assert np.all(path.max(axis=0) <= vertices.max(axis=0) + 1e-12 * scale)
+    assert np.all(path.min(axis=0) >= vertices.min(axis=0) - 1e-12 * scale)
+    np.testing.assert_allclose(vertices[0], path[0], atol=1e-12 * scale.max())  # the first vertex is z(t) itself
+    bulge = path.max(axis=0) - np.maximum(path[0], path[-1])
+    assert bulge[:, 1].max() > 1e-5  # not vacuous: the velocity overshoots its end values
+    loose = vertices.max(axis=0) - path.max(axis=0)
+    assert np.median(loose[:, 1]) <= np.median(bulge[:, 1]) + 1e-12
+
+
+def test_hull_set_keeps_y_between_the_instants_without_margin(small_cfg):
+    """Points of the hull's set stay in Y on a grid of T_p / 24 and at the block ends' left limits; the velocity and
+    acceleration bounds are Y itself but for the verification's tolerance (no inter-sample margin), the position's
+    shrunk by the chord bound a T_p^2 / 8; and some point nearly reaches the velocity limit (not vacuous)."""
+    cfg = hull_cfg(small_cfg)
+    aset = sets.admissible_set(cfg)
+    margin = aset.z_hi - aset.z_hi_tight
+    assert np.all(margin[1:] > 0) and np.all(margin[1:] <= 1e-4 * aset.z_hi[1:])
+    assert margin[0] == pytest.approx(sets.chord_bound(cfg, 1), rel=1e-2)
+    sim = Simulator(cfg, fine=24)
+    pts = sample_inside(aset, 150, seed=12)
+    z = sim.outputs(pts, aset.nbar, aset.kstar + 300)
+    assert violation(z, aset.z_lo, aset.z_hi).max() <= 0.0
+    assert violation(sim.left_limits(pts, aset.nbar), aset.z_lo, aset.z_hi).max() <= 0.0
+    assert np.abs(z[..., 1]).max() > 0.99 * cfg.limits.velocity[1]
+    assert sets.box_chord_bound(cfg) == 0.0 and sets.box_chord_bound(small_cfg) > 0.0
+
+
+def test_hull_on_a_higher_order_axis_falls_back_to_the_margins():
+    """The resonant example's 4th-order x axis has no planar paths: it keeps the margins (and the boxes their chord
+    bound); its second-order y axis uses the hull."""
+    cfg = hull_cfg(load_config(RESONANT, overrides={"governor.nbar": 2}))
+    assert not sets.uses_hull(cfg, 0) and sets.uses_hull(cfg, 1)
+    assert sets.intersample_margins(cfg, 0)[1][1] > 100 * sets.intersample_margins(cfg, 1)[1][1]
+    assert sets.box_chord_bound(cfg) > 0.0
+    with pytest.raises(ValueError, match="planar"):
+        sets.hull_maps(slow_stage(cfg.plant.slow), cfg.timing.Tp, 1)
+
+
+def test_hull_points_just_outside_a_facet_violate(small_cfg):
+    """A point of a loosened facet (rows loosened by 1e-4 one at a time) breaks the bounds at a vertex (the states
+    at the T_p instants simulated, the package's vertex maps applied) or V': no hull row is needlessly tight."""
+    cfg = hull_cfg(small_cfg)
+    aset = sets.admissible_set(cfg)
+    Gx, Gv = sets.offset_maps(cfg)
+    q = len(Gx) - 1
+    sim = Simulator(cfg, fine=1)
+    rng = np.random.default_rng(13)
+    for r in rng.choice(aset.rows_after, size=12, replace=False):
+        loose = dataclasses.replace(aset, h=aset.h + 1e-4 * (np.arange(aset.rows_after) == r))
+        p = scipy.optimize.linprog(-loose.H[r], A_ub=loose.H, b_ub=loose.h, bounds=(None, None), method="highs").x
+        assert aset.H[r] @ p > aset.h[r] + 1e-9
+        x, rho, z = p[: aset.n].copy(), p[-1], []
+        for k in range(aset.kstar + 1):
+            v = p[aset.n + k // aset.N] + rho if k < aset.nbar * aset.N else rho
+            block_end = k < aset.nbar * aset.N and k % aset.N == aset.N - 1
+            z += [Gx[s] @ x + Gv[s] * v for s in range(q + 1 if block_end else q)]
+            x = sim.Ad @ x + sim.Bd[:, 0] * v
+        rho_bad = not (aset.rho_range[0] <= rho <= aset.rho_range[1])
+        assert rho_bad or violation(np.array(z)[None], aset.z_lo_tight, aset.z_hi_tight)[0] > 1e-9

@@ -169,7 +169,7 @@ class Sets:
     steady_state_margin: float
     intersample: str
     max_steps: int
-    intersample_points: int = 1  # with 'tightened': Y imposed at this many points per T_p interval
+    intersample_points: int = 1  # with 'hull' (>= 2) or 'tightened': Y imposed at this many points per T_p interval
 
 
 @dataclass(frozen=True)
@@ -531,6 +531,8 @@ def _build(data: Mapping[str, Any]) -> Config:
             f"config key 'sets.steady_state_margin': must be < half the position range = {span / 2} "
             f"(got {sets.steady_state_margin})"
         )
+    if sets.intersample == "hull" and sets.intersample_points < 2:
+        raise ConfigError(f"config key 'sets.intersample_points': must be >= 2 with intersample: hull (got {sets.intersample_points})")
     if not tol.stroke_box_margin < stroke.eps:
         raise ConfigError(
             f"config key 'tolerances.stroke_box_margin': must be < stroke.eps = {stroke.eps} so the reference "

@@ -34,7 +34,7 @@ import numpy as np
 
 from .config import Config, Tolerances
 from .controllers.base import STATUS_FALLBACK, STATUS_LATE, STATUS_OPTIMAL, STATUS_UNVERIFIED
-from .sets import AdmissibleSet
+from .sets import AdmissibleSet, box_chord_bound, box_maps, constraint_points, inner_positions
 
 UNBOUNDED = 1e3  # [m]: stands for "no stroke box" (positions are O(0.1 m))
 DAQP_OPTIMAL = (1, 2)  # exit flags of an optimal (2: soft constraints met) solution
@@ -62,10 +62,12 @@ class GovernorModel:
         return self.Hx.shape[1]
 
 
-def governor_model(aset: AdmissibleSet, cfg: Config) -> GovernorModel:
-    """Build the constant QP data from the admissible set and the weights Q, R of eq. (17)."""
+def governor_model(aset: AdmissibleSet, cfg: Config, axis: int = 0) -> GovernorModel:
+    """Build the constant QP data from the admissible set (of ``axis``) and the weights Q, R of eq. (17)."""
     n, nbar, N = aset.n, aset.nbar, aset.N
     A, B = aset.model.A, aset.model.B
+    maps = box_maps(cfg, axis)
+    per = len(maps[0]) - 1  # box points per T_p interval: the inner constrained points and the instant
     # positions at the T_p instants: N sub-steps per block, command x-bar_(l) + rho, then rho
     X = np.hstack([np.eye(n), np.zeros((n, nbar + 1))])
     sub = []
@@ -75,10 +77,11 @@ def governor_model(aset: AdmissibleSet, cfg: Config) -> GovernorModel:
         if ell < nbar:
             E[0, n + ell] = 1.0
         for _ in range(N):
+            sub += inner_positions(X, E, maps)
             X = A @ X + B @ E
             sub.append(X[0])
     sub = np.array(sub)
-    pos, box = sub[N - 1 :: N], box_instants(sub, N, StrokeRule.from_config(cfg).stride)
+    pos, box = sub[per * N - 1 :: per * N], box_instants(sub, per * N, StrokeRule.from_config(cfg).stride)
     block_weight = N * cfg.governor.Q
     end_weight = cfg.governor.R
     hessian = 2.0 * np.diag(np.r_[np.full(nbar, block_weight), end_weight])
@@ -98,7 +101,7 @@ def governor_model(aset: AdmissibleSet, cfg: Config) -> GovernorModel:
 
 
 def box_instants(sub: np.ndarray, N: int, stride: int) -> np.ndarray:
-    """The rows of ``sub`` (one per T_p instant t_k + i T_p, i = 1..) at the stroke boxes' instants, ``stride`` per T_s."""
+    """The rows of ``sub`` (N per T_s: the constrained points after t_k, sets.offset_maps) at the stroke boxes' points, ``stride`` per T_s."""
     return sub[N // stride - 1 :: N // stride]
 
 
@@ -364,19 +367,20 @@ class StrokeRule:
     reach: float  # a point fits an interval if within this of its box instants: half_box + accept
     half_box: float  # S_k: |y_s - c_j| <= delta - margin (- a T_p^2 / 8 with boxes at the T_p instants)
     M: int  # at most M points per interval
-    stride: int  # box instants per T_s: 1 (t_k+l only, assumption (15)) or N (every T_p instant)
+    stride: int  # box points per T_s: 1 (t_k+l only, assumption (15)) or q N (every constrained point)
 
     @classmethod
     def from_config(cls, cfg: Config) -> "StrokeRule":
-        """Boxes at the T_s instants with ``sets.intersample: paper``, else at every T_p instant, shrunk by the
-        chord bound: a C^2 position with |acceleration| <= a strays at most a T_p^2 / 8 from the chord between
-        two instants T_p apart, so a point within half_box of both is within delta - margin between them."""
+        """Boxes at the T_s instants with ``sets.intersample: paper``, else at the set's q constrained points of
+        every T_p interval, shrunk by :func:`dualstage.sets.box_chord_bound` (0 with the hull: the path lies
+        within its values there; else a (T_p / q)^2 / 8), so a point within half_box of all of them is within
+        delta - margin between them."""
         tol = cfg.tolerances
         half = cfg.stroke.delta - tol.stroke_box_margin
         stride = 1
         if cfg.sets.intersample != "paper":
-            stride = cfg.timing.N
-            half -= chord_bound(cfg)
+            stride = constraint_points(cfg)[0] * cfg.timing.N
+            half -= box_chord_bound(cfg)
         return cls(half + tol.accept, half, cfg.timing.M, stride)
 
 

@@ -122,13 +122,75 @@ def constraint_points(cfg: Config) -> tuple[int, bool]:
     return cfg.sets.intersample_points, True
 
 
+def uses_hull(cfg: Config, axis: int = 0) -> bool:
+    """Whether the axis's constrained points are the vertices of :func:`hull_maps` (``hull``, a 2-state model)
+    rather than q instants per T_p with the margins of :func:`intersample_margins` (``tightened``, or a
+    higher-order model, whose output paths are not planar)."""
+    return cfg.sets.intersample == "hull" and axis_stage(cfg, axis).nstates == 2
+
+
 def offset_maps(cfg: Config, axis: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """Gx[s], Gv[s] with z(t + s T_p / q) = Gx[s] x(t) + Gv[s] v for a command v held from t, s = 0..q (exact)."""
+    """Gx[s], Gv[s], s = 0..q, for a command v held over a T_p interval from t: s < q its constrained points, s = q its end.
+
+    ``tightened`` (and ``paper``, q = 1): z(t + s T_p / q) = Gx[s] x(t) + Gv[s] v
+    (exact). ``hull`` on a 2-state model: the vertices of :func:`hull_maps`
+    (Gx[0] x + Gv[0] v = z(t), the s = q map the end z(t + T_p)) for the
+    velocity and the acceleration; the position at the T_p instant only
+    (its inner vertices are copies of it, which :func:`normalise` drops),
+    with the chord margin of :func:`intersample_margins`: its vertex rows
+    would be many, and all but never active. At a block end (s = q) only
+    the acceleration needs its left limit: the position and the velocity
+    there are the next interval's first values (copies again).
+    """
+    G = vertex_maps(cfg, axis)
+    if uses_hull(cfg, axis):
+        G[1:-1, 0] = G[0, 0]
+        G[-1, :2] = G[0, :2]  # position and velocity are continuous: at a block end only the acceleration has a left limit
+    n = G.shape[2] - 1
+    return G[:, :, :n], G[:, :, n]
+
+
+def box_maps(cfg: Config, axis: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Like :func:`offset_maps`, with the position's own vertices (where the stroke boxes hold, :func:`inner_positions`)."""
+    G = vertex_maps(cfg, axis)
+    n = G.shape[2] - 1
+    return G[:, :, :n], G[:, :, n]
+
+
+def vertex_maps(cfg: Config, axis: int = 0) -> np.ndarray:
+    """[G_s], s = 0..q: every output at the q evenly spaced points and the end (``tightened``, ``paper``), or
+    the :func:`hull_maps` vertices (``hull``, 2-state model); shape (q + 1, p, n + 1)."""
     q, _ = constraint_points(cfg)
     sys = axis_stage(cfg, axis)
-    n = sys.nstates
-    G = np.array([output_map(sys, s * cfg.timing.Tp / q) for s in range(q + 1)])
-    return G[:, :, :n], G[:, :, n]
+    if uses_hull(cfg, axis):
+        return hull_maps(sys, cfg.timing.Tp, q - 1)
+    return np.array([output_map(sys, s * cfg.timing.Tp / q) for s in range(q + 1)])
+
+
+def inner_positions(X: np.ndarray, E: np.ndarray, maps) -> list[np.ndarray]:
+    """The position rows (over the set's variables) at the constrained points s = 1..q-1 inside one T_p interval
+    with state X theta and command E theta: where the stroke boxes hold besides the T_p instants."""
+    Gx, Gv = maps
+    return [Gx[s][0] @ X + Gv[s][0] * E[0] for s in range(1, len(Gx) - 1)]
+
+
+def box_chord_bound(cfg: Config) -> float:
+    """How far the position can stray beyond the range of its values at the stroke boxes' points of a T_p interval.
+
+    0 where every axis uses the hull (the position path lies in the convex
+    hull of its values at the vertices, :func:`hull_maps`); else
+    :func:`chord_bound` over T_p / q.
+    """
+    if all(uses_hull(cfg, axis) for axis in set_axes(cfg)):
+        return 0.0
+    return chord_bound(cfg, constraint_points(cfg)[0])
+
+
+def chord_bound(cfg: Config, q: int) -> float:
+    """a (T_p / q)^2 / 8: the largest distance of a C^2 path with |acceleration| <= a (the largest Y allows; the
+    hull keeps it so between the instants too) from its chord over T_p / q."""
+    a = max(-cfg.limits.acceleration[0], cfg.limits.acceleration[1])
+    return a * (cfg.timing.Tp / q) ** 2 / 8
 
 
 def constrained_outputs(X: np.ndarray, E: np.ndarray, maps, block_end: bool) -> list[np.ndarray]:
@@ -209,6 +271,10 @@ def intersample_margins(cfg: Config, axis: int = 0, nbar: int | None = None, sam
     (numpy.ndarray, numpy.ndarray)
         Margins for the lower and upper bounds of (y, dy/dt, d2y/dt2), >= 0.
     """
+    if uses_hull(cfg, axis):  # the vertices bound the velocity's and acceleration's paths: only the verification's tolerance
+        m = tolerance_margins(cfg, axis, margin_horizon(cfg, nbar))
+        m[0] += chord_bound(cfg, 1)  # the position, imposed at the T_p instants only (offset_maps)
+        return m, m
     key = (cfg.plant.slow_axis(axis), cfg.timing, cfg.limits, cfg.sets, cfg.reference_range, margin_horizon(cfg, nbar), samples)
     if key not in _MARGINS:
         z_lo, z_hi = cfg.limits.z_lo, cfg.limits.z_hi
@@ -223,6 +289,30 @@ def intersample_margins(cfg: Config, axis: int = 0, nbar: int | None = None, sam
 
 
 _MARGINS: dict = {}  # margins by the values they depend on: the admitted-states bound builds a set of its own
+
+
+def tolerance_margins(cfg: Config, axis: int = 0, nbar: int | None = None) -> np.ndarray:
+    """tolerances.verify times the largest raw norm of each output's rows (register and tail, over theta).
+
+    A plan is applied if it meets every unit row to ``tolerances.verify``, so
+    it can take an output that far times the row's raw norm past the bound
+    imposed on it. With the hull (no inter-sample margin) Y is shrunk by this
+    much so that such a plan stays within Y itself. The MPC's rows over
+    (x, u) are no longer than the same rows over theta (u_i = x-bar_(i+1) + rho).
+    """
+    nbar = cfg.governor.nbar if nbar is None else nbar
+    model = prediction_model(cfg, axis)
+    maps = offset_maps(cfg, axis)
+    p = model.C.shape[0]
+    norms = np.linalg.norm(register_constraint_outputs(model, maps, cfg.timing.N, nbar, True), axis=2).max(axis=0, initial=0.0)
+    n, Gx, Gv = model.n, *maps
+    A_xi = np.block([[model.A, model.B], [np.zeros((1, n)), np.ones((1, 1))]])
+    Z = np.vstack([np.hstack([Gx[s], Gv[s][:, None]]) for s in range(len(Gx) - 1)])  # z at the points over xi
+    T = tail_map(model, cfg.timing.N, nbar)
+    for _ in range(cfg.sets.max_steps + 1):  # the tail's rows, as far as its recursion may go
+        norms = np.maximum(norms, np.linalg.norm(Z @ T, axis=1).reshape(-1, p).max(axis=0))
+        Z = Z @ A_xi
+    return cfg.tolerances.verify * norms
 
 
 def margin_horizon(cfg: Config, nbar: int | None) -> int:
@@ -377,6 +467,78 @@ def output_map(sys, tau: float) -> np.ndarray:
     Ad = d.A if d else np.eye(n)
     Bd = d.B if d else np.zeros((n, 1))
     return np.asarray(sys.C) @ np.hstack([Ad, Bd]) + np.hstack([np.zeros_like(np.asarray(sys.C)), np.asarray(sys.D)])
+
+
+def output_rate(sys, tau: float) -> np.ndarray:
+    """dG/dtau = C [A e^(A tau), e^(A tau) B]: the rate of :func:`output_map` (the feedthrough D is constant)."""
+    n = sys.nstates
+    Ad = discretize(sys, tau).A if tau > 0 else np.eye(n)
+    A, B, C = (np.asarray(getattr(sys, k), dtype=float) for k in "ABC")
+    return C @ np.hstack([A @ Ad, Ad @ B])
+
+
+HULL_TOL = 1e-9  # relative residual of two tangent lines' intersection (they lie in one plane)
+
+
+def hull_maps(sys, Tp: float, pieces: int) -> np.ndarray:
+    """Maps [G(0), X_1..X_pieces, G(T_p)], each (p, n + 1), whose values bound a 2-state model's outputs over a T_p interval.
+
+    Claim: for a command v held over [0, T_p] from state x, every output
+    z_i(tau) with tau in [0, T_p] lies between the least and the largest of
+    the values X[s]_i (x; v), s = 0..pieces + 1. So imposing Y at these maps
+    (both end values and the ``pieces`` inner vertices) keeps z_i in Y on
+    the whole interval, with no margin and no assumption on the state.
+
+    Proof. z_i(tau) = G_i(tau) (x; v) with G_i(tau) = phi(tau) [I, A^-1 B]
+    + (0, D_i - C_i A^-1 B), phi(tau) = C_i e^(A tau) (the command's part
+    integrated): G_i is an affine image of the plane curve phi (n = 2), so
+    it suffices that phi([0, T_p]) lies in the convex hull of the matching
+    points. phi' = C_i A e^(A tau), phi'' = C_i A^2 e^(A tau), so
+    det(phi', phi'') = det(C_i A; C_i A^2) e^(tr(A) tau): the curvature never
+    changes sign (checked non-zero below), the tangent turns monotonically.
+    Over a piece of length d = T_p / pieces it turns by less than pi: for a
+    complex pole pair phi is a linear image of a logarithmic spiral, whose
+    tangent turns by exactly d Im(lambda) (< pi, checked), and a linear map
+    keeps directions within an open half plane within one; for real poles
+    the tangent's modal components keep their signs (less than pi / 2; a
+    repeated pole: the direction of c1 + tau c2, less than pi). A convex arc
+    whose tangent turns by less than pi lies in the triangle of its two end
+    points and the intersection X of its end tangents, which lies ahead of
+    the start (X = phi(a) + s phi'(a), s > 0) and behind the end
+    (X = phi(b) - t phi'(b), t > 0; checked). The tangent at an inner
+    division point tau_j passes through X_j and X_(j+1), with phi(tau_j)
+    between them, so the polygon phi(0), X_1..X_pieces, phi(T_p) contains
+    every piece's triangle, hence the curve. Its excess over the curve's
+    true extremum is about a pieces^-2 share of the path's own bulge
+    between T_p instants, and it scales with the state (no worst case).
+    """
+    A = np.asarray(sys.A, dtype=float)
+    if A.shape[0] != 2:
+        raise ValueError(f"hull_maps: the output paths of a model of order {A.shape[0]} are not planar (2 states only)")
+    if pieces < 1:
+        raise ValueError(f"hull_maps: pieces must be >= 1 (got {pieces})")
+    d = Tp / pieces
+    if d * np.abs(np.linalg.eigvals(A).imag).max() >= np.pi:
+        raise ValueError("hull_maps: the tangent turns by pi or more over a piece; use more pieces")
+    C = np.asarray(sys.C, dtype=float)
+    taus = np.linspace(0.0, Tp, pieces + 1)
+    G = [output_map(sys, t) for t in taus]
+    dG = [output_rate(sys, t) for t in taus]
+    out = [G[0]]
+    for j in range(1, pieces + 1):
+        X = np.empty_like(G[0])
+        for i in range(C.shape[0]):
+            if abs(np.linalg.det(np.vstack([C[i] @ A, C[i] @ A @ A]))) <= HULL_TOL * np.linalg.norm(C[i] @ A) * np.linalg.norm(C[i] @ A @ A):
+                raise ValueError(f"hull_maps: output {i}'s path has no curvature (straight); use 'tightened'")
+            M = np.column_stack([dG[j - 1][i], dG[j][i]])
+            gap = G[j][i] - G[j - 1][i]
+            (s, t), *_ = np.linalg.lstsq(M, gap, rcond=None)
+            X[i] = G[j - 1][i] + s * dG[j - 1][i]
+            if not (s > 0 and t > 0) or np.linalg.norm(M @ (s, t) - gap) > HULL_TOL * np.linalg.norm(gap):
+                raise ValueError(f"hull_maps: the end tangents of piece {j} of output {i} do not meet ahead of it")
+        out.append(X)
+    out.append(G[-1])
+    return np.array(out)
 
 
 def admissible_vertices(cfg: Config, interval: float | None = None, axis: int = 0) -> np.ndarray:

@@ -89,7 +89,7 @@ class RegisterPlanner(PlanningController):
         from .. import governor  # solvers are loaded only when a controller is built
 
         super().__init__(name, params, cfg, resources)
-        self.models = [governor.governor_model(resources.admissible_set(cfg.governor.nbar, a), cfg) for a in range(2)]
+        self.models = [governor.governor_model(resources.admissible_set(cfg.governor.nbar, a), cfg, a) for a in range(2)]
         self.setup([self.plan_for(m) for m in self.models])
 
     def plan_for(self, model) -> PlanModel:

@@ -61,14 +61,14 @@ class MpcModel:
 def mpc_model(cfg, params: Params, terminal, axis: int = 0) -> MpcModel:
     """Build the condensed prediction and rows of one axis from its prediction model, Y (tightened as the ECG's) and its terminal set."""
     from ..governor import StrokeRule, box_instants
-    from ..sets import bounds_at_instants, constrained_outputs, constraint_points, normalise, offset_maps, prediction_model, remove_redundant
+    from ..sets import bounds_at_instants, box_maps, constrained_outputs, constraint_points, inner_positions, normalise, offset_maps, prediction_model, remove_redundant
 
     model = prediction_model(cfg, axis)
     A, B = model.A, model.B
     n, N = model.n, cfg.timing.N
     H = params.horizon or cfg.governor.nbar
     lo, hi = bounds_at_instants(cfg, axis, H - 1)  # its plan is an ECG plan of H - 1 blocks (sets.admitted_margins)
-    maps, (_, left_limits) = offset_maps(cfg, axis), constraint_points(cfg)
+    maps, (_, left_limits), boxes = offset_maps(cfg, axis), constraint_points(cfg), box_maps(cfg, axis)
     dim = n + H
     X = np.hstack([np.eye(n), np.zeros((n, H))])  # x(sub-step) over (x0, u)
     rows, bounds, at_tp = [], [], []
@@ -80,6 +80,7 @@ def mpc_model(cfg, params: Params, terminal, axis: int = 0) -> MpcModel:
                 for Z in constrained_outputs(X, E, maps, left_limits and sub == N - 1):
                     rows += [Z, -Z]
                     bounds += [hi, -lo]
+            at_tp += inner_positions(X, E, boxes)  # the stroke boxes' points inside the T_p interval
             X = A @ X + B @ E
             at_tp.append(X[0])
         if step == H - 1:  # the terminal state (x(H N), u_(H-1)) in O_inf of the reference governor
@@ -89,7 +90,8 @@ def mpc_model(cfg, params: Params, terminal, axis: int = 0) -> MpcModel:
     Gall, gall = normalise(np.vstack(rows), np.concatenate(bounds))
     Gall, gall = remove_redundant(Gall, gall)
     at_tp = np.array(at_tp)
-    pos, box = at_tp[N - 1 :: N], box_instants(at_tp, N, StrokeRule.from_config(cfg).stride)
+    per = N * (len(boxes[0]) - 1)  # box points per T_s
+    pos, box = at_tp[per - 1 :: per], box_instants(at_tp, per, StrokeRule.from_config(cfg).stride)
     return MpcModel(Gx=Gall[:, :n], Gu=Gall[:, n:], g=gall, pos_x=pos[:, :n], pos_u=pos[:, n:], box_x=box[:, :n], box_u=box[:, n:], horizon=H)
 
 

@@ -93,8 +93,8 @@ properties:
     required: [steady_state_margin, intersample, intersample_points, max_steps]
     properties:
       steady_state_margin: {$ref: "#/$defs/positive"}
-      intersample: {enum: [tightened, paper]}
-      intersample_points: {type: integer, minimum: 1, maximum: 16, description: "constrained points per T_p interval (tightened)"}
+      intersample: {enum: [hull, tightened, paper]}
+      intersample_points: {type: integer, minimum: 1, maximum: 16, description: "constrained points per T_p interval (hull: >= 2; tightened)"}
       max_steps: {type: integer, minimum: 1}
   tolerances:
     type: object
