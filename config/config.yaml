@@ -43,14 +43,21 @@ governor:           # extended command governor, eqs. (13), (17)
 
 sets:               # constraint-admissible set P-tilde, eqs. (4), (5), (14)
   steady_state_margin: 0.001    # V' = {rho : p_min + m <= rho <= p_max - m} in int V [m]; eq. (5)
-  intersample: tightened        # 'tightened': Y imposed at intersample_points points per T_p interval and
-                                # at the acceleration's left limit at block ends, shrunk by a model-derived
-                                # bound on the excursion between points (no excess on the T_f grid), and
-                                # the stroke boxes at every T_p instant (no planned point out of reach);
-                                # 'paper': Y at the T_p instants only, as in Sec. IV-A.1, and the boxes
-                                # at the T_s instants only (assumption 15)
-  intersample_points: 2         # constrained points per T_p interval with 'tightened' (1: the T_p instants);
-                                # our choice, docs/beyond-the-paper.md "Inter-sample constraints"
+  intersample: hull             # 'hull': Y at intersample_points vertices per T_p interval (the instant and
+                                # tangent intersections) of a polygon that contains each output's path, so
+                                # the path stays in Y with no margin (2-state models; an axis of higher order
+                                # uses 'tightened'), the position at the instants with a chord margin, and the
+                                # stroke boxes at two points per T_p (exact); 'tightened': Y at
+                                # intersample_points instants per T_p, shrunk by a model-derived bound on the
+                                # excursion between them, and the boxes there, shrunk by a (T_p/q)^2/8;
+                                # both: at the acceleration's left limit at block ends too (no excess on the
+                                # T_f grid); 'paper': Y at the T_p instants only, as in Sec. IV-A.1, and the
+                                # boxes at the T_s instants only (assumption 15). Our choice (hull): the
+                                # paper's sampling overshoots v_max by 1.1 % between instants;
+                                # docs/beyond-the-paper.md "Inter-sample constraints"
+  intersample_points: 4         # constrained points per T_p interval (hull: >= 2); our choice: with 4 the
+                                # ECG is within 0.6 % of the paper's sampling on every shipped pattern,
+                                # docs/beyond-the-paper.md "Inter-sample constraints"
   max_steps: 2000               # give up the Gilbert-Tan recursion after this many T_p sub-steps
 
 tolerances:         # chosen together; see docs/model.md "Tolerances" (solver << accept << box margin < eps)

@@ -36,12 +36,14 @@ def test_rows_are_irredundant_but_equivalent(cfg, resources, ctrl):
 
 def mpc_model_rows(cfg, terminal, H):
     """The unreduced rows, built independently of mpc_model: outputs at every constrained point of every
-    sub-step (matrix exponential at the offsets), the left limits at block ends, and the terminal set."""
+    sub-step (matrix exponential at the offsets; with the hull, its vertex maps, tested in test_sets), the left
+    limits at block ends, and the terminal set."""
     from dualstage.plant import slow_stage
 
     model = sets.prediction_model(cfg)
-    lo, hi = sets.bounds_at_instants(cfg)
+    lo, hi = sets.bounds_at_instants(cfg, 0, H - 1)
     q = cfg.sets.intersample_points
+    Gx, Gv = sets.offset_maps(cfg)
     sys = slow_stage(cfg.plant.slow)
     n, N = model.n, cfg.timing.N
     big = np.zeros((n + 1, n + 1))
@@ -53,8 +55,11 @@ def mpc_model_rows(cfg, terminal, H):
         e = np.zeros((1, n + H))
         e[0, n + k // N] = 1.0
         for s in range(q + 1 if k % N == N - 1 else q):
-            E = scipy.linalg.expm(big * s * cfg.timing.Tp / q)
-            z = C @ (E[:n, :n] @ x + E[:n, n:] @ e) + D @ e
+            if sets.uses_hull(cfg):
+                z = Gx[s] @ x + Gv[s][:, None] @ e
+            else:
+                E = scipy.linalg.expm(big * s * cfg.timing.Tp / q)
+                z = C @ (E[:n, :n] @ x + E[:n, n:] @ e) + D @ e
             rows += [z, -z]
             b += [hi, -lo]
         x = model.A @ x + model.B @ e

@@ -9,6 +9,7 @@ import pytest
 
 from dualstage.controllers import REGISTRY, make
 from dualstage.controllers.planning import PlanningController, row_successors
+from dualstage import sets
 from dualstage.sets import prediction_model
 from dualstage.simulate import simulate
 
@@ -46,7 +47,7 @@ def test_successor_is_the_same_constraint_one_step_later(name, cfg, resources):
     assert np.all(ratios > 0)
     np.testing.assert_allclose(ratios, np.broadcast_to(ratios[0], ratios.shape), rtol=1e-6)
     stride = len(pm.box_w) // len(pm.pos_w)
-    assert stride == cfg.timing.N  # the default boxes hold at every T_p instant
+    assert stride == sets.box_points(cfg) * cfg.timing.N > cfg.timing.N  # the default boxes hold inside the T_p intervals too
     assert np.array_equal(succ[m + stride :], np.arange(m, m + len(pm.box_w) - stride))
 
 

@@ -371,7 +371,7 @@ def test_an_undersampled_mode_is_refused(resonant_cfg):
     """A mode too fast for T_p (here N = 1: 35.6 ms, almost a 25 Hz period) leaves no bound: one clear error."""
     from dualstage.errors import InputError
 
-    coarse = load_config(RESONANT, overrides={"governor.nbar": 2, "timing.N": 1, "sets.intersample_points": 1})
+    coarse = load_config(RESONANT, overrides={"governor.nbar": 2, "timing.N": 1, "sets.intersample": "tightened", "sets.intersample_points": 1})
     with pytest.raises(InputError, match="sets"):
         sets.bounds_at_instants(coarse, 0)
 
@@ -517,7 +517,8 @@ def test_hull_vertices_bound_every_output_between_the_instants(points):
     own bulge over its end values."""
     cfg = hull_cfg(load_config(), points)
     sys = slow_stage(cfg.plant.slow)
-    Gx, Gv = sets.box_maps(cfg)  # every output's vertices (Y takes the position at the instants only)
+    G = sets.vertex_maps(cfg)  # every output's vertices (Y takes the position at the instants only)
+    Gx, Gv = G[:, :, :2], G[:, :, 2]
     assert len(Gx) == points + 1 and sets.uses_hull(cfg)
     big = np.zeros((3, 3))
     big[:2, :2], big[:2, 2:] = sys.A, sys.B

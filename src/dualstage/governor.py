@@ -34,7 +34,7 @@ import numpy as np
 
 from .config import Config, Tolerances
 from .controllers.base import STATUS_FALLBACK, STATUS_LATE, STATUS_OPTIMAL, STATUS_UNVERIFIED
-from .sets import AdmissibleSet, box_chord_bound, box_maps, constraint_points, inner_positions
+from .sets import AdmissibleSet, box_chord_bound, box_maps, box_points, inner_positions
 
 UNBOUNDED = 1e3  # [m]: stands for "no stroke box" (positions are O(0.1 m))
 DAQP_OPTIMAL = (1, 2)  # exit flags of an optimal (2: soft constraints met) solution
@@ -67,7 +67,7 @@ def governor_model(aset: AdmissibleSet, cfg: Config, axis: int = 0) -> GovernorM
     n, nbar, N = aset.n, aset.nbar, aset.N
     A, B = aset.model.A, aset.model.B
     maps = box_maps(cfg, axis)
-    per = len(maps[0]) - 1  # box points per T_p interval: the inner constrained points and the instant
+    per = len(maps[0]) - 1  # box points per T_p interval: the inner ones and the instant
     # positions at the T_p instants: N sub-steps per block, command x-bar_(l) + rho, then rho
     X = np.hstack([np.eye(n), np.zeros((n, nbar + 1))])
     sub = []
@@ -367,19 +367,19 @@ class StrokeRule:
     reach: float  # a point fits an interval if within this of its box instants: half_box + accept
     half_box: float  # S_k: |y_s - c_j| <= delta - margin (- a T_p^2 / 8 with boxes at the T_p instants)
     M: int  # at most M points per interval
-    stride: int  # box points per T_s: 1 (t_k+l only, assumption (15)) or q N (every constrained point)
+    stride: int  # box points per T_s: 1 (t_k+l only, assumption (15)) or sets.box_points N
 
     @classmethod
     def from_config(cls, cfg: Config) -> "StrokeRule":
-        """Boxes at the T_s instants with ``sets.intersample: paper``, else at the set's q constrained points of
-        every T_p interval, shrunk by :func:`dualstage.sets.box_chord_bound` (0 with the hull: the path lies
-        within its values there; else a (T_p / q)^2 / 8), so a point within half_box of all of them is within
-        delta - margin between them."""
+        """Boxes at the T_s instants with ``sets.intersample: paper``, else at :func:`dualstage.sets.box_points`
+        points of every T_p interval, shrunk by :func:`dualstage.sets.box_chord_bound` (0 with the hull: the
+        path lies within its values there; else a (T_p / q)^2 / 8), so a point within half_box of all of them
+        is within delta - margin between them."""
         tol = cfg.tolerances
         half = cfg.stroke.delta - tol.stroke_box_margin
         stride = 1
         if cfg.sets.intersample != "paper":
-            stride = constraint_points(cfg)[0] * cfg.timing.N
+            stride = box_points(cfg) * cfg.timing.N
             half -= box_chord_bound(cfg)
         return cls(half + tol.accept, half, cfg.timing.M, stride)
 

@@ -151,16 +151,27 @@ def offset_maps(cfg: Config, axis: int = 0) -> tuple[np.ndarray, np.ndarray]:
 
 
 def box_maps(cfg: Config, axis: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """Like :func:`offset_maps`, with the position's own vertices (where the stroke boxes hold, :func:`inner_positions`)."""
-    G = vertex_maps(cfg, axis)
+    """Like :func:`offset_maps` at the :func:`box_points` points, with the position's own vertices (where the stroke
+    boxes hold, :func:`inner_positions`)."""
+    G = vertex_maps(cfg, axis, box_points(cfg))
     n = G.shape[2] - 1
     return G[:, :, :n], G[:, :, n]
 
 
-def vertex_maps(cfg: Config, axis: int = 0) -> np.ndarray:
+HULL_BOX_POINTS = 2  # the T_p instant and one tangent vertex: the position's hull over T_p, already exact
+
+
+def box_points(cfg: Config) -> int:
+    """The stroke boxes' points per T_p interval: the set's q constrained points (``tightened``: their chord bound
+    falls with q), or with ``hull`` the position path's own hull over T_p (:data:`HULL_BOX_POINTS`; more vertices
+    gave the same machining times on the shipped patterns, docs/beyond-the-paper.md)."""
+    return HULL_BOX_POINTS if cfg.sets.intersample == "hull" else constraint_points(cfg)[0]
+
+
+def vertex_maps(cfg: Config, axis: int = 0, q: int | None = None) -> np.ndarray:
     """[G_s], s = 0..q: every output at the q evenly spaced points and the end (``tightened``, ``paper``), or
     the :func:`hull_maps` vertices (``hull``, 2-state model); shape (q + 1, p, n + 1)."""
-    q, _ = constraint_points(cfg)
+    q = constraint_points(cfg)[0] if q is None else q
     sys = axis_stage(cfg, axis)
     if uses_hull(cfg, axis):
         return hull_maps(sys, cfg.timing.Tp, q - 1)
@@ -168,8 +179,8 @@ def vertex_maps(cfg: Config, axis: int = 0) -> np.ndarray:
 
 
 def inner_positions(X: np.ndarray, E: np.ndarray, maps) -> list[np.ndarray]:
-    """The position rows (over the set's variables) at the constrained points s = 1..q-1 inside one T_p interval
-    with state X theta and command E theta: where the stroke boxes hold besides the T_p instants."""
+    """The position rows (over the set's variables) at the points s = 1..len - 2 of ``maps`` (:func:`box_maps`) inside
+    one T_p interval with state X theta and command E theta: where the stroke boxes hold besides the T_p instants."""
     Gx, Gv = maps
     return [Gx[s][0] @ X + Gv[s][0] * E[0] for s in range(1, len(Gx) - 1)]
 
@@ -179,11 +190,11 @@ def box_chord_bound(cfg: Config) -> float:
 
     0 where every axis uses the hull (the position path lies in the convex
     hull of its values at the vertices, :func:`hull_maps`); else
-    :func:`chord_bound` over T_p / q.
+    :func:`chord_bound` over T_p / :func:`box_points`.
     """
     if all(uses_hull(cfg, axis) for axis in set_axes(cfg)):
         return 0.0
-    return chord_bound(cfg, constraint_points(cfg)[0])
+    return chord_bound(cfg, box_points(cfg))
 
 
 def chord_bound(cfg: Config, q: int) -> float:
