@@ -139,7 +139,7 @@ def turning_raster(cfg):
 def test_planned_machining_without_violations(name, cfg, resources, turning_raster):
     """Every planning controller, machining exactly what it planned: every point, zero stroke violations, the
     clip never engaged, every limit kept on the T_f grid (independent re-simulation), each planned point within
-    delta - margin of the true slow-stage position at its tick."""
+    delta - margin (to tolerances.verify) of the true slow-stage position at its tick."""
     from test_simulate import check_on_fine_grid
 
     planned = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, machining="planned"))
@@ -150,4 +150,6 @@ def test_planned_machining_without_violations(name, cfg, resources, turning_rast
     assert run.steps["violations"].sum() == 0 and run.steps["clipped"].sum() == 0
     check_on_fine_grid(planned, run, pts)
     stroke = np.abs(np.column_stack([run.machined["ex"], run.machined["ey"]])).max()
-    assert stroke <= cfg.stroke.delta - cfg.tolerances.stroke_box_margin
+    # the boxes are exact (sets.box_chord_bound is 0 with the hull), so a plan meets them to the tolerance it is
+    # verified to; the box margin (1e-4 m) keeps that far inside the stroke
+    assert stroke <= cfg.stroke.delta - cfg.tolerances.stroke_box_margin + cfg.tolerances.verify
