@@ -79,6 +79,7 @@ def test_partial_file_merges_over_default(tmp_path):
         ({"governor.nbar": 0}, "governor.nbar"),
         ({"governor.nbar": "forty"}, "governor.nbar"),
         ({"sets.intersample": "sometimes"}, "sets.intersample"),
+        ({"sets.intersample_points": 1}, "sets.intersample_points"),  # the hull needs a tangent vertex
         ({"plant.slow.damping": -0.1}, "plant.slow.damping"),
         ({"tolerances.stroke_box_margin": 0.001}, "tolerances.stroke_box_margin"),
         ({"typo": 1}, "<top level>"),

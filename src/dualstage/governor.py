@@ -14,9 +14,10 @@ them): the points machined in interval [t_k+l, t_k+l+1) must all lie within
 the stroke of the slow stage at both ends of the interval, which under
 assumption (15) keeps them within the stroke throughout (``sets.intersample:
 paper``). Assumption (15) need not hold (the slow stage can turn round inside
-an interval), so by default (``tightened``) the boxes hold at every T_p
-instant of the interval, shrunk by a T_p^2/8 (:class:`StrokeRule`): that keeps
-every planned point within delta - margin at every tick, not only at t_k+l.
+an interval), so otherwise the boxes hold at points inside every T_p interval
+too (:class:`StrokeRule`; with the default ``hull``, where the position's path
+lies within its values there): that keeps every planned point within
+delta - margin at every tick, not only at t_k+l.
 
 Two QP paths solve the same formulation: :class:`FastQP` (DAQP, set up once;
 per step only the linear term and the bounds change, warm-started from the
