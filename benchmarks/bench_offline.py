@@ -13,11 +13,18 @@ solves, intervals K (the start's, compressed) and the plan's machining time
 against the start's and the tightest bound; then the whole planner's wall time
 (every start, the fastest plan kept). The median of ``--repeats`` runs for the
 smallest size, one run for the others.
+
+The simulated time limit (``simulation.time_limit_s``, which also cuts the
+warm-start runs) is scaled with the pattern as its path length is: a warm-start
+run cut short is no start, and with none left the planner grows the optimistic
+schedule by whole-pattern LPs (that is what kept the first 1e5 runs from
+finishing: 120 s machines about 3e4 points). Skipped starts are printed.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import statistics
 import time
 
@@ -46,7 +53,6 @@ def main() -> None:
     res = Resources(cfg)
     given = {"max_rounds": args.max_rounds, "warm_start": args.warm_start, "starts": args.starts}
     params = Params(**{**cfg.controllers["offline"].params.__dict__, **{k: v for k, v in given.items() if v is not None}})
-    ctrl = make("offline", "offline", params, cfg, res)
     print(f"warm start: {', '.join(params.warm_start) or 'none'}; starts: {', '.join(params.starts)}; max_rounds {params.max_rounds}")
     print("| points | start | warm-start run [s] | grow [s] | compress [s] | final check [s] | LP solves (grow/compress) | intervals K (start's) | plan [s] | start's K T_s [s] | tightest bound [s] | plan / bound | planner total [s] |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
@@ -55,12 +61,16 @@ def main() -> None:
         pts = make_pattern("bench", "paper_like", p, cfg.reference_range)
         ref = minimal_motion_reference(pts, cfg.stroke.delta - cfg.stroke.eps)
         problem = Problem(points=pts, reference=ref, x0=initial_state(ref, cfg))
+        sim = dataclasses.replace(cfg.simulation, time_limit_s=cfg.simulation.time_limit_s * max(1.0, n / base["n_points"]))
+        ctrl = make("offline", "offline", params, dataclasses.replace(cfg, simulation=sim), res)
         runs, totals = [], []
         for _ in range(args.repeats if i == 0 else 1):
             t0 = time.perf_counter()
             best = ctrl.plan(problem)
             totals.append(time.perf_counter() - t0)
             runs.append((best, ctrl.candidates))
+            for skipped in ctrl.skipped:
+                print(f"| {n} | {skipped} (cut short: no start) |", flush=True)
         best, candidates = runs[0]
         b = lower_bound(pts, problem.x0[:, 0], cfg.stroke.delta, cfg.limits.velocity, cfg.limits.acceleration, cfg.timing.Tf)["lower_bound_tightest_s"]
         Tf, Ts = cfg.timing.Tf, cfg.timing.Ts

@@ -662,16 +662,15 @@ class OfflinePlanner(Controller):
         import time
 
         points = np.ascontiguousarray(problem.points, dtype=float)
-        if not self.starts:
-            return self.planner.plan(points, problem.x0)
-        plans = []
+        plans, self.skipped = [], []
         for name in self.starts:
             for mode in self.params.starts:
                 t0 = time.perf_counter()
                 run = self.warm_run(problem, name, mode)
                 warm_s = time.perf_counter() - t0
-                if len(run.machined["j"]) < len(points):
-                    continue  # it did not finish: no start
+                if len(run.machined["j"]) < len(points):  # it did not finish (e.g. cut at simulation.time_limit_s): no start
+                    self.skipped.append(f"{name} {mode}: {len(run.machined['j'])} of {len(points)} points in {self.cfg.simulation.time_limit_s:g} s")
+                    continue
                 if mode == "planned":
                     plan = self.planner.plan(points, problem.x0, np.r_[run.steps["j"], len(points)])
                 else:
@@ -680,9 +679,9 @@ class OfflinePlanner(Controller):
                 plan.start = f"{name} {mode}"
                 plan.seconds["warm"] = warm_s
                 plans.append(plan)
-        self.candidates = plans  # every start's plan (benchmarks/bench_offline.py reports them)
-        if not plans:
-            return self.planner.plan(points, problem.x0)
+        if not plans:  # the optimistic schedule's whole-pattern LPs: far slower on long patterns (docs/yardstick.md)
+            plans.append(self.planner.plan(points, problem.x0))
+        self.candidates = plans  # every start's plan (benchmarks/bench_offline.py reports them, and the skipped starts)
         return min(plans, key=lambda p: p.ticks[-1])
 
     def warm_run(self, problem: Problem, name: str, mode: str):
