@@ -269,6 +269,9 @@ class AxisLP:
             val = np.c_[self.P_tick[m], self.G_tick[m]]
             first = h.getNumRow()
             h.addRows(len(k), lo, hi, idx.size, np.arange(0, idx.size, n + 1, dtype=np.int32), idx.ravel(), val.ravel())
+            # from no basis: the answer (a vertex; the argmin is not unique) is then the window LP's alone, not the
+            # earlier solves'; with rows added and deleted a hot start saves nothing (measured: faster without)
+            h.clearSolver()
             try:
                 return self.solve(x0, J, box_lo, box_hi, x_end)
             finally:
@@ -350,6 +353,12 @@ class Planner:
         self.slack_tol = cfg.tolerances.accept
         self.tick_half = cfg.stroke.delta - cfg.tolerances.verify  # exact at the tick: only the LP's vertex needs room
 
+    def fresh(self) -> None:
+        """Forget the kept HiGHS models and their bases: a plan's hot starts then come from its own solves only, so
+        it depends on its input alone, not on the plans made before it (the LP's argmin is not unique)."""
+        for lp in self.lps:
+            lp.models.clear()
+
     def _solve(self, points, x0, J, x_end=None, at=None):
         """Both axes' LPs for schedule J from states x0 (2, n): (u, x, slack per interval, worst axis).
 
@@ -382,6 +391,7 @@ class Planner:
         import time
 
         t0 = time.perf_counter()
+        self.fresh()
         J = optimistic_schedule(points, x0, self.cfg, self.span) if start is None else np.asarray(start, dtype=np.int64)
         rounds = {"grow": 0, "compress": 0, "final": 0}
         while True:
@@ -427,6 +437,7 @@ class Planner:
         import time
 
         t0 = time.perf_counter()
+        self.fresh()
         M, w = self.cfg.timing.M, self.params.window
         ticks = np.asarray(ticks, dtype=np.int64)
         K = u.shape[1]
@@ -445,8 +456,7 @@ class Planner:
                     removed = True
                 else:
                     c += 1
-        if self.params.compress:
-            self._trim_tail(points, plan, 2 * w + 1)
+        self._trim_tail(points, plan, 2 * w + 1)
         t1 = time.perf_counter()
         plan.rounds["final"] += 1
         self.check_ticks(points, plan)
@@ -495,7 +505,8 @@ class Planner:
         return np.stack(X, axis=1)
 
     def check_ticks(self, points: np.ndarray, plan: Plan) -> None:
-        """Re-simulate the plan's commands exactly: every point within delta at its tick, the states as planned."""
+        """Re-simulate the plan's commands exactly: every point within delta at its tick and the tick before (where
+        the fast stage's command is computed: never clipped), the states as planned."""
         from ..simulate import TickModel
 
         tick, M = TickModel(self.cfg), self.cfg.timing.M
@@ -503,40 +514,71 @@ class Planner:
         for k in range(plan.u.shape[1]):
             states = tick.ticks(X, plan.u[:, k])
             sel = slice(plan.J[k], plan.J[k + 1])
-            gap = np.abs(points[sel] - states[plan.ticks[sel] - k * M, :, 0])
-            if gap.size and gap.max() > self.cfg.stroke.delta:
-                raise RuntimeError(f"offline planner: point {plan.J[k] + int(np.argmax(gap.max(axis=1)))} is {gap.max():.6g} m from the slow stage at its tick")
+            for before, where in ((0, "its tick"), (1, "the tick before its own (the fast stage would be clipped)")):
+                gap = np.abs(points[sel] - states[plan.ticks[sel] - k * M - before, :, 0])
+                if gap.size and gap.max() > self.cfg.stroke.delta:
+                    raise RuntimeError(f"offline planner: point {plan.J[k] + int(np.argmax(gap.max(axis=1)))} is {gap.max():.6g} m from the slow stage at {where}")
             X = states[-1]
             if not np.allclose(X, plan.x[:, k + 1], rtol=0.0, atol=self.cfg.tolerances.verify):
                 raise RuntimeError(f"offline planner: the state at t_{k + 1} is not the planned one")
 
     def _trim_tail(self, points, plan: Plan, L: int) -> None:
-        """Bring the last point d ticks earlier (d = M/2, halved on failure down to 1 tick), the last L intervals'
-        ticks scaled to match, while the LP over them stays feasible: the run's end is not tied to the T_s grid,
-        so it can gain less than an interval. The LP has ``window`` more intervals after them in which to reach
-        the terminal set (a greedy run ends on its last point, mid-motion): they lengthen the plan, not its
-        machining time."""
+        """Move the last point d ticks earlier, the last L intervals' ticks scaled to match, while the LP over them
+        (boxes at every point's tick and the tick before) stays feasible: the run's end is not tied to the T_s
+        grid, so it can gain less than an interval. With ``compress``, d = M/2, halved on failure down to 1 tick,
+        within ``max_rounds``. Then, if a point of the tail is still out of reach at the tick before its own (the
+        last point may keep the greedy run's tick, :meth:`unclipped`, where the fast stage is clipped), d = 0,
+        -1, -2, -4, ... -M until feasible: the tail re-planned unclipped, the last point as few ticks later as that
+        takes (whatever the cap: at most log2 M + 2 solves). The LP has ``window`` more intervals after them in
+        which to reach the terminal set (a greedy run ends on its last point, mid-motion): they lengthen the
+        plan, not its machining time."""
         M, w = self.cfg.timing.M, self.params.window
         a = max(0, plan.u.shape[1] - L)
         i0, extra = plan.J[a], w
-        d = M // 2
-        while d >= 1 and plan.rounds["compress"] < self.params.max_rounds and len(plan.ticks) > i0:
-            K = plan.u.shape[1]
-            rel = plan.ticks[i0:] - a * M
-            new = -((-rel * (rel[-1] - d)) // rel[-1])  # ceil: the last point d ticks earlier
-            idx = np.arange(len(new))
-            new = np.maximum.accumulate(new - idx) + idx
-            k = (new - 1) // M
-            plan.rounds["compress"] += 1
-            out = None if new[-1] >= rel[-1] else self._solve(points, plan.x[:, a], np.zeros(K - a + extra + 1, dtype=np.int64), None, (k, new - k * M, points[i0:]))
-            if out is None:
-                d //= 2
-                continue
-            plan.u = np.concatenate([plan.u[:, :a], out[0]], axis=1)
-            plan.x = np.concatenate([plan.x[:, :a], out[1]], axis=1)
-            plan.ticks = np.r_[plan.ticks[:i0], new + a * M]
-            plan.J = tick_intervals(plan.ticks, plan.u.shape[1], M)
-            extra = 0
+        if len(plan.ticks) <= i0:
+            return
+        if self.params.compress:
+            d = M // 2
+            while d >= 1 and plan.rounds["compress"] < self.params.max_rounds:
+                if self._shift_tail(points, plan, a, d, extra):
+                    extra = 0  # the window now ends in the terminal set
+                else:
+                    d //= 2
+        if not self._clipped(points, plan, a):
+            return
+        for d in (0, *(-(2**i) for i in range(int(np.log2(M)) + 1)), -M):
+            if self._shift_tail(points, plan, a, d, extra):
+                return
+
+    def _shift_tail(self, points, plan: Plan, a: int, d: int, extra: int) -> bool:
+        """The tail from interval a re-planned with its last point d ticks earlier (later if d < 0), its ticks
+        scaled to match (one a tick at most), if the LP is feasible; ``extra`` more intervals to the terminal set."""
+        M, K = self.cfg.timing.M, plan.u.shape[1]
+        i0 = plan.J[a]
+        rel = plan.ticks[i0:] - a * M
+        new = -((-rel * (rel[-1] - d)) // rel[-1])  # ceil: the last point d ticks earlier
+        idx = np.arange(len(new))
+        new = np.maximum.accumulate(new - idx) + idx
+        if d > 0 and new[-1] >= rel[-1]:
+            return False
+        k = (new - 1) // M
+        plan.rounds["compress"] += 1
+        out = self._solve(points, plan.x[:, a], np.zeros(K - a + extra + 1, dtype=np.int64), None, (k, new - k * M, points[i0:]))
+        if out is None:
+            return False
+        plan.u = np.concatenate([plan.u[:, :a], out[0]], axis=1)
+        plan.x = np.concatenate([plan.x[:, :a], out[1]], axis=1)
+        plan.ticks = np.r_[plan.ticks[:i0], new + a * M]
+        plan.J = tick_intervals(plan.ticks, plan.u.shape[1], M)
+        return True
+
+    def _clipped(self, points, plan: Plan, a: int) -> bool:
+        """Whether a point machined from interval a on is out of reach (beyond delta) at its tick or the one before,
+        where the simulator's fast-stage command is computed (it would be clipped)."""
+        i0, M = plan.J[a], self.cfg.timing.M
+        P = self.positions(plan.x[:, a:], plan.u[:, a:])
+        t = plan.ticks[i0:] - a * M
+        return bool(np.any(np.abs(P[np.r_[t - 1, t]] - np.r_[points[i0:], points[i0:]]) > self.cfg.stroke.delta))
 
     def _remove(self, points, plan: Plan, c: int, w: int) -> bool:
         """Remove one interval from the window around interval c if its LP is feasible (:meth:`plan_ticks`)."""
