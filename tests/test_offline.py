@@ -39,14 +39,14 @@ def test_split_and_boxes():
 
 @pytest.mark.slow
 def test_plan_machines_everything_within_the_limits(planned_cfg, offline, small_pattern):
-    """Planned machining of the plan: every point, in its interval, on the T_f grid within Y, no violation; the clip
-    engaged at most on the last point's tick (which keeps the greedy run's tick: one tick later would make the plan
-    slower than the run)."""
+    """Planned machining of the plan: every point, in its interval, on the T_f grid within Y, no violation, and the
+    fast-stage clip never engaged (on this pattern it did on the last point's tick before the tail was re-planned
+    unclipped: test_tail_is_replanned_unclipped)."""
     _, run = offline
     assert run.machining == "planned"
     check_on_fine_grid(planned_cfg, run, small_pattern)
     assert run.steps["violations"].sum() == 0
-    assert run.steps["clipped"][:-1].sum() == 0 and run.steps["clipped"][-1] <= 1
+    assert run.steps["clipped"].sum() == 0
 
 
 def plan_of(ctrl, start):
@@ -60,8 +60,9 @@ def test_plan_checked_by_exact_resimulation(planned_cfg, offline, small_pattern,
     """The LP's answers against a second model: the exact T_f response of the commands. The boundary states
     match; a schedule of intervals (from a planned run) has every point of an interval within the stroke box
     of the slow stage at *every* tick of its interval (what the inter-sample bound a T_p^2/8 promises), not only
-    where it is machined; a schedule of ticks (from a greedy run) every point within delta at its tick and, but
-    for a last few that keep the greedy run's ticks, at the tick before (so the fast stage is not clipped)."""
+    where it is machined; a schedule of ticks (from a greedy run) every point within delta - verify (to the LP's
+    tolerance) at its tick and at the tick before, every one (so the fast stage is never clipped: the last point,
+    which keeps the greedy run's tick if an unclipped one would delay it, is re-planned by the tail's LP)."""
     ctrl, _ = offline
     tick, M = TickModel(planned_cfg), planned_cfg.timing.M
     limit = {"planned": planned_cfg.box_half_width,  # to the LP's tolerance: its vertex sits on the box
@@ -83,10 +84,7 @@ def test_plan_checked_by_exact_resimulation(planned_cfg, offline, small_pattern,
                 before[sel] = np.abs(pts - states[m - 1, :, 0]).max(axis=1)
             X = states[-1]
             np.testing.assert_allclose(X, plan.x[:, k + 1], atol=1e-9)
-        assert at.max() <= limit[start]
-        late = np.nonzero(before > limit[start])[0]  # only points at the end may keep the greedy run's ticks (clipped)
-        assert len(late) <= 1 and (len(late) == 0 or late[0] >= len(small_pattern) - 5)
-        assert before[late].max(initial=0.0) <= planned_cfg.stroke.delta + planned_cfg.timing.Tf * planned_cfg.limits.velocity[1]
+        assert at.max() <= limit[start] and before.max() <= limit[start]
 
 
 def test_ticks_and_intervals():
@@ -199,3 +197,112 @@ def test_warm_start_must_be_a_planning_controller(cfg, resources):
 
     with pytest.raises(InputError, match="warm_start.*'freqsplit' is not a configured planning controller"):
         make("offline", "offline", Params(warm_start="freqsplit"), cfg, resources)
+
+
+def greedy_start(ctrl, small_pattern, small_reference, name="ecg_track"):
+    """(problem, commands (2, K), machining ticks) of ``name``'s greedy run on the nominal plant."""
+    problem = Problem(points=small_pattern, reference=small_reference, x0=initial_state(small_reference))
+    run = ctrl.warm_run(problem, name, "greedy")
+    return problem, np.array([run.steps["vx"], run.steps["vy"]]), np.rint(run.machined["t"] / ctrl.cfg.timing.Tf).astype(np.int64)
+
+
+@pytest.mark.slow
+def test_tail_is_replanned_unclipped(planned_cfg, resources, offline, small_pattern, small_reference):
+    """On this pattern the greedy run's last points keep its ticks (an unclipped tick would delay the last point),
+    and point 296 came in reach only at its tick, 6e-7 m out one tick before, where the simulator computes the fast
+    stage's command: it was clipped there (the tolerance the exact re-simulation test used to allow). The tail's
+    LP, boxes at every point's tick and the tick before, re-plans it unclipped, here at no cost (d = 0), also
+    without compression."""
+    ctrl, _ = offline
+    delta = planned_cfg.stroke.delta
+    problem, u, ticks = greedy_start(ctrl, small_pattern, small_reference)
+    planner = Planner(planned_cfg, [resources.admissible_set(0, a) for a in range(2)], Params(compress=False))
+    P = planner.positions(planner.boundary_states(problem.x0, u), u)
+    t = planner.unclipped(small_pattern, P, ticks)
+    assert t[-1] == ticks[-1]
+    clipped = np.nonzero(np.abs(P[t - 1] - small_pattern).max(axis=1) > delta)[0]
+    assert len(clipped) > 0 and clipped.min() >= len(small_pattern) - 5  # the greedy run's tail: the clip would engage
+    plan = planner.plan_ticks(small_pattern, problem.x0, u, ticks)  # check_ticks inside: the tick before too
+    Q = planner.positions(plan.x, plan.u)
+    assert np.abs(Q[plan.ticks - 1] - small_pattern).max() <= delta and np.abs(Q[plan.ticks] - small_pattern).max() <= delta
+    assert plan.ticks[-1] == ticks[-1]  # no later than the run
+    assert plan.rounds["compress"] >= 1 and plan.u.shape[1] > u.shape[1]  # the tail's LP, its extra intervals
+
+
+@pytest.mark.slow
+def test_check_ticks_refuses_a_point_out_of_reach_the_tick_before(planned_cfg, offline, small_pattern):
+    """A point within delta at its tick but not at the tick before (the fast stage would be clipped) is refused."""
+    ctrl, _ = offline
+    plan = plan_of(ctrl, "greedy")
+    delta = planned_cfg.stroke.delta
+    P = ctrl.planner.positions(plan.x, plan.u)
+    j = len(small_pattern) - 1
+    step = P[plan.ticks[j]] - P[plan.ticks[j] - 1]
+    a = int(np.argmax(np.abs(step)))
+    assert abs(step[a]) > 1e-7  # the slow stage moves on this tick
+    moved = small_pattern.copy()
+    moved[j, a] = P[plan.ticks[j], a] + np.sign(step[a]) * (delta - 1e-9)  # in reach at its tick, not the one before
+    with pytest.raises(RuntimeError, match=f"point {j} is .* at the tick before its own"):
+        ctrl.planner.check_ticks(moved, plan)
+
+
+@pytest.mark.slow
+def test_plan_is_a_function_of_its_input(planned_cfg, offline, small_pattern, small_reference):
+    """Planned again from the same start after the planner made the other starts' plans, the same plan, to the
+    bit: its HiGHS models are fresh and its tick windows solved from no basis, so the LPs' non-unique argmins do
+    not carry over from one plan to the next (they used to: the 1e3 benchmark's plan depended on the starts run
+    before it)."""
+    ctrl, _ = offline
+    problem, u, ticks = greedy_start(ctrl, small_pattern, small_reference)
+    again = ctrl.planner.plan_ticks(small_pattern, problem.x0, u, ticks)
+    first = plan_of(ctrl, "greedy")
+    for key in ("J", "u", "x", "ticks"):
+        np.testing.assert_array_equal(getattr(again, key), getattr(first, key))
+    run = ctrl.warm_run(problem, "ecg_track", "planned")
+    again = ctrl.planner.plan(small_pattern, problem.x0, np.r_[run.steps["j"], len(small_pattern)])
+    first = plan_of(ctrl, "planned")
+    for key in ("J", "u", "x", "ticks"):
+        np.testing.assert_array_equal(getattr(again, key), getattr(first, key))
+
+
+@pytest.mark.slow
+def test_lp_answer_agrees_with_clarabel(planned_cfg, resources, offline, small_pattern):
+    """The LP's answer against a second method: the HiGHS model of a window (12 intervals of the plan, and the same
+    points three intervals earlier, which needs slack), read back from HiGHS, solved by Clarabel (an interior-point
+    conic solver, through cvxpy): the same least slack; and HiGHS's vertex meets every row and bound of it."""
+    import cvxpy as cp
+    import highspy
+
+    ctrl, _ = offline
+    plan = plan_of(ctrl, "planned")
+    J = plan.J[:13]
+    squeezed = np.r_[J[0], J[np.minimum(np.arange(4, 15), 12)], J[-1]]
+    planner = Planner(planned_cfg, [resources.admissible_set(0, a) for a in range(2)], Params())
+    lp, tol = planner.lps[0], planned_cfg.tolerances.solver
+    least = []
+    for schedule in (J, squeezed):
+        lo, hi = stroke_boxes(small_pattern, schedule, planner.half)
+        out = lp.solve(plan.x[0, 0], schedule, lo[:, 0], hi[:, 0], plan.x[0, 12])
+        h = lp.models[12][0]
+        model = h.getLp()
+        assert model.a_matrix_.format_ == highspy.MatrixFormat.kColwise
+        import scipy.sparse as sp
+
+        A = sp.csc_matrix((np.asarray(model.a_matrix_.value_), np.asarray(model.a_matrix_.index_), np.asarray(model.a_matrix_.start_)), shape=(model.num_row_, model.num_col_))
+        c, cl, cu = (np.asarray(v) for v in (model.col_cost_, model.col_lower_, model.col_upper_))
+        rl, ru = np.asarray(model.row_lower_), np.asarray(model.row_upper_)
+        xh = np.asarray(h.getSolution().col_value)
+        r = A @ xh
+        assert np.all(r >= rl - 10 * tol) and np.all(r <= ru + 10 * tol) and np.all(xh >= cl - 10 * tol) and np.all(xh <= cu + 10 * tol)
+        x = cp.Variable(model.num_col_)
+        Ax = A @ x
+        eq, fl, fu = rl == ru, np.isfinite(rl) & (rl < ru), np.isfinite(ru) & (rl < ru)
+        cons = [Ax[eq] == rl[eq], Ax[fl] >= rl[fl], Ax[fu] <= ru[fu]]
+        cons += [x[np.isfinite(cl)] >= cl[np.isfinite(cl)], x[np.isfinite(cu)] <= cu[np.isfinite(cu)]]
+        prob = cp.Problem(cp.Minimize(c @ x), cons)
+        prob.solve(solver=cp.CLARABEL)
+        assert prob.status == cp.OPTIMAL
+        np.testing.assert_allclose(prob.value, c @ xh, rtol=1e-6, atol=1e-7)
+        np.testing.assert_allclose(c @ xh, out[2].sum(), rtol=1e-12, atol=1e-15)
+        least.append(prob.value)
+    assert least[0] <= 1e-7 < 1e-4 < least[1]  # the plan's window is feasible, the squeezed one needs slack
