@@ -199,9 +199,9 @@ def test_warm_start_must_be_a_planning_controller(cfg, resources):
         make("offline", "offline", Params(warm_start="freqsplit"), cfg, resources)
 
 
-def greedy_start(ctrl, small_pattern, small_reference, name="ecg_track"):
+def greedy_start(ctrl, points, reference, name="ecg_track"):
     """(problem, commands (2, K), machining ticks) of ``name``'s greedy run on the nominal plant."""
-    problem = Problem(points=small_pattern, reference=small_reference, x0=initial_state(small_reference))
+    problem = Problem(points=points, reference=reference, x0=initial_state(reference))
     run = ctrl.warm_run(problem, name, "greedy")
     return problem, np.array([run.steps["vx"], run.steps["vy"]]), np.rint(run.machined["t"] / ctrl.cfg.timing.Tf).astype(np.int64)
 
@@ -247,20 +247,33 @@ def test_check_ticks_refuses_a_point_out_of_reach_the_tick_before(planned_cfg, o
 
 
 @pytest.mark.slow
-def test_plan_is_a_function_of_its_input(planned_cfg, offline, small_pattern, small_reference):
-    """Planned again from the same start after the planner made the other starts' plans, the same plan, to the
-    bit: its HiGHS models are fresh and its tick windows solved from no basis, so the LPs' non-unique argmins do
-    not carry over from one plan to the next (they used to: the 1e3 benchmark's plan depended on the starts run
-    before it)."""
-    ctrl, _ = offline
-    problem, u, ticks = greedy_start(ctrl, small_pattern, small_reference)
-    again = ctrl.planner.plan_ticks(small_pattern, problem.x0, u, ticks)
-    first = plan_of(ctrl, "greedy")
+def test_plan_is_a_function_of_its_input(planned_cfg, resources):
+    """The plan of a start is the same, to the bit, whether the planner made another start's plan before it or not:
+    its HiGHS models are fresh and its tick windows solved from no basis, so the LPs' non-unique argmins do not
+    carry over from one plan to the next. (They did: on this pattern, the benchmark's at 1e3 points, the tracking
+    ECG's greedy start gave 109 intervals alone and 110 after its planned start, the last point 500 ticks later.)"""
+    from dualstage.patterns import make_pattern
+    from dualstage.reference import minimal_motion_reference
+
+    cfg = planned_cfg
+    base = cfg.patterns["paper_like"].params
+    pts = make_pattern("bench", "paper_like", {**base, "n_points": 1000, "path_length": base["path_length"] * 1000 / base["n_points"]}, cfg.reference_range)
+    ref = minimal_motion_reference(pts, cfg.stroke.delta - cfg.stroke.eps)
+    spec = cfg.controllers["offline"]
+    ctrl = make("offline", spec.kind, dataclasses.replace(spec.params, warm_start=("ecg_track",)), cfg, resources)
+    problem, u, ticks = greedy_start(ctrl, pts, ref)
+    J = np.r_[ctrl.warm_run(problem, "ecg_track", "planned").steps["j"], len(pts)]
+
+    def planner():
+        return Planner(cfg, [resources.admissible_set(0, a) for a in range(2)], ctrl.params)
+
+    alone = planner().plan_ticks(pts, problem.x0, u, ticks)
+    used = planner()
+    first = used.plan(pts, problem.x0, J)
+    after = used.plan_ticks(pts, problem.x0, u, ticks)
     for key in ("J", "u", "x", "ticks"):
-        np.testing.assert_array_equal(getattr(again, key), getattr(first, key))
-    run = ctrl.warm_run(problem, "ecg_track", "planned")
-    again = ctrl.planner.plan(small_pattern, problem.x0, np.r_[run.steps["j"], len(small_pattern)])
-    first = plan_of(ctrl, "planned")
+        np.testing.assert_array_equal(getattr(after, key), getattr(alone, key))
+    again = used.plan(pts, problem.x0, J)  # and a schedule of intervals after a schedule of ticks
     for key in ("J", "u", "x", "ticks"):
         np.testing.assert_array_equal(getattr(again, key), getattr(first, key))
 
