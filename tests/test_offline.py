@@ -249,7 +249,7 @@ def test_check_ticks_refuses_a_point_out_of_reach_the_tick_before(planned_cfg, o
 @pytest.mark.slow
 def test_plan_is_a_function_of_its_input(planned_cfg, resources):
     """The plan of a start is the same, to the bit, whether the planner made another start's plan before it or not:
-    its HiGHS models are fresh and its tick windows solved from no basis, so the LPs' non-unique argmins do not
+    its HiGHS models are fresh (no basis left by the other plan's solves), so the LPs' non-unique argmins do not
     carry over from one plan to the next. (They did: on this pattern, the benchmark's at 1e3 points, the tracking
     ECG's greedy start gave 109 intervals alone and 110 after its planned start, the last point 500 ticks later.)"""
     from dualstage.patterns import make_pattern

@@ -52,7 +52,10 @@ tolerances.verify there is a pair of rows (no chord margin). Each test takes a
 window of 2 ``window`` + 1 intervals, scales its ticks by (L - 1) / L and asks
 whether its commands can still go from the plan's state at the window's start
 to exactly its state at the window's end; last, the tail is trimmed by
-fractions of an interval (the run's end is not on the T_s grid). The plan is the fastest over every
+fractions of an interval (the run's end is not on the T_s grid) and, if a
+point of it is out of reach at the tick before its own (where the fast stage's
+command is computed: it would be clipped), re-planned with the last point as
+few ticks later as it takes. The plan is the fastest over every
 warm-start controller and start (``starts``): never slower than their runs,
 since compression only removes time.
 
@@ -141,7 +144,10 @@ class AxisLP:
     is a bound (an empty interval's box is unbounded), so the matrix depends on
     K alone: a model is built once per K and re-solved with new bounds from
     the last basis (HiGHS' hot start), which is what makes the many small
-    window LPs of compression cheap.
+    window LPs of compression cheap (a schedule of ticks adds its rows for one
+    solve). The argmin is not unique, so the answer depends on the basis it
+    starts from: every plan starts from fresh models (:meth:`Planner.fresh`),
+    so that a plan depends on its input alone, not on the plans made before it.
     """
 
     KEEP = 64  # models kept (by K): the window sizes, and a few whole-pattern ones
@@ -269,9 +275,6 @@ class AxisLP:
             val = np.c_[self.P_tick[m], self.G_tick[m]]
             first = h.getNumRow()
             h.addRows(len(k), lo, hi, idx.size, np.arange(0, idx.size, n + 1, dtype=np.int32), idx.ravel(), val.ravel())
-            # from no basis: the answer (a vertex; the argmin is not unique) is then the window LP's alone, not the
-            # earlier solves'; with rows added and deleted a hot start saves nothing (measured: faster without)
-            h.clearSolver()
             try:
                 return self.solve(x0, J, box_lo, box_hi, x_end)
             finally:
