@@ -285,6 +285,7 @@ def test_lp_answer_agrees_with_clarabel(planned_cfg, resources, offline, small_p
     conic solver, through cvxpy): the same least slack; and HiGHS's vertex meets every row and bound of it."""
     import cvxpy as cp
     import highspy
+    import scipy.sparse as sp
 
     ctrl, _ = offline
     plan = plan_of(ctrl, "planned")
@@ -299,8 +300,6 @@ def test_lp_answer_agrees_with_clarabel(planned_cfg, resources, offline, small_p
         h = lp.models[12][0]
         model = h.getLp()
         assert model.a_matrix_.format_ == highspy.MatrixFormat.kColwise
-        import scipy.sparse as sp
-
         A = sp.csc_matrix((np.asarray(model.a_matrix_.value_), np.asarray(model.a_matrix_.index_), np.asarray(model.a_matrix_.start_)), shape=(model.num_row_, model.num_col_))
         c, cl, cu = (np.asarray(v) for v in (model.col_cost_, model.col_lower_, model.col_upper_))
         rl, ru = np.asarray(model.row_lower_), np.asarray(model.row_upper_)

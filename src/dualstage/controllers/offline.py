@@ -479,7 +479,8 @@ class Planner:
         tick and the tick before (greedy machining takes a point on the tick it comes in reach, where the fast
         stage, commanded from the tick before, may be clipped): later by as few ticks as that takes, in order;
         but the last point keeps its given tick if shifting it would delay it (the plan is never slower than the
-        run), with the points before it whose shifts would collide with it. The given ticks if the commands end first."""
+        run), with the points before it whose shifts would collide with it: :meth:`_trim_tail` re-plans them
+        unclipped. The given ticks if the commands end first."""
         out = np.empty_like(ticks)
         prev, h = 0, self.tick_half
         for j, t in enumerate(ticks.tolist()):
