@@ -40,8 +40,8 @@ def test_split_and_boxes():
 @pytest.mark.slow
 def test_plan_machines_everything_within_the_limits(planned_cfg, offline, small_pattern):
     """Planned machining of the plan: every point, in its interval, on the T_f grid within Y, no violation, and the
-    fast-stage clip never engaged (on this pattern it did on the last point's tick before the tail was re-planned
-    unclipped: test_tail_is_replanned_unclipped)."""
+    fast-stage clip never engaged (the tracking ECG's greedy start's plan was clipped on point 296's tick before
+    the tail was re-planned unclipped: test_tail_is_replanned_unclipped)."""
     _, run = offline
     assert run.machining == "planned"
     check_on_fine_grid(planned_cfg, run, small_pattern)
