@@ -262,18 +262,19 @@ def test_plan_is_a_function_of_its_input(planned_cfg, resources):
     spec = cfg.controllers["offline"]
     ctrl = make("offline", spec.kind, dataclasses.replace(spec.params, warm_start=("ecg_track",)), cfg, resources)
     problem, u, ticks = greedy_start(ctrl, pts, ref)
-    J = np.r_[ctrl.warm_run(problem, "ecg_track", "planned").steps["j"], len(pts)]
+    planned = ctrl.warm_run(problem, "ecg_track", "planned")
+    J, up = np.r_[planned.steps["j"], len(pts)], np.array([planned.steps["vx"], planned.steps["vy"]])
 
     def planner():
         return Planner(cfg, [resources.admissible_set(0, a) for a in range(2)], ctrl.params)
 
     alone = planner().plan_ticks(pts, problem.x0, u, ticks)
     used = planner()
-    first = used.plan(pts, problem.x0, J)
+    first = used.plan(pts, problem.x0, J, up)
     after = used.plan_ticks(pts, problem.x0, u, ticks)
     for key in ("J", "u", "x", "ticks"):
         np.testing.assert_array_equal(getattr(after, key), getattr(alone, key))
-    again = used.plan(pts, problem.x0, J)  # and a schedule of intervals after a schedule of ticks
+    again = used.plan(pts, problem.x0, J, up)  # and a schedule of intervals after a schedule of ticks
     for key in ("J", "u", "x", "ticks"):
         np.testing.assert_array_equal(getattr(again, key), getattr(first, key))
 

@@ -388,41 +388,70 @@ class Planner:
         states = np.array([pad_columns(o[1], x0.shape[1]) for o in out])
         return np.array([o[0] for o in out]), states, np.max([o[2] for o in out], axis=0)
 
-    def plan(self, points: np.ndarray, x0: np.ndarray, start: np.ndarray | None = None) -> Plan:
+    def plan(self, points: np.ndarray, x0: np.ndarray, start: np.ndarray | None = None, u: np.ndarray | None = None) -> Plan:
         """Grow then compress from ``start`` (boundaries J of a schedule, e.g. an online controller's), or from the
-        optimistic schedule."""
+        optimistic schedule.
+
+        Given the commands ``u`` (2, K) that machine ``start`` (a planned run's), the schedule is grown by windows
+        of 2 ``window`` + 1 intervals, each from the run's exact state at its start to exactly its state at its
+        end (the last one, with ``window`` empty intervals more, to the terminal set), and the compressed plan is
+        checked by exact re-simulation (:meth:`check_ticks`): linear in the pattern. Otherwise each is one LP over
+        the whole pattern, which the simplex solves in superlinear time (docs/yardstick.md)."""
         import time
 
         t0 = time.perf_counter()
         self.fresh()
-        J = optimistic_schedule(points, x0, self.cfg, self.span) if start is None else np.asarray(start, dtype=np.int64)
         rounds = {"grow": 0, "compress": 0, "final": 0}
-        while True:
-            rounds["grow"] += 1
-            out = self._solve(points, x0, J)
-            if out is None:  # the elastic LP always has a solution (holding still is one): a solver failure
-                raise RuntimeError("offline planner: HiGHS did not solve the elastic LP")
-            u, x, slack = out
-            bad = np.nonzero(slack > self.slack_tol)[0]
-            if len(bad) == 0:
-                break
-            if rounds["grow"] >= self.params.max_rounds:
-                raise RuntimeError(f"offline planner: no feasible schedule after {rounds['grow']} rounds (offline.max_rounds)")
-            J = split(J, bad)
+        windows = start is not None and u is not None
+        if windows:
+            J, u, x = self._grow_windows(points, x0, np.asarray(start, dtype=np.int64), np.asarray(u, dtype=float), rounds)
+        else:
+            J = optimistic_schedule(points, x0, self.cfg, self.span) if start is None else np.asarray(start, dtype=np.int64)
+            J, (u, x, _) = self._grow(points, x0, J, None, rounds)
         M = self.cfg.timing.M
         plan = Plan(J, u, x, interval_ticks(J, M), rounds, {"grow": time.perf_counter() - t0}, len(J) - 1, "optimistic" if start is None else "planned")
         if self.params.compress:
             t0 = time.perf_counter()
             self._compress(points, plan)
             t1 = time.perf_counter()
-            rounds["final"] += 1  # the spliced plan, solved again as a whole (a second check of every splice)
-            out = self._solve(points, x0, plan.J)
-            if out is None or out[2].max() > self.slack_tol:
-                raise RuntimeError("offline planner: the compressed schedule does not solve as a whole")
-            plan.u, plan.x = out[0], out[1]
+            rounds["final"] += 1  # a second check of every splice: the spliced plan re-simulated, or solved as a whole
             plan.ticks = interval_ticks(plan.J, M)
+            if windows:
+                self.check_ticks(points, plan)
+            else:
+                out = self._solve(points, x0, plan.J)
+                if out is None or out[2].max() > self.slack_tol:
+                    raise RuntimeError("offline planner: the compressed schedule does not solve as a whole")
+                plan.u, plan.x = out[0], out[1]
             plan.seconds.update(compress=t1 - t0, final=time.perf_counter() - t1)
         return plan
+
+    def _grow(self, points, x0, J, x_end, rounds):
+        """(J, the LP's answer): split every interval that needs slack and solve again, until none does."""
+        while True:
+            rounds["grow"] += 1
+            out = self._solve(points, x0, J, x_end)
+            if out is None:  # the elastic LP always has a solution (holding still is one): a solver failure
+                raise RuntimeError("offline planner: HiGHS did not solve the elastic LP")
+            bad = np.nonzero(out[2] > self.slack_tol)[0]
+            if len(bad) == 0:
+                return J, out
+            if rounds["grow"] >= self.params.max_rounds:
+                raise RuntimeError(f"offline planner: no feasible schedule after {rounds['grow']} rounds (offline.max_rounds)")
+            J = split(J, bad)
+
+    def _grow_windows(self, points, x0, J, u, rounds):
+        """(J, u, x) grown window by window between the exact states of the run that machines J with u."""
+        w = self.params.window
+        xr = self.boundary_states(x0, u)
+        K, L = len(J) - 1, 2 * w + 1
+        Js, us, xs = [J[:1]], [], [xr[:, :1]]
+        for a in range(0, K, L):
+            b = min(K, a + L)
+            Jw = J[a : b + 1] if b < K else np.r_[J[a : b + 1], np.full(w, J[-1])]  # empty intervals to the terminal set
+            Jw, (uw, xw, _) = self._grow(points, xr[:, a], Jw, None if b == K else xr[:, b], rounds)
+            Js.append(Jw[1:]), us.append(uw), xs.append(xw[:, 1:])
+        return np.concatenate(Js), np.concatenate(us, axis=1), np.concatenate(xs, axis=1)
 
     def plan_ticks(self, points: np.ndarray, x0: np.ndarray, u: np.ndarray, ticks: np.ndarray) -> Plan:
         """Compress a schedule of ticks: commands ``u`` (2, K) that machine point j at tick ``ticks[j]``
@@ -717,10 +746,10 @@ class OfflinePlanner(Controller):
                 if len(run.machined["j"]) < len(points):  # it did not finish (e.g. cut at simulation.time_limit_s): no start
                     self.skipped.append(f"{name} {mode}: {len(run.machined['j'])} of {len(points)} points in {self.cfg.simulation.time_limit_s:g} s")
                     continue
+                u = np.array([run.steps["vx"], run.steps["vy"]])
                 if mode == "planned":
-                    plan = self.planner.plan(points, problem.x0, np.r_[run.steps["j"], len(points)])
+                    plan = self.planner.plan(points, problem.x0, np.r_[run.steps["j"], len(points)], u)
                 else:
-                    u = np.array([run.steps["vx"], run.steps["vy"]])
                     plan = self.planner.plan_ticks(points, problem.x0, u, np.rint(run.machined["t"] / self.cfg.timing.Tf).astype(np.int64))
                 plan.start = f"{name} {mode}"
                 plan.seconds["warm"] = warm_s
