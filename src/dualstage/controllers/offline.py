@@ -35,7 +35,8 @@ assignment; each test is the convex program above):
    and the point rate allow, intervals cut at M points or when the points
    would not fit one stroke box); while some interval needs slack, split
    every such interval in two (one empty interval before it if it has one
-   point) and solve again;
+   point) and solve again (a warm start's schedule window by window, between
+   its run's exact states);
 2. *compress*: remove empty intervals and merge neighbours (at most M points,
    fitting one box) while the LP stays feasible, testing candidates in
    batches and halving a batch that fails.
@@ -60,12 +61,13 @@ warm-start controller and start (``starts``): never slower than their runs,
 since compression only removes time.
 
 Complexity: the LP has about K (2 + nN) variables and K N (4 p + 4) rows
-(p = 3 outputs, n = 2 states), banded; HiGHS solves it. Growing is a handful
-of whole-pattern LPs (one from a warm start), compressing one window LP
-(about 2 ``window`` + 1 intervals, constant size) per tested merge or
-removal: linear in the pattern per pass, capped at ``max_rounds`` solves a
-start; a warm start costs one closed-loop run. benchmarks/bench_offline.py
-measures 1e3 to 1e5 points (docs/yardstick.md).
+(p = 3 outputs, n = 2 states), banded; HiGHS solves it. From a warm start
+every LP is a window of constant size (about 2 ``window`` + 1 intervals): one
+a grown window (and one a split), one a tested merge or removal, linear in the
+pattern per pass, capped at ``max_rounds`` solves a start; the final checks
+are exact re-simulations; a warm start costs one closed-loop run. Without
+one, growing and the final check are whole-pattern LPs (superlinear).
+benchmarks/bench_offline.py measures 1e3 to 1e5 points (docs/yardstick.md).
 """
 
 from __future__ import annotations
