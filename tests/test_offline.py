@@ -319,3 +319,10 @@ def test_lp_answer_agrees_with_clarabel(planned_cfg, resources, offline, small_p
         np.testing.assert_allclose(c @ xh, out[2].sum(), rtol=1e-12, atol=1e-15)
         least.append(prob.value)
     assert least[0] <= 1e-7 < 1e-4 < least[1]  # the plan's window is feasible, the squeezed one needs slack
+
+
+def test_growing_stops_at_max_rounds(cfg, resources, small_pattern, small_reference):
+    """The optimistic schedule needs splitting: with one solve allowed, growing it fails with a clear error."""
+    planner = Planner(cfg, [resources.admissible_set(0, a) for a in range(2)], Params(max_rounds=1))
+    with pytest.raises(RuntimeError, match=r"no feasible schedule after 1 rounds \(offline.max_rounds\)"):
+        planner.plan(small_pattern, initial_state(small_reference))

@@ -429,8 +429,9 @@ class Planner:
         return plan
 
     def _grow(self, points, x0, J, x_end, rounds):
-        """(J, the LP's answer): split every interval that needs slack and solve again, until none does."""
-        while True:
+        """(J, the LP's answer): split every interval that needs slack and solve again, until none does (at most
+        ``max_rounds`` solves of this J: a cap a window, not a pattern)."""
+        for tries in range(1, self.params.max_rounds + 1):
             rounds["grow"] += 1
             out = self._solve(points, x0, J, x_end)
             if out is None:  # the elastic LP always has a solution (holding still is one): a solver failure
@@ -438,9 +439,8 @@ class Planner:
             bad = np.nonzero(out[2] > self.slack_tol)[0]
             if len(bad) == 0:
                 return J, out
-            if rounds["grow"] >= self.params.max_rounds:
-                raise RuntimeError(f"offline planner: no feasible schedule after {rounds['grow']} rounds (offline.max_rounds)")
             J = split(J, bad)
+        raise RuntimeError(f"offline planner: no feasible schedule after {tries} rounds (offline.max_rounds)")
 
     def _grow_windows(self, points, x0, J, u, rounds):
         """(J, u, x) grown window by window between the exact states of the run that machines J with u."""
