@@ -35,7 +35,8 @@ assignment; each test is the convex program above):
    and the point rate allow, intervals cut at M points or when the points
    would not fit one stroke box); while some interval needs slack, split
    every such interval in two (one empty interval before it if it has one
-   point) and solve again;
+   point) and solve again (a warm start's schedule window by window, between
+   its run's exact states);
 2. *compress*: remove empty intervals and merge neighbours (at most M points,
    fitting one box) while the LP stays feasible, testing candidates in
    batches and halving a batch that fails.
@@ -52,17 +53,21 @@ tolerances.verify there is a pair of rows (no chord margin). Each test takes a
 window of 2 ``window`` + 1 intervals, scales its ticks by (L - 1) / L and asks
 whether its commands can still go from the plan's state at the window's start
 to exactly its state at the window's end; last, the tail is trimmed by
-fractions of an interval (the run's end is not on the T_s grid). The plan is the fastest over every
+fractions of an interval (the run's end is not on the T_s grid) and, if a
+point of it is out of reach at the tick before its own (where the fast stage's
+command is computed: it would be clipped), re-planned with the last point as
+few ticks later as it takes. The plan is the fastest over every
 warm-start controller and start (``starts``): never slower than their runs,
 since compression only removes time.
 
 Complexity: the LP has about K (2 + nN) variables and K N (4 p + 4) rows
-(p = 3 outputs, n = 2 states), banded; HiGHS solves it. Growing is a handful
-of whole-pattern LPs (one from a warm start), compressing one window LP
-(about 2 ``window`` + 1 intervals, constant size) per tested merge or
-removal: linear in the pattern per pass, capped at ``max_rounds`` solves a
-start; a warm start costs one closed-loop run. benchmarks/bench_offline.py
-measures 1e3 to 1e5 points (docs/yardstick.md).
+(p = 3 outputs, n = 2 states), banded; HiGHS solves it. From a warm start
+every LP is a window of constant size (about 2 ``window`` + 1 intervals): one
+a grown window (and one a split), one a tested merge or removal, linear in the
+pattern per pass, capped at ``max_rounds`` solves a start; the final checks
+are exact re-simulations; a warm start costs one closed-loop run. Without
+one, growing and the final check are whole-pattern LPs (superlinear).
+benchmarks/bench_offline.py measures 1e3 to 1e5 points (docs/yardstick.md).
 """
 
 from __future__ import annotations
@@ -141,7 +146,10 @@ class AxisLP:
     is a bound (an empty interval's box is unbounded), so the matrix depends on
     K alone: a model is built once per K and re-solved with new bounds from
     the last basis (HiGHS' hot start), which is what makes the many small
-    window LPs of compression cheap.
+    window LPs of compression cheap (a schedule of ticks adds its rows for one
+    solve). The argmin is not unique, so the answer depends on the basis it
+    starts from: every plan starts from fresh models (:meth:`Planner.fresh`),
+    so that a plan depends on its input alone, not on the plans made before it.
     """
 
     KEEP = 64  # models kept (by K): the window sizes, and a few whole-pattern ones
@@ -350,6 +358,12 @@ class Planner:
         self.slack_tol = cfg.tolerances.accept
         self.tick_half = cfg.stroke.delta - cfg.tolerances.verify  # exact at the tick: only the LP's vertex needs room
 
+    def fresh(self) -> None:
+        """Forget the kept HiGHS models and their bases: a plan's hot starts then come from its own solves only, so
+        it depends on its input alone, not on the plans made before it (the LP's argmin is not unique)."""
+        for lp in self.lps:
+            lp.models.clear()
+
     def _solve(self, points, x0, J, x_end=None, at=None):
         """Both axes' LPs for schedule J from states x0 (2, n): (u, x, slack per interval, worst axis).
 
@@ -376,40 +390,70 @@ class Planner:
         states = np.array([pad_columns(o[1], x0.shape[1]) for o in out])
         return np.array([o[0] for o in out]), states, np.max([o[2] for o in out], axis=0)
 
-    def plan(self, points: np.ndarray, x0: np.ndarray, start: np.ndarray | None = None) -> Plan:
+    def plan(self, points: np.ndarray, x0: np.ndarray, start: np.ndarray | None = None, u: np.ndarray | None = None) -> Plan:
         """Grow then compress from ``start`` (boundaries J of a schedule, e.g. an online controller's), or from the
-        optimistic schedule."""
+        optimistic schedule.
+
+        Given the commands ``u`` (2, K) that machine ``start`` (a planned run's), the schedule is grown by windows
+        of 2 ``window`` + 1 intervals, each from the run's exact state at its start to exactly its state at its
+        end (the last one, with ``window`` empty intervals more, to the terminal set), and the compressed plan is
+        checked by exact re-simulation (:meth:`check_ticks`): linear in the pattern. Otherwise each is one LP over
+        the whole pattern, which the simplex solves in superlinear time (docs/yardstick.md)."""
         import time
 
         t0 = time.perf_counter()
-        J = optimistic_schedule(points, x0, self.cfg, self.span) if start is None else np.asarray(start, dtype=np.int64)
+        self.fresh()
         rounds = {"grow": 0, "compress": 0, "final": 0}
-        while True:
-            rounds["grow"] += 1
-            out = self._solve(points, x0, J)
-            if out is None:  # the elastic LP always has a solution (holding still is one): a solver failure
-                raise RuntimeError("offline planner: HiGHS did not solve the elastic LP")
-            u, x, slack = out
-            bad = np.nonzero(slack > self.slack_tol)[0]
-            if len(bad) == 0:
-                break
-            if rounds["grow"] >= self.params.max_rounds:
-                raise RuntimeError(f"offline planner: no feasible schedule after {rounds['grow']} rounds (offline.max_rounds)")
-            J = split(J, bad)
+        windows = start is not None and u is not None
+        if windows:
+            J, u, x = self._grow_windows(points, x0, np.asarray(start, dtype=np.int64), np.asarray(u, dtype=float), rounds)
+        else:
+            J = optimistic_schedule(points, x0, self.cfg, self.span) if start is None else np.asarray(start, dtype=np.int64)
+            J, (u, x, _) = self._grow(points, x0, J, None, rounds)
         M = self.cfg.timing.M
         plan = Plan(J, u, x, interval_ticks(J, M), rounds, {"grow": time.perf_counter() - t0}, len(J) - 1, "optimistic" if start is None else "planned")
         if self.params.compress:
             t0 = time.perf_counter()
             self._compress(points, plan)
             t1 = time.perf_counter()
-            rounds["final"] += 1  # the spliced plan, solved again as a whole (a second check of every splice)
-            out = self._solve(points, x0, plan.J)
-            if out is None or out[2].max() > self.slack_tol:
-                raise RuntimeError("offline planner: the compressed schedule does not solve as a whole")
-            plan.u, plan.x = out[0], out[1]
+            rounds["final"] += 1  # a second check of every splice: the spliced plan re-simulated, or solved as a whole
             plan.ticks = interval_ticks(plan.J, M)
+            if windows:
+                self.check_ticks(points, plan)
+            else:
+                out = self._solve(points, x0, plan.J)
+                if out is None or out[2].max() > self.slack_tol:
+                    raise RuntimeError("offline planner: the compressed schedule does not solve as a whole")
+                plan.u, plan.x = out[0], out[1]
             plan.seconds.update(compress=t1 - t0, final=time.perf_counter() - t1)
         return plan
+
+    def _grow(self, points, x0, J, x_end, rounds):
+        """(J, the LP's answer): split every interval that needs slack and solve again, until none does (at most
+        ``max_rounds`` solves of this J: a cap a window, not a pattern)."""
+        for tries in range(1, self.params.max_rounds + 1):
+            rounds["grow"] += 1
+            out = self._solve(points, x0, J, x_end)
+            if out is None:  # the elastic LP always has a solution (holding still is one): a solver failure
+                raise RuntimeError("offline planner: HiGHS did not solve the elastic LP")
+            bad = np.nonzero(out[2] > self.slack_tol)[0]
+            if len(bad) == 0:
+                return J, out
+            J = split(J, bad)
+        raise RuntimeError(f"offline planner: no feasible schedule after {tries} rounds (offline.max_rounds)")
+
+    def _grow_windows(self, points, x0, J, u, rounds):
+        """(J, u, x) grown window by window between the exact states of the run that machines J with u."""
+        w = self.params.window
+        xr = self.boundary_states(x0, u)
+        K, L = len(J) - 1, 2 * w + 1
+        Js, us, xs = [J[:1]], [], [xr[:, :1]]
+        for a in range(0, K, L):
+            b = min(K, a + L)
+            Jw = J[a : b + 1] if b < K else np.r_[J[a : b + 1], np.full(w, J[-1])]  # empty intervals to the terminal set
+            Jw, (uw, xw, _) = self._grow(points, xr[:, a], Jw, None if b == K else xr[:, b], rounds)
+            Js.append(Jw[1:]), us.append(uw), xs.append(xw[:, 1:])
+        return np.concatenate(Js), np.concatenate(us, axis=1), np.concatenate(xs, axis=1)
 
     def plan_ticks(self, points: np.ndarray, x0: np.ndarray, u: np.ndarray, ticks: np.ndarray) -> Plan:
         """Compress a schedule of ticks: commands ``u`` (2, K) that machine point j at tick ``ticks[j]``
@@ -427,6 +471,7 @@ class Planner:
         import time
 
         t0 = time.perf_counter()
+        self.fresh()
         M, w = self.cfg.timing.M, self.params.window
         ticks = np.asarray(ticks, dtype=np.int64)
         K = u.shape[1]
@@ -445,8 +490,7 @@ class Planner:
                     removed = True
                 else:
                     c += 1
-        if self.params.compress:
-            self._trim_tail(points, plan, 2 * w + 1)
+        self._trim_tail(points, plan, 2 * w + 1)
         t1 = time.perf_counter()
         plan.rounds["final"] += 1
         self.check_ticks(points, plan)
@@ -466,7 +510,8 @@ class Planner:
         tick and the tick before (greedy machining takes a point on the tick it comes in reach, where the fast
         stage, commanded from the tick before, may be clipped): later by as few ticks as that takes, in order;
         but the last point keeps its given tick if shifting it would delay it (the plan is never slower than the
-        run), with the points before it whose shifts would collide with it. The given ticks if the commands end first."""
+        run), with the points before it whose shifts would collide with it: :meth:`_trim_tail` re-plans them
+        unclipped. The given ticks if the commands end first."""
         out = np.empty_like(ticks)
         prev, h = 0, self.tick_half
         for j, t in enumerate(ticks.tolist()):
@@ -495,7 +540,8 @@ class Planner:
         return np.stack(X, axis=1)
 
     def check_ticks(self, points: np.ndarray, plan: Plan) -> None:
-        """Re-simulate the plan's commands exactly: every point within delta at its tick, the states as planned."""
+        """Re-simulate the plan's commands exactly: every point within delta at its tick and the tick before (where
+        the fast stage's command is computed: never clipped), the states as planned."""
         from ..simulate import TickModel
 
         tick, M = TickModel(self.cfg), self.cfg.timing.M
@@ -503,40 +549,71 @@ class Planner:
         for k in range(plan.u.shape[1]):
             states = tick.ticks(X, plan.u[:, k])
             sel = slice(plan.J[k], plan.J[k + 1])
-            gap = np.abs(points[sel] - states[plan.ticks[sel] - k * M, :, 0])
-            if gap.size and gap.max() > self.cfg.stroke.delta:
-                raise RuntimeError(f"offline planner: point {plan.J[k] + int(np.argmax(gap.max(axis=1)))} is {gap.max():.6g} m from the slow stage at its tick")
+            for before, where in ((0, "its tick"), (1, "the tick before its own (the fast stage would be clipped)")):
+                gap = np.abs(points[sel] - states[plan.ticks[sel] - k * M - before, :, 0])
+                if gap.size and gap.max() > self.cfg.stroke.delta:
+                    raise RuntimeError(f"offline planner: point {plan.J[k] + int(np.argmax(gap.max(axis=1)))} is {gap.max():.6g} m from the slow stage at {where}")
             X = states[-1]
             if not np.allclose(X, plan.x[:, k + 1], rtol=0.0, atol=self.cfg.tolerances.verify):
                 raise RuntimeError(f"offline planner: the state at t_{k + 1} is not the planned one")
 
     def _trim_tail(self, points, plan: Plan, L: int) -> None:
-        """Bring the last point d ticks earlier (d = M/2, halved on failure down to 1 tick), the last L intervals'
-        ticks scaled to match, while the LP over them stays feasible: the run's end is not tied to the T_s grid,
-        so it can gain less than an interval. The LP has ``window`` more intervals after them in which to reach
-        the terminal set (a greedy run ends on its last point, mid-motion): they lengthen the plan, not its
-        machining time."""
+        """Move the last point d ticks earlier, the last L intervals' ticks scaled to match, while the LP over them
+        (boxes at every point's tick and the tick before) stays feasible: the run's end is not tied to the T_s
+        grid, so it can gain less than an interval. With ``compress``, d = M/2, halved on failure down to 1 tick,
+        within ``max_rounds``. Then, if a point of the tail is still out of reach at the tick before its own (the
+        last point may keep the greedy run's tick, :meth:`unclipped`, where the fast stage is clipped), d = 0,
+        -1, -2, -4, ... -M until feasible: the tail re-planned unclipped, the last point as few ticks later as that
+        takes (whatever the cap: at most log2 M + 2 solves). The LP has ``window`` more intervals after them in
+        which to reach the terminal set (a greedy run ends on its last point, mid-motion): they lengthen the
+        plan, not its machining time."""
         M, w = self.cfg.timing.M, self.params.window
         a = max(0, plan.u.shape[1] - L)
         i0, extra = plan.J[a], w
-        d = M // 2
-        while d >= 1 and plan.rounds["compress"] < self.params.max_rounds and len(plan.ticks) > i0:
-            K = plan.u.shape[1]
-            rel = plan.ticks[i0:] - a * M
-            new = -((-rel * (rel[-1] - d)) // rel[-1])  # ceil: the last point d ticks earlier
-            idx = np.arange(len(new))
-            new = np.maximum.accumulate(new - idx) + idx
-            k = (new - 1) // M
-            plan.rounds["compress"] += 1
-            out = None if new[-1] >= rel[-1] else self._solve(points, plan.x[:, a], np.zeros(K - a + extra + 1, dtype=np.int64), None, (k, new - k * M, points[i0:]))
-            if out is None:
-                d //= 2
-                continue
-            plan.u = np.concatenate([plan.u[:, :a], out[0]], axis=1)
-            plan.x = np.concatenate([plan.x[:, :a], out[1]], axis=1)
-            plan.ticks = np.r_[plan.ticks[:i0], new + a * M]
-            plan.J = tick_intervals(plan.ticks, plan.u.shape[1], M)
-            extra = 0
+        if len(plan.ticks) <= i0:
+            return
+        if self.params.compress:
+            d = M // 2
+            while d >= 1 and plan.rounds["compress"] < self.params.max_rounds:
+                if self._shift_tail(points, plan, a, d, extra):
+                    extra = 0  # the window now ends in the terminal set
+                else:
+                    d //= 2
+        if not self._clipped(points, plan, a):
+            return
+        for d in (0, *(-(2**i) for i in range(int(np.log2(M)) + 1)), -M):
+            if self._shift_tail(points, plan, a, d, extra):
+                return
+
+    def _shift_tail(self, points, plan: Plan, a: int, d: int, extra: int) -> bool:
+        """The tail from interval a re-planned with its last point d ticks earlier (later if d < 0), its ticks
+        scaled to match (one a tick at most), if the LP is feasible; ``extra`` more intervals to the terminal set."""
+        M, K = self.cfg.timing.M, plan.u.shape[1]
+        i0 = plan.J[a]
+        rel = plan.ticks[i0:] - a * M
+        new = -((-rel * (rel[-1] - d)) // rel[-1])  # ceil: the last point d ticks earlier
+        idx = np.arange(len(new))
+        new = np.maximum.accumulate(new - idx) + idx
+        if d > 0 and new[-1] >= rel[-1]:
+            return False
+        k = (new - 1) // M
+        plan.rounds["compress"] += 1
+        out = self._solve(points, plan.x[:, a], np.zeros(K - a + extra + 1, dtype=np.int64), None, (k, new - k * M, points[i0:]))
+        if out is None:
+            return False
+        plan.u = np.concatenate([plan.u[:, :a], out[0]], axis=1)
+        plan.x = np.concatenate([plan.x[:, :a], out[1]], axis=1)
+        plan.ticks = np.r_[plan.ticks[:i0], new + a * M]
+        plan.J = tick_intervals(plan.ticks, plan.u.shape[1], M)
+        return True
+
+    def _clipped(self, points, plan: Plan, a: int) -> bool:
+        """Whether a point machined from interval a on is out of reach (beyond delta) at its tick or the one before,
+        where the simulator's fast-stage command is computed (it would be clipped)."""
+        i0, M = plan.J[a], self.cfg.timing.M
+        P = self.positions(plan.x[:, a:], plan.u[:, a:])
+        t = plan.ticks[i0:] - a * M
+        return bool(np.any(np.abs(P[np.r_[t - 1, t]] - np.r_[points[i0:], points[i0:]]) > self.cfg.stroke.delta))
 
     def _remove(self, points, plan: Plan, c: int, w: int) -> bool:
         """Remove one interval from the window around interval c if its LP is feasible (:meth:`plan_ticks`)."""
@@ -662,27 +739,26 @@ class OfflinePlanner(Controller):
         import time
 
         points = np.ascontiguousarray(problem.points, dtype=float)
-        if not self.starts:
-            return self.planner.plan(points, problem.x0)
-        plans = []
+        plans, self.skipped = [], []
         for name in self.starts:
             for mode in self.params.starts:
                 t0 = time.perf_counter()
                 run = self.warm_run(problem, name, mode)
                 warm_s = time.perf_counter() - t0
-                if len(run.machined["j"]) < len(points):
-                    continue  # it did not finish: no start
+                if len(run.machined["j"]) < len(points):  # it did not finish (e.g. cut at simulation.time_limit_s): no start
+                    self.skipped.append(f"{name} {mode}: {len(run.machined['j'])} of {len(points)} points in {self.cfg.simulation.time_limit_s:g} s")
+                    continue
+                u = np.array([run.steps["vx"], run.steps["vy"]])
                 if mode == "planned":
-                    plan = self.planner.plan(points, problem.x0, np.r_[run.steps["j"], len(points)])
+                    plan = self.planner.plan(points, problem.x0, np.r_[run.steps["j"], len(points)], u)
                 else:
-                    u = np.array([run.steps["vx"], run.steps["vy"]])
                     plan = self.planner.plan_ticks(points, problem.x0, u, np.rint(run.machined["t"] / self.cfg.timing.Tf).astype(np.int64))
                 plan.start = f"{name} {mode}"
                 plan.seconds["warm"] = warm_s
                 plans.append(plan)
-        self.candidates = plans  # every start's plan (benchmarks/bench_offline.py reports them)
-        if not plans:
-            return self.planner.plan(points, problem.x0)
+        if not plans:  # the optimistic schedule's whole-pattern LPs: far slower on long patterns (docs/yardstick.md)
+            plans.append(self.planner.plan(points, problem.x0))
+        self.candidates = plans  # every start's plan (benchmarks/bench_offline.py reports them, and the skipped starts)
         return min(plans, key=lambda p: p.ticks[-1])
 
     def warm_run(self, problem: Problem, name: str, mode: str):
