@@ -164,7 +164,7 @@ controllers:        # name -> kind (a registered controller) and its parameters;
     kind: ecg_track # the same, eq. (21) read as the formula (the paper ECG's default)
     eq21: machined_by
   offline:
-    kind: offline   # the whole pattern known in advance: one LP per axis over all of it; docs/yardstick.md
+    kind: offline   # the whole pattern known in advance: LPs per axis over windows of it, checked by exact re-simulation; docs/yardstick.md
     max_rounds: 5000  # give up growing (or compressing) the schedule after this many LP solves; our choice
     compress: true  # remove and merge intervals while the LP stays feasible
     warm_start: [ecg_track, mpc]  # start from these controllers' runs (the plan is the fastest compressed one):
