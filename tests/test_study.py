@@ -62,3 +62,61 @@ def test_the_robust_variant_records_its_own_values(cfg, small_pattern):
     assert run.info["config"]["robust"] == bound
     assert run.info["config"]["sets"]["steady_state_margin"] == robust.sets.steady_state_margin
     assert run.info["config"]["simulation"]["time_limit_s"] == 0.2
+
+
+def test_the_robust_stroke_boxes_lie_a_margin_inside_the_reach(cfg):
+    """With the robust option the stroke boxes shrink by its position margin and the predictor's reach does not:
+    a shifted plan that strays from its box's edge by less than the margin (as a mismatched plant's next
+    prediction does) still predicts the points it was planned for. Without that band (reach = box +
+    tolerances.accept) the resonant example's robust set lost a footprint every other step and stalled."""
+    from dualstage import governor as g
+
+    robust = dataclasses.replace(cfg, robust=cfg.study.robust_bound)
+    nominal, rule = g.StrokeRule.from_config(cfg), g.StrokeRule.from_config(robust)
+    margin = sets.robust_position_margin(robust)
+    assert margin == max(sets.robust_margins(robust, axis=a)[0] for a in (0, 1)) > cfg.tolerances.stroke_box_margin
+    assert sets.robust_position_margin(cfg) == 0.0 and nominal.reach - nominal.half_box == pytest.approx(cfg.tolerances.accept)
+    assert rule.reach == nominal.reach and rule.half_box == pytest.approx(nominal.half_box - margin)
+    points = np.array([[0.10, 0.10], [0.11, 0.10]])
+    Y = np.full((2, 3 * rule.stride + 1), 0.10)
+    Y[0] = points[:, 0].min() + rule.half_box + 0.5 * margin  # half a margin beyond the box's upper edge on x
+    np.testing.assert_array_equal(g.predict_indexes(points, 0, Y, rule.M, rule.reach, rule.stride, rule.half_box), [0, 2, 2, 2])
+
+
+def test_the_index_prediction_leaves_no_stroke_box_empty(cfg):
+    """Two points further apart than a box is wide (2 half_box) but within the reach of one position: they
+    cannot share a box instant, so the second waits an interval (the robust option's boxes had
+    come out empty on pcb's 48 mm pad rows, and the QP infeasible)."""
+    from dualstage import governor as g
+
+    rule = g.StrokeRule.from_config(dataclasses.replace(cfg, robust=cfg.study.robust_bound))
+    gap = 2 * rule.half_box + 0.5 * (rule.reach - rule.half_box)
+    points = np.array([[0.10, 0.10], [0.10 + gap, 0.10]])
+    Y = np.full((2, 3 * rule.stride + 1), 0.10)
+    Y[0] = 0.10 + gap / 2  # within reach of both
+    J = g.predict_indexes(points, 0, Y, rule.M, rule.reach, rule.stride, rule.half_box)
+    np.testing.assert_array_equal(J, [0, 1, 1, 2])
+    lo, hi = g.stroke_boxes(points, J, rule.half_box, g.UNBOUNDED, rule.stride)
+    assert np.all(lo <= hi)
+
+
+@pytest.mark.slow
+def test_the_robust_set_passes_the_resonant_example_s_stall_point():
+    """pcb's points 1000-1029 on the resonant example with a short horizon (quick sets), the robust set, plants
+    within its box: every other step used to drop the footprint from point 1013 on (its plan at the box's
+    edge, the mismatched plant's next prediction just beyond it), so the plan alternated and the run stopped
+    at 13 of 30 points. Each now completes with no limit exceeded on the T_f grid."""
+    from dualstage.config import load_config
+    from dualstage.controllers import Resources
+    from dualstage.patterns import make_pattern
+
+    cfg = load_config("config/examples/resonant_stage.yaml")
+    cfg = study.robust_config(dataclasses.replace(cfg, governor=dataclasses.replace(cfg.governor, nbar=5)))
+    pcb = cfg.patterns["pcb"]
+    points = make_pattern("pcb", pcb.family, pcb.params, cfg.reference_range)[1000:1030]
+    resources = Resources(cfg)
+    for fw, fz in ((0.0, 0.2), (0.05, 0.2)):
+        sim = dataclasses.replace(cfg.simulation, mismatch=Mismatch(fw, fz), time_limit_s=4.0)
+        run = experiment.run(dataclasses.replace(cfg, simulation=sim), points, "ecg", resources=resources, recording=False)
+        assert run.metrics["complete"], (fw, fz, run.metrics["n_machined"])
+        assert max(run.metrics["max_excess_tf"].values()) <= 0.0

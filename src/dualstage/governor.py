@@ -34,7 +34,7 @@ import numpy as np
 
 from .config import Config, Tolerances
 from .controllers.base import STATUS_FALLBACK, STATUS_LATE, STATUS_OPTIMAL, STATUS_UNVERIFIED
-from .sets import AdmissibleSet
+from .sets import AdmissibleSet, robust_position_margin
 
 UNBOUNDED = 1e3  # [m]: stands for "no stroke box" (positions are O(0.1 m))
 DAQP_OPTIMAL = (1, 2)  # exit flags of an optimal (2: soft constraints met) solution
@@ -137,19 +137,26 @@ def desired_reference(c_hat: np.ndarray, J: np.ndarray, after: bool = False) -> 
 
 
 @numba.njit(cache=True)
-def predict_indexes(points, j0, Y, M, reach, stride):  # pragma: no cover - compiled
+def predict_indexes(points, j0, Y, M, reach, stride, half=np.inf):  # pragma: no cover - compiled
     """Predicted machined counts J_0 = j0, J_1, ..., J_L at t_k..t_k+L (both axes).
 
     Greedy and maximal: interval l takes the following points, at most M,
     while each is within ``reach`` of the slow stage at every box instant of
     the interval on both axes (Y: predicted positions at t_k and at ``stride``
-    box instants per T_s, the last at t_k+l+1; shape (2, L stride + 1)).
+    box instants per T_s, the last at t_k+l+1; shape (2, L stride + 1)), and
+    while the points that share its first box instant (interval l's and
+    l-1's) spread at most 2 ``half`` per axis: else a stroke box is empty
+    (possible when the boxes lie inside the reach: the robust option).
     """
     L = (Y.shape[1] - 1) // stride
     J = np.empty(L + 1, dtype=np.int64)
     J[0] = j0
     total = points.shape[0]
     for ell in range(L):
+        start = J[ell - 1] if ell else j0  # the points whose box instants include this interval's first
+        x_lo, x_hi, y_lo, y_hi = np.inf, -np.inf, np.inf, -np.inf
+        for i in range(start, J[ell]):
+            x_lo, x_hi, y_lo, y_hi = min(x_lo, points[i, 0]), max(x_hi, points[i, 0]), min(y_lo, points[i, 1]), max(y_hi, points[i, 1])
         span = Y[:, ell * stride : (ell + 1) * stride + 1]
         lo0 = span[0].max() - reach
         hi0 = span[0].min() + reach
@@ -160,6 +167,9 @@ def predict_indexes(points, j0, Y, M, reach, stride):  # pragma: no cover - comp
         while j < stop:
             px, py = points[j, 0], points[j, 1]
             if px < lo0 or px > hi0 or py < lo1 or py > hi1:
+                break
+            x_lo, x_hi, y_lo, y_hi = min(x_lo, px), max(x_hi, px), min(y_lo, py), max(y_hi, py)
+            if x_hi - x_lo > 2 * half or y_hi - y_lo > 2 * half:
                 break
             j += 1
         J[ell + 1] = j
@@ -250,7 +260,7 @@ def prepare(first, plan, x, last, model_arrays, points, c_hat, j, reach, half, M
             else:
                 shifted[a, i] = plan[a, source[i]] if source[i] >= 0 else 0.0
         positions_into(x[a], shifted[a], box_x[a], box_w[a], Y[a])
-    J = predict_indexes(points, j, Y, M, reach, stride)
+    J = predict_indexes(points, j, Y, M, reach, stride, half)
     fill_stroke_boxes(points, J, half, UNBOUNDED, stride, box_lo, box_hi)
     last_point = c_hat.shape[0] - 1
     for ell in range(L):
@@ -352,7 +362,7 @@ def targets(points: np.ndarray, c_hat: np.ndarray, j: int, Y: np.ndarray, rule: 
 
     The reference the compiled step (:func:`prepare`) is tested against.
     """
-    J = predict_indexes(points, j, Y, rule.M, rule.reach, rule.stride)
+    J = predict_indexes(points, j, Y, rule.M, rule.reach, rule.stride, rule.half_box)
     box_lo, box_hi = stroke_boxes(points, J, rule.half_box, UNBOUNDED, rule.stride)
     return Targets(J=J, r=desired_reference(c_hat, J, after), box_lo=box_lo, box_hi=box_hi)
 
@@ -377,7 +387,7 @@ class StrokeRule:
         if cfg.sets.intersample != "paper":
             stride = cfg.timing.N
             half -= chord_bound(cfg)
-        return cls(half + tol.accept, half, cfg.timing.M, stride)
+        return cls(half + tol.accept, half - robust_position_margin(cfg), cfg.timing.M, stride)  # robust: a margin under the reach
 
 
 def chord_bound(cfg: Config) -> float:

@@ -422,6 +422,24 @@ def robust_margins(cfg: Config, samples: int = 60, axis: int = 0, nbar: int | No
 _ROBUST: dict = {}  # margins by the values they depend on (the admitted-states bound solves LPs over a set)
 
 
+def robust_position_margin(cfg: Config) -> float:
+    """The robust option's position margin, the larger of the axes' (0 without ``robust``).
+
+    It tightens the stroke boxes (:class:`dualstage.governor.StrokeRule`) as
+    :func:`robust_margins` tighten Y: within a step the true position stays
+    within it of the nominal prediction, so a plan whose predicted positions
+    keep this far inside the boxes keeps the true plant within the stroke.
+    It is also what makes the index prediction hold under mismatch: the
+    predictor still accepts a point within the untightened reach, so the
+    next step's shifted plan, predicted from the measured state and off by
+    less than this, predicts the same points instead of dropping them (which
+    made the desired sequence, and the plan, alternate between two steps).
+    """
+    if not cfg.robust.active:
+        return 0.0
+    return float(max(robust_margins(cfg, axis=axis)[0] for axis in range(len(AXIS_NAMES))))
+
+
 def _robust_margins(cfg: Config, samples: int, axis: int, nbar: int | None) -> np.ndarray:
     rb = cfg.robust
     params = cfg.plant.slow_axis(axis)

@@ -27,7 +27,7 @@ from .config import Config, Mismatch, Noise
 from .controllers import Resources
 from .controllers.base import STATUS_UNVERIFIED
 from .reference import minimal_motion_reference
-from .sets import AXIS_NAMES, robust_margins
+from .sets import robust_position_margin
 
 log = logging.getLogger(__name__)
 STEADY_STATE_FACTOR = 2.0  # V' keeps this multiple of the robust position margin from the limits
@@ -37,7 +37,7 @@ def robust_config(cfg: Config) -> Config:
     """The configuration of the robust option: the study's bound, V' shrunk to stay inside the tightened Y."""
     robust = cfg.study.robust_bound
     cfg = dataclasses.replace(cfg, robust=robust)
-    margin = max(robust_margins(cfg, axis=axis)[0] for axis in range(len(AXIS_NAMES))) + cfg.sets.steady_state_margin
+    margin = robust_position_margin(cfg) + cfg.sets.steady_state_margin
     return dataclasses.replace(cfg, sets=dataclasses.replace(cfg.sets, steady_state_margin=max(cfg.sets.steady_state_margin, STEADY_STATE_FACTOR * margin)))
 
 
