@@ -88,12 +88,12 @@ def test_compiled_step_matches_the_python_path(name, cfg, resources, small_patte
     rule = g.StrokeRule.from_config(cfg)
     prepare, checked = g.prepare, []
 
-    def checked_prepare(first, plan, x, last, arrays, points, c_hat, j, reach, half, M, stride, after, buffers):
-        J = prepare(first, plan, x, last, arrays, points, c_hat, j, reach, half, M, stride, after, buffers)
+    def checked_prepare(first, plan, x, last, arrays, points, c_hat, j, reach, half, M, stride, after, buffers, hold, last_J):
+        J = prepare(first, plan, x, last, arrays, points, c_hat, j, reach, half, M, stride, after, buffers, hold, last_J)
         shifted, _, r, box_lo, box_hi, lower, upper, f = buffers
         pm = ctrl.plan_model
         Y = np.array([np.r_[x[a, 0], pm.box_x @ x[a] + pm.box_w @ shifted[a]] for a in range(2)])
-        want = g.targets(points, c_hat, j, Y, rule, after)
+        want = g.targets(points, c_hat, j, Y, rule, after, last_J)
         np.testing.assert_array_equal(J, want.J)
         np.testing.assert_array_equal(r, want.r)
         np.testing.assert_array_equal(box_lo, want.box_lo)

@@ -64,37 +64,40 @@ def test_the_robust_variant_records_its_own_values(cfg, small_pattern):
     assert run.info["config"]["simulation"]["time_limit_s"] == 0.2
 
 
-def test_the_robust_stroke_boxes_lie_a_margin_inside_the_reach(cfg):
-    """With the robust option the stroke boxes shrink by its position margin and the predictor's reach does not:
-    a shifted plan that strays from its box's edge by less than the margin (as a mismatched plant's next
-    prediction does) still predicts the points it was planned for. Without that band (reach = box +
-    tolerances.accept) the resonant example's robust set lost a footprint every other step and stalled."""
+def test_the_robust_option_holds_the_points_the_last_plan_was_for(cfg):
+    """With the robust option a point the last step's plan was made to machine still fits its interval when the
+    shifted plan, predicted from the measured state, strays from its box by less than the robust position margin
+    (as a mismatched plant's does); a point no plan was made for needs the usual reach. Without that
+    hysteresis the resonant example's robust set lost a footprint every other step and stalled."""
     from dualstage import governor as g
 
     robust = dataclasses.replace(cfg, robust=cfg.study.robust_bound)
     nominal, rule = g.StrokeRule.from_config(cfg), g.StrokeRule.from_config(robust)
     margin = sets.robust_position_margin(robust)
     assert margin == max(sets.robust_margins(robust, axis=a)[0] for a in (0, 1)) > cfg.tolerances.stroke_box_margin
-    assert sets.robust_position_margin(cfg) == 0.0 and nominal.reach - nominal.half_box == pytest.approx(cfg.tolerances.accept)
-    assert rule.reach == nominal.reach and rule.half_box == pytest.approx(nominal.half_box - margin)
+    assert nominal.hold == sets.robust_position_margin(cfg) == 0.0 and rule.hold == margin
+    assert (rule.reach, rule.half_box) == (nominal.reach, nominal.half_box)  # the boxes and the reach are the nominal ones
     points = np.array([[0.10, 0.10], [0.11, 0.10]])
     Y = np.full((2, 3 * rule.stride + 1), 0.10)
     Y[0] = points[:, 0].min() + rule.half_box + 0.5 * margin  # half a margin beyond the box's upper edge on x
-    np.testing.assert_array_equal(g.predict_indexes(points, 0, Y, rule.M, rule.reach, rule.stride, rule.half_box), [0, 2, 2, 2])
+    planned = np.array([0, 0, 2, 2])  # the last step's J: both points by the end of its second interval
+    predict = lambda last: g.predict_indexes(points, 0, Y, rule.M, rule.reach, rule.stride, rule.half_box, rule.hold, last)  # noqa: E731
+    np.testing.assert_array_equal(predict(planned), [0, 2, 2, 2])  # one interval on: the first
+    np.testing.assert_array_equal(predict(None), [0, 0, 0, 0])  # no plan was made for them: out of reach
 
 
 def test_the_index_prediction_leaves_no_stroke_box_empty(cfg):
-    """Two points further apart than a box is wide (2 half_box) but within the reach of one position: they
-    cannot share a box instant, so the second waits an interval (the robust option's boxes had
-    come out empty on pcb's 48 mm pad rows, and the QP infeasible)."""
+    """Two points further apart than a box is wide (2 half_box), held within reach + hold of one position (the
+    robust option): they cannot share a box instant, so the second waits an interval (else its box is
+    empty and the QP infeasible, as on pcb's 48 mm pad rows)."""
     from dualstage import governor as g
 
     rule = g.StrokeRule.from_config(dataclasses.replace(cfg, robust=cfg.study.robust_bound))
-    gap = 2 * rule.half_box + 0.5 * (rule.reach - rule.half_box)
+    gap = 2 * rule.half_box + 0.5 * rule.hold
     points = np.array([[0.10, 0.10], [0.10 + gap, 0.10]])
     Y = np.full((2, 3 * rule.stride + 1), 0.10)
-    Y[0] = 0.10 + gap / 2  # within reach of both
-    J = g.predict_indexes(points, 0, Y, rule.M, rule.reach, rule.stride, rule.half_box)
+    Y[0] = 0.10 + gap / 2
+    J = g.predict_indexes(points, 0, Y, rule.M, rule.reach, rule.stride, rule.half_box, rule.hold, np.array([0, 2, 2, 2]))
     np.testing.assert_array_equal(J, [0, 1, 1, 2])
     lo, hi = g.stroke_boxes(points, J, rule.half_box, g.UNBOUNDED, rule.stride)
     assert np.all(lo <= hi)

@@ -137,7 +137,7 @@ def desired_reference(c_hat: np.ndarray, J: np.ndarray, after: bool = False) -> 
 
 
 @numba.njit(cache=True)
-def predict_indexes(points, j0, Y, M, reach, stride, half=np.inf):  # pragma: no cover - compiled
+def predict_indexes(points, j0, Y, M, reach, stride, half=np.inf, hold=0.0, last=None):  # pragma: no cover - compiled
     """Predicted machined counts J_0 = j0, J_1, ..., J_L at t_k..t_k+L (both axes).
 
     Greedy and maximal: interval l takes the following points, at most M,
@@ -145,8 +145,11 @@ def predict_indexes(points, j0, Y, M, reach, stride, half=np.inf):  # pragma: no
     the interval on both axes (Y: predicted positions at t_k and at ``stride``
     box instants per T_s, the last at t_k+l+1; shape (2, L stride + 1)), and
     while the points that share its first box instant (interval l's and
-    l-1's) spread at most 2 ``half`` per axis: else a stroke box is empty
-    (possible when the boxes lie inside the reach: the robust option).
+    l-1's) spread at most 2 ``half`` per axis: else a stroke box is empty.
+    ``last`` (the last step's J) and ``hold``: a point the last plan was made
+    to machine by the end of this interval fits within ``reach + hold`` (the
+    robust option's hysteresis: under mismatch the shifted plan, predicted
+    from the measured state, strays from the boxes it was planned in).
     """
     L = (Y.shape[1] - 1) // stride
     J = np.empty(L + 1, dtype=np.int64)
@@ -158,15 +161,13 @@ def predict_indexes(points, j0, Y, M, reach, stride, half=np.inf):  # pragma: no
         for i in range(start, J[ell]):
             x_lo, x_hi, y_lo, y_hi = min(x_lo, points[i, 0]), max(x_hi, points[i, 0]), min(y_lo, points[i, 1]), max(y_hi, points[i, 1])
         span = Y[:, ell * stride : (ell + 1) * stride + 1]
-        lo0 = span[0].max() - reach
-        hi0 = span[0].min() + reach
-        lo1 = span[1].max() - reach
-        hi1 = span[1].min() + reach
+        kept = j0 if last is None else last[min(ell + 2, L)]  # the last plan's count by this interval's end
         j = J[ell]
         stop = min(total, J[ell] + M)
         while j < stop:
             px, py = points[j, 0], points[j, 1]
-            if px < lo0 or px > hi0 or py < lo1 or py > hi1:
+            r = reach + hold if j < kept else reach
+            if px < span[0].max() - r or px > span[0].min() + r or py < span[1].max() - r or py > span[1].min() + r:
                 break
             x_lo, x_hi, y_lo, y_hi = min(x_lo, px), max(x_hi, px), min(y_lo, py), max(y_hi, py)
             if x_hi - x_lo > 2 * half or y_hi - y_lo > 2 * half:
@@ -230,7 +231,7 @@ def step_buffers(m: int, B: int, nv: int, stride: int) -> tuple[np.ndarray, ...]
 
 
 @numba.njit(cache=True, fastmath=SUMS)
-def prepare(first, plan, x, last, model_arrays, points, c_hat, j, reach, half, M, stride, after, buffers):  # pragma: no cover - compiled
+def prepare(first, plan, x, last, model_arrays, points, c_hat, j, reach, half, M, stride, after, buffers, hold, last_J):  # pragma: no cover - compiled
     """A planning step up to its QPs (:mod:`dualstage.controllers.planning`), both axes at once; returns J.
 
     The shifted plan, the predicted positions from it, the indexes J
@@ -239,6 +240,7 @@ def prepare(first, plan, x, last, model_arrays, points, c_hat, j, reach, half, M
     (:func:`stroke_boxes`), the QP's bounds and its linear term, written into
     ``buffers`` (:func:`step_buffers`: shifted (2, nv), Y (2, B + 1), r (2, L),
     box_lo (2, B), box_hi (2, B), lower (2, m + B), upper (2, m + B), f (2, nv)).
+    ``hold`` and ``last_J`` (the last step's J): :func:`predict_indexes`'s hysteresis.
 
     ``model_arrays`` = (Ax, b, box_x, box_w, Fx, Fr, f_last, source), each but
     the last stacked per axis (axis a's in [a]: the axes may differ), the
@@ -260,7 +262,7 @@ def prepare(first, plan, x, last, model_arrays, points, c_hat, j, reach, half, M
             else:
                 shifted[a, i] = plan[a, source[i]] if source[i] >= 0 else 0.0
         positions_into(x[a], shifted[a], box_x[a], box_w[a], Y[a])
-    J = predict_indexes(points, j, Y, M, reach, stride, half)
+    J = predict_indexes(points, j, Y, M, reach, stride, half, hold, last_J)
     fill_stroke_boxes(points, J, half, UNBOUNDED, stride, box_lo, box_hi)
     last_point = c_hat.shape[0] - 1
     for ell in range(L):
@@ -357,12 +359,12 @@ class Targets:
     box_hi: np.ndarray
 
 
-def targets(points: np.ndarray, c_hat: np.ndarray, j: int, Y: np.ndarray, rule: StrokeRule, after: bool = False) -> Targets:
+def targets(points: np.ndarray, c_hat: np.ndarray, j: int, Y: np.ndarray, rule: StrokeRule, after: bool = False, last: np.ndarray | None = None) -> Targets:
     """Index prediction from predicted positions Y (2, L stride + 1) at t_k and the box instants, then eq. (21) and the boxes.
 
     The reference the compiled step (:func:`prepare`) is tested against.
     """
-    J = predict_indexes(points, j, Y, rule.M, rule.reach, rule.stride, rule.half_box)
+    J = predict_indexes(points, j, Y, rule.M, rule.reach, rule.stride, rule.half_box, rule.hold, last)
     box_lo, box_hi = stroke_boxes(points, J, rule.half_box, UNBOUNDED, rule.stride)
     return Targets(J=J, r=desired_reference(c_hat, J, after), box_lo=box_lo, box_hi=box_hi)
 
@@ -375,6 +377,7 @@ class StrokeRule:
     half_box: float  # S_k: |y_s - c_j| <= delta - margin (- a T_p^2 / 8 with boxes at the T_p instants)
     M: int  # at most M points per interval
     stride: int  # box instants per T_s: 1 (t_k+l only, assumption (15)) or N (every T_p instant)
+    hold: float = 0.0  # a point the last plan was for fits within reach + hold (the robust option's position margin)
 
     @classmethod
     def from_config(cls, cfg: Config) -> "StrokeRule":
@@ -387,7 +390,7 @@ class StrokeRule:
         if cfg.sets.intersample != "paper":
             stride = cfg.timing.N
             half -= chord_bound(cfg)
-        return cls(half + tol.accept, half - robust_position_margin(cfg), cfg.timing.M, stride)  # robust: a margin under the reach
+        return cls(half + tol.accept, half, cfg.timing.M, stride, robust_position_margin(cfg))
 
 
 def chord_bound(cfg: Config) -> float:

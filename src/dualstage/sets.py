@@ -425,15 +425,13 @@ _ROBUST: dict = {}  # margins by the values they depend on (the admitted-states 
 def robust_position_margin(cfg: Config) -> float:
     """The robust option's position margin, the larger of the axes' (0 without ``robust``).
 
-    It tightens the stroke boxes (:class:`dualstage.governor.StrokeRule`) as
-    :func:`robust_margins` tighten Y: within a step the true position stays
-    within it of the nominal prediction, so a plan whose predicted positions
-    keep this far inside the boxes keeps the true plant within the stroke.
-    It is also what makes the index prediction hold under mismatch: the
-    predictor still accepts a point within the untightened reach, so the
-    next step's shifted plan, predicted from the measured state and off by
-    less than this, predicts the same points instead of dropping them (which
-    made the desired sequence, and the plan, alternate between two steps).
+    The index predictor's hysteresis (:class:`dualstage.governor.StrokeRule`
+    ``hold``): within a step the true position stays within this of the
+    nominal prediction, so the next step's shifted plan, predicted from the
+    measured state, strays from the boxes it was planned in by about that
+    much; a point the last plan was made for keeps its interval within the
+    reach plus this, instead of being dropped (which made the desired
+    sequence, and the plan, alternate between two steps and stall).
     """
     if not cfg.robust.active:
         return 0.0

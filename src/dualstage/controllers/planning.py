@@ -158,7 +158,7 @@ class PlanningController(Controller):
             self.qps.append(governor.DenseQP(p.hessian, self.A[a], tol.solver, tol.verify, successor))
         self.verify_tol = tol.verify
         rule = governor.StrokeRule.from_config(self.cfg)
-        self.rule = (rule.reach, rule.half_box, rule.M, rule.stride)
+        self.rule = (rule.reach, rule.half_box, rule.M, rule.stride, rule.hold)
         self.after = getattr(self.params, "eq21", EQ21_READINGS[0]) == "interval_end"
         stack = lambda keys: tuple(np.array([getattr(p, k) for p in padded], dtype=float) for k in keys)  # noqa: E731
         self.arrays = stack(("Ax", "b", "box_x", "box_w", "Fx", "Fr", "f_last")) + (governor.shift_source(pm.shift),)
@@ -172,7 +172,8 @@ class PlanningController(Controller):
         nv, n = pm.Aw.shape[1], pm.Ax.shape[1]
         pts = np.zeros((2, 2))
         g = self.g
-        g.prepare(True, np.zeros((2, nv)), np.zeros((2, n)), np.zeros(2), self.arrays, pts, pts, 0, 1.0, 1.0, 1, self.rule[3], self.after, self.buffers)
+        L = pm.pos_w.shape[0]
+        g.prepare(True, np.zeros((2, nv)), np.zeros((2, n)), np.zeros(2), self.arrays, pts, pts, 0, 1.0, 1.0, 1, self.rule[3], self.after, self.buffers, 0.0, np.zeros(L + 1, dtype=np.int64))
         lower, upper = self.buffers[5:7]
         g.excess(self.A[0], np.zeros(nv), lower[0], upper[0])
         g.carry_active(np.zeros(len(lower[0])), np.full(len(lower[0]), -1), np.zeros(len(lower[0]), dtype=np.int32))
@@ -185,6 +186,7 @@ class PlanningController(Controller):
         self.plan = start[:, None] * self.plan_model.hold[None, :]
         self.last = start.astype(float).copy()
         self.command_vec = np.ascontiguousarray(self.plan_model.command, dtype=float)
+        self.last_J = np.zeros(self.plan_model.pos_w.shape[0] + 1, dtype=np.int64)  # no last plan: nothing held
 
     def solve(self, axis: int, x, f, lower, upper, r, box_lo, box_hi):
         """(the QP's plan or None, whether it was late): DAQP; the ECG overrides it for faults and its cvxpy path."""
@@ -193,8 +195,9 @@ class PlanningController(Controller):
     def step(self, obs: Observation) -> Decision:
         g = self.g
         x = obs.x
-        reach, half, M, stride = self.rule
-        J = g.prepare(obs.k == 0, self.plan, x, self.last, self.arrays, self.points, self.c_hat, obs.j, reach, half, M, stride, self.after, self.buffers)
+        reach, half, M, stride, hold = self.rule
+        J = g.prepare(obs.k == 0, self.plan, x, self.last, self.arrays, self.points, self.c_hat, obs.j, reach, half, M, stride, self.after, self.buffers, hold, self.last_J)
+        self.last_J = J
         shifted, _, r, box_lo, box_hi, lower, upper, f = self.buffers
         plan = np.empty_like(shifted)
         statuses = []
