@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .base import Controller, Decision, Observation, Problem
+from .base import STATUS_OPTIMAL, Controller, Decision, Observation, Problem
 
 EQ21_READINGS = ("machined_by", "interval_end")
 """Eq. (21), r(t_k+l) = c-hat at: the first point not yet machined by t_k+l (``machined_by``, the formula
@@ -186,7 +186,8 @@ class PlanningController(Controller):
         self.plan = start[:, None] * self.plan_model.hold[None, :]
         self.last = start.astype(float).copy()
         self.command_vec = np.ascontiguousarray(self.plan_model.command, dtype=float)
-        self.last_J = np.zeros(self.plan_model.pos_w.shape[0] + 1, dtype=np.int64)  # no last plan: nothing held
+        self.nothing_held = np.zeros(self.plan_model.pos_w.shape[0] + 1, dtype=np.int64)
+        self.last_J = self.nothing_held
 
     def solve(self, axis: int, x, f, lower, upper, r, box_lo, box_hi):
         """(the QP's plan or None, whether it was late): DAQP; the ECG overrides it for faults and its cvxpy path."""
@@ -197,7 +198,6 @@ class PlanningController(Controller):
         x = obs.x
         reach, half, M, stride, hold = self.rule
         J = g.prepare(obs.k == 0, self.plan, x, self.last, self.arrays, self.points, self.c_hat, obs.j, reach, half, M, stride, self.after, self.buffers, hold, self.last_J)
-        self.last_J = J
         shifted, _, r, box_lo, box_hi, lower, upper, f = self.buffers
         plan = np.empty_like(shifted)
         statuses = []
@@ -209,4 +209,6 @@ class PlanningController(Controller):
         self.plan = plan
         predicted, command = g.finish(x, plan, *self.positions, self.command_vec)
         self.last = command
-        return Decision(command=command, status=g.worst(statuses), predicted=predicted, planned=J)
+        status = g.worst(statuses)
+        self.last_J = J if status == STATUS_OPTIMAL else self.nothing_held  # hold only what a solved plan was made for
+        return Decision(command=command, status=status, predicted=predicted, planned=J)
