@@ -103,6 +103,23 @@ def test_the_index_prediction_leaves_no_stroke_box_empty(cfg):
     assert np.all(lo <= hi)
 
 
+def test_only_a_solved_plan_s_points_are_held(cfg, resources, small_pattern, small_reference):
+    """The points held for the next step are those of a step whose QPs were solved: after a fallback the
+    applied plan was not made for them, and holding them kept a QP infeasible step after step (the default
+    study's robust set stalled at point 702 with 3129 fallbacks at omega_n -10 %, zeta +20 %, noise 20 µm)."""
+    from dualstage.controllers.base import Observation, Problem
+    from dualstage.simulate import initial_state
+
+    x0 = initial_state(small_reference, cfg)
+    for fraction, held in ((0.0, True), (1.0, False)):  # every solve failing: every step falls back
+        params = dataclasses.replace(cfg.controllers["ecg"].params, fault_fraction=fraction)
+        ctrl = make("ecg", "ecg", params, cfg, resources)
+        ctrl.reset(Problem(points=small_pattern, reference=small_reference, x0=x0))
+        decision = ctrl.step(Observation(k=0, t=0.0, x=x0, j=0))
+        assert decision.planned[-1] > 0  # points were predicted
+        assert np.array_equal(ctrl.last_J, decision.planned) == held and np.any(ctrl.last_J > 0) == held
+
+
 @pytest.mark.slow
 def test_the_robust_set_passes_the_resonant_example_s_stall_point():
     """pcb's points 1000-1029 on the resonant example with a short horizon (quick sets), the robust set, plants
