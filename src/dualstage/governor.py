@@ -161,13 +161,14 @@ def predict_indexes(points, j0, Y, M, reach, stride, half=np.inf, hold=0.0, last
         for i in range(start, J[ell]):
             x_lo, x_hi, y_lo, y_hi = min(x_lo, points[i, 0]), max(x_hi, points[i, 0]), min(y_lo, points[i, 1]), max(y_hi, points[i, 1])
         span = Y[:, ell * stride : (ell + 1) * stride + 1]
+        top0, bottom0, top1, bottom1 = span[0].max(), span[0].min(), span[1].max(), span[1].min()
         kept = j0 if last is None else last[min(ell + 2, L)]  # the last plan's count by this interval's end
         j = J[ell]
         stop = min(total, J[ell] + M)
         while j < stop:
             px, py = points[j, 0], points[j, 1]
             r = reach + hold if j < kept else reach
-            if px < span[0].max() - r or px > span[0].min() + r or py < span[1].max() - r or py > span[1].min() + r:
+            if px < top0 - r or px > bottom0 + r or py < top1 - r or py > bottom1 + r:
                 break
             x_lo, x_hi, y_lo, y_hi = min(x_lo, px), max(x_hi, px), min(y_lo, py), max(y_hi, py)
             if x_hi - x_lo > 2 * half or y_hi - y_lo > 2 * half:
