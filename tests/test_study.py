@@ -62,3 +62,81 @@ def test_the_robust_variant_records_its_own_values(cfg, small_pattern):
     assert run.info["config"]["robust"] == bound
     assert run.info["config"]["sets"]["steady_state_margin"] == robust.sets.steady_state_margin
     assert run.info["config"]["simulation"]["time_limit_s"] == 0.2
+
+
+def test_the_robust_option_holds_the_points_the_last_plan_was_for(cfg):
+    """With the robust option a point the last step's plan was made to machine still fits its interval when the
+    shifted plan, predicted from the measured state, strays from its box by less than the robust position margin
+    (as a mismatched plant's does); a point no plan was made for needs the usual reach. Without that
+    hysteresis the resonant example's robust set lost a footprint every other step and stalled."""
+    from dualstage import governor as g
+
+    robust = dataclasses.replace(cfg, robust=cfg.study.robust_bound)
+    nominal, rule = g.StrokeRule.from_config(cfg), g.StrokeRule.from_config(robust)
+    margin = sets.robust_position_margin(robust)
+    assert margin == max(sets.robust_margins(robust, axis=a)[0] for a in (0, 1)) > cfg.tolerances.stroke_box_margin
+    assert nominal.hold == sets.robust_position_margin(cfg) == 0.0 and rule.hold == margin
+    assert (rule.reach, rule.half_box) == (nominal.reach, nominal.half_box)  # the boxes and the reach are the nominal ones
+    points = np.array([[0.10, 0.10], [0.11, 0.10]])
+    Y = np.full((2, 3 * rule.stride + 1), 0.10)
+    Y[0] = points[:, 0].min() + rule.half_box + 0.5 * margin  # half a margin beyond the box's upper edge on x
+    planned = np.array([0, 0, 2, 2])  # the last step's J: both points by the end of its second interval
+    predict = lambda last: g.predict_indexes(points, 0, Y, rule.M, rule.reach, rule.stride, rule.half_box, rule.hold, last)  # noqa: E731
+    np.testing.assert_array_equal(predict(planned), [0, 2, 2, 2])  # one interval on: the first
+    np.testing.assert_array_equal(predict(None), [0, 0, 0, 0])  # no plan was made for them: out of reach
+
+
+def test_the_index_prediction_leaves_no_stroke_box_empty(cfg):
+    """Two points further apart than a box is wide (2 half_box), held within reach + hold of one position (the
+    robust option): they cannot share a box instant, so the second waits an interval (else its box is
+    empty and the QP infeasible, as on pcb's 48 mm pad rows)."""
+    from dualstage import governor as g
+
+    rule = g.StrokeRule.from_config(dataclasses.replace(cfg, robust=cfg.study.robust_bound))
+    gap = 2 * rule.half_box + 0.5 * rule.hold
+    points = np.array([[0.10, 0.10], [0.10 + gap, 0.10]])
+    Y = np.full((2, 3 * rule.stride + 1), 0.10)
+    Y[0] = 0.10 + gap / 2
+    J = g.predict_indexes(points, 0, Y, rule.M, rule.reach, rule.stride, rule.half_box, rule.hold, np.array([0, 2, 2, 2]))
+    np.testing.assert_array_equal(J, [0, 1, 1, 2])
+    lo, hi = g.stroke_boxes(points, J, rule.half_box, g.UNBOUNDED, rule.stride)
+    assert np.all(lo <= hi)
+
+
+def test_only_a_solved_plan_s_points_are_held(cfg, resources, small_pattern, small_reference):
+    """The points held for the next step are those of a step whose QPs were solved: after a fallback the
+    applied plan was not made for them, and holding them kept a QP infeasible step after step (the default
+    study's robust set stalled at point 702 with 3129 fallbacks at omega_n -10 %, zeta +20 %, noise 20 µm)."""
+    from dualstage.controllers.base import Observation, Problem
+    from dualstage.simulate import initial_state
+
+    x0 = initial_state(small_reference, cfg)
+    for fraction, held in ((0.0, True), (1.0, False)):  # every solve failing: every step falls back
+        params = dataclasses.replace(cfg.controllers["ecg"].params, fault_fraction=fraction)
+        ctrl = make("ecg", "ecg", params, cfg, resources)
+        ctrl.reset(Problem(points=small_pattern, reference=small_reference, x0=x0))
+        decision = ctrl.step(Observation(k=0, t=0.0, x=x0, j=0))
+        assert decision.planned[-1] > 0  # points were predicted
+        assert np.array_equal(ctrl.last_J, decision.planned) == held and np.any(ctrl.last_J > 0) == held
+
+
+@pytest.mark.slow
+def test_the_robust_set_passes_the_resonant_example_s_stall_point():
+    """pcb's points 1000-1029 on the resonant example with a short horizon (quick sets), the robust set, plants
+    within its box: every other step used to drop the footprint from point 1013 on (its plan at the box's
+    edge, the mismatched plant's next prediction just beyond it), so the plan alternated and the run stopped
+    at 13 of 30 points. Each now completes with no limit exceeded on the T_f grid."""
+    from dualstage.config import load_config
+    from dualstage.controllers import Resources
+    from dualstage.patterns import make_pattern
+
+    cfg = load_config("config/examples/resonant_stage.yaml")
+    cfg = study.robust_config(dataclasses.replace(cfg, governor=dataclasses.replace(cfg.governor, nbar=5)))
+    pcb = cfg.patterns["pcb"]
+    points = make_pattern("pcb", pcb.family, pcb.params, cfg.reference_range)[1000:1030]
+    resources = Resources(cfg)
+    for fw, fz in ((0.0, 0.2), (0.05, 0.2)):
+        sim = dataclasses.replace(cfg.simulation, mismatch=Mismatch(fw, fz), time_limit_s=4.0)
+        run = experiment.run(dataclasses.replace(cfg, simulation=sim), points, "ecg", resources=resources, recording=False)
+        assert run.metrics["complete"], (fw, fz, run.metrics["n_machined"])
+        assert max(run.metrics["max_excess_tf"].values()) <= 0.0

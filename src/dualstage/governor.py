@@ -35,7 +35,7 @@ import numpy as np
 
 from .config import Config, Tolerances
 from .controllers.base import STATUS_FALLBACK, STATUS_LATE, STATUS_OPTIMAL, STATUS_UNVERIFIED
-from .sets import AdmissibleSet, box_chord_bound, box_maps, box_points, inner_positions
+from .sets import AdmissibleSet, box_chord_bound, box_maps, box_points, inner_positions, robust_position_margin
 
 UNBOUNDED = 1e3  # [m]: stands for "no stroke box" (positions are O(0.1 m))
 DAQP_OPTIMAL = (1, 2)  # exit flags of an optimal (2: soft constraints met) solution
@@ -141,29 +141,41 @@ def desired_reference(c_hat: np.ndarray, J: np.ndarray, after: bool = False) -> 
 
 
 @numba.njit(cache=True)
-def predict_indexes(points, j0, Y, M, reach, stride):  # pragma: no cover - compiled
+def predict_indexes(points, j0, Y, M, reach, stride, half=np.inf, hold=0.0, last=None):  # pragma: no cover - compiled
     """Predicted machined counts J_0 = j0, J_1, ..., J_L at t_k..t_k+L (both axes).
 
     Greedy and maximal: interval l takes the following points, at most M,
     while each is within ``reach`` of the slow stage at every box instant of
     the interval on both axes (Y: predicted positions at t_k and at ``stride``
-    box instants per T_s, the last at t_k+l+1; shape (2, L stride + 1)).
+    box instants per T_s, the last at t_k+l+1; shape (2, L stride + 1)), and
+    while the points that share its first box instant (interval l's and
+    l-1's) spread at most 2 ``half`` per axis: else a stroke box is empty.
+    ``last`` (the last step's J) and ``hold``: a point the last plan was made
+    to machine by the end of this interval fits within ``reach + hold`` (the
+    robust option's hysteresis: under mismatch the shifted plan, predicted
+    from the measured state, strays from the boxes it was planned in).
     """
     L = (Y.shape[1] - 1) // stride
     J = np.empty(L + 1, dtype=np.int64)
     J[0] = j0
     total = points.shape[0]
     for ell in range(L):
+        start = J[ell - 1] if ell else j0  # the points whose box instants include this interval's first
+        x_lo, x_hi, y_lo, y_hi = np.inf, -np.inf, np.inf, -np.inf
+        for i in range(start, J[ell]):
+            x_lo, x_hi, y_lo, y_hi = min(x_lo, points[i, 0]), max(x_hi, points[i, 0]), min(y_lo, points[i, 1]), max(y_hi, points[i, 1])
         span = Y[:, ell * stride : (ell + 1) * stride + 1]
-        lo0 = span[0].max() - reach
-        hi0 = span[0].min() + reach
-        lo1 = span[1].max() - reach
-        hi1 = span[1].min() + reach
+        top0, bottom0, top1, bottom1 = span[0].max(), span[0].min(), span[1].max(), span[1].min()
+        kept = j0 if last is None else last[min(ell + 2, L)]  # the last plan's count by this interval's end
         j = J[ell]
         stop = min(total, J[ell] + M)
         while j < stop:
             px, py = points[j, 0], points[j, 1]
-            if px < lo0 or px > hi0 or py < lo1 or py > hi1:
+            r = reach + hold if j < kept else reach
+            if px < top0 - r or px > bottom0 + r or py < top1 - r or py > bottom1 + r:
+                break
+            x_lo, x_hi, y_lo, y_hi = min(x_lo, px), max(x_hi, px), min(y_lo, py), max(y_hi, py)
+            if x_hi - x_lo > 2 * half or y_hi - y_lo > 2 * half:
                 break
             j += 1
         J[ell + 1] = j
@@ -224,7 +236,7 @@ def step_buffers(m: int, B: int, nv: int, stride: int) -> tuple[np.ndarray, ...]
 
 
 @numba.njit(cache=True, fastmath=SUMS)
-def prepare(first, plan, x, last, model_arrays, points, c_hat, j, reach, half, M, stride, after, buffers):  # pragma: no cover - compiled
+def prepare(first, plan, x, last, model_arrays, points, c_hat, j, reach, half, M, stride, after, buffers, hold, last_J):  # pragma: no cover - compiled
     """A planning step up to its QPs (:mod:`dualstage.controllers.planning`), both axes at once; returns J.
 
     The shifted plan, the predicted positions from it, the indexes J
@@ -233,6 +245,7 @@ def prepare(first, plan, x, last, model_arrays, points, c_hat, j, reach, half, M
     (:func:`stroke_boxes`), the QP's bounds and its linear term, written into
     ``buffers`` (:func:`step_buffers`: shifted (2, nv), Y (2, B + 1), r (2, L),
     box_lo (2, B), box_hi (2, B), lower (2, m + B), upper (2, m + B), f (2, nv)).
+    ``hold`` and ``last_J`` (the last step's J): :func:`predict_indexes`'s hysteresis.
 
     ``model_arrays`` = (Ax, b, box_x, box_w, Fx, Fr, f_last, source), each but
     the last stacked per axis (axis a's in [a]: the axes may differ), the
@@ -254,7 +267,7 @@ def prepare(first, plan, x, last, model_arrays, points, c_hat, j, reach, half, M
             else:
                 shifted[a, i] = plan[a, source[i]] if source[i] >= 0 else 0.0
         positions_into(x[a], shifted[a], box_x[a], box_w[a], Y[a])
-    J = predict_indexes(points, j, Y, M, reach, stride)
+    J = predict_indexes(points, j, Y, M, reach, stride, half, hold, last_J)
     fill_stroke_boxes(points, J, half, UNBOUNDED, stride, box_lo, box_hi)
     last_point = c_hat.shape[0] - 1
     for ell in range(L):
@@ -351,12 +364,12 @@ class Targets:
     box_hi: np.ndarray
 
 
-def targets(points: np.ndarray, c_hat: np.ndarray, j: int, Y: np.ndarray, rule: StrokeRule, after: bool = False) -> Targets:
+def targets(points: np.ndarray, c_hat: np.ndarray, j: int, Y: np.ndarray, rule: StrokeRule, after: bool = False, last: np.ndarray | None = None) -> Targets:
     """Index prediction from predicted positions Y (2, L stride + 1) at t_k and the box instants, then eq. (21) and the boxes.
 
     The reference the compiled step (:func:`prepare`) is tested against.
     """
-    J = predict_indexes(points, j, Y, rule.M, rule.reach, rule.stride)
+    J = predict_indexes(points, j, Y, rule.M, rule.reach, rule.stride, rule.half_box, rule.hold, last)
     box_lo, box_hi = stroke_boxes(points, J, rule.half_box, UNBOUNDED, rule.stride)
     return Targets(J=J, r=desired_reference(c_hat, J, after), box_lo=box_lo, box_hi=box_hi)
 
@@ -369,6 +382,7 @@ class StrokeRule:
     half_box: float  # S_k: |y_s - c_j| <= delta - margin (- a T_p^2 / 8 with boxes at the T_p instants)
     M: int  # at most M points per interval
     stride: int  # box points per T_s: 1 (t_k+l only, assumption (15)) or sets.box_points N
+    hold: float = 0.0  # a point the last plan was for fits within reach + hold (the robust option's position margin)
 
     @classmethod
     def from_config(cls, cfg: Config) -> "StrokeRule":
@@ -382,13 +396,7 @@ class StrokeRule:
         if cfg.sets.intersample != "paper":
             stride = box_points(cfg) * cfg.timing.N
             half -= box_chord_bound(cfg)
-        return cls(half + tol.accept, half, cfg.timing.M, stride)
-
-
-def chord_bound(cfg: Config) -> float:
-    """a T_p^2 / 8: how far a position with |acceleration| <= a (the largest Y allows) strays from the chord between
-    two instants T_p apart (its second derivative's bound times the largest (t - t0)(t1 - t) / 2 on the interval)."""
-    return max(-cfg.limits.acceleration[0], cfg.limits.acceleration[1]) * cfg.timing.Tp**2 / 8
+        return cls(half + tol.accept, half, cfg.timing.M, stride, robust_position_margin(cfg))
 
 
 def choose(candidate, shifted: np.ndarray, violation, tol: float, late: bool = False) -> tuple[np.ndarray, str]:

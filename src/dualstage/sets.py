@@ -595,6 +595,22 @@ def robust_margins(cfg: Config, samples: int = 60, axis: int = 0, nbar: int | No
 _ROBUST: dict = {}  # margins by the values they depend on (the admitted-states bound solves LPs over a set)
 
 
+def robust_position_margin(cfg: Config) -> float:
+    """The robust option's position margin, the larger of the axes' (0 without ``robust``).
+
+    The index predictor's hysteresis (:class:`dualstage.governor.StrokeRule`
+    ``hold``): within a step the true position stays within this of the
+    nominal prediction, so the next step's shifted plan, predicted from the
+    measured state, strays from the boxes it was planned in by about that
+    much; a point the last plan was made for keeps its interval within the
+    reach plus this, instead of being dropped (which made the desired
+    sequence, and the plan, alternate between two steps and stall).
+    """
+    if not cfg.robust.active:
+        return 0.0
+    return float(max(robust_margins(cfg, axis=axis)[0] for axis in range(len(AXIS_NAMES))))
+
+
 def _robust_margins(cfg: Config, samples: int, axis: int, nbar: int | None) -> np.ndarray:
     rb = cfg.robust
     params = cfg.plant.slow_axis(axis)

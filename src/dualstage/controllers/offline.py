@@ -351,9 +351,9 @@ class Planner:
     def __init__(self, cfg, terminals, params: Params):
         self.cfg, self.params = cfg, params
         self.lps = [AxisLP(cfg, terminal, a) for a, terminal in enumerate(terminals)]  # x, y
-        from ..governor import chord_bound
+        from ..sets import chord_bound
 
-        self.half = cfg.stroke.delta - cfg.tolerances.stroke_box_margin - chord_bound(cfg)  # boxes at every T_p instant
+        self.half = cfg.stroke.delta - cfg.tolerances.stroke_box_margin - chord_bound(cfg, 1)  # boxes at every T_p instant
         self.span = 2 * self.half - cfg.stroke.eps  # a box keeps eps of room, as the reference does (eq. 20)
         self.slack_tol = cfg.tolerances.accept
         self.tick_half = cfg.stroke.delta - cfg.tolerances.verify  # exact at the tick: only the LP's vertex needs room
