@@ -72,6 +72,9 @@ MODULES = {
     "controllers/freqsplit": (["tests/test_freqsplit.py", "tests/test_controllers.py"], ["tests/test_freqsplit.py"]),
     "controllers/base": (["tests/test_controllers.py", "tests/test_bad_input.py"], []),
 }
+# the slow tests of test_planning.py are parametrised by controller: those of the other planning controllers cannot
+# see a mutant of ecg.py or mpc.py (neither imports the other), so the slow part runs only the module's own
+SLOW_KEYWORDS = {"controllers/ecg": "not mpc", "controllers/mpc": "mpc"}
 SET_MODULES = {"sets"}  # a mutant of these changes the sets' cache key: nothing cached is reused
 KEEP_BINARY = {("Add", "Sub"), ("Sub", "Add"), ("Mul", "Div"), ("Div", "Mul"), ("Pow", "Mul"), ("FloorDiv", "Div"), ("Mod", "FloorDiv")}
 KEEP_COMPARISON = {
@@ -116,7 +119,8 @@ def test(module: str) -> int:
     base = [str(BIN / "python"), "-m", "pytest", "-x", "-q", "--no-header", "-p", "no:randomly", *cache]
     status = subprocess.run([*base, "-m", "not slow", *fast], cwd=ROOT).returncode
     if status == 0 and slow:
-        status = subprocess.run([*base, "-m", "slow", *slow], cwd=ROOT).returncode
+        keywords = ["-k", SLOW_KEYWORDS[module]] if module in SLOW_KEYWORDS else []
+        status = subprocess.run([*base, "-m", "slow", *keywords, *slow], cwd=ROOT).returncode
         status = 0 if status == 5 else status  # no slow test in those files: nothing more to run
     return status
 
