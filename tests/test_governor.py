@@ -253,3 +253,17 @@ def test_constant_qp_data_are_values(cfg, model):
     for value, field in ((rule, "M"), (model, "nbar"), (t, "J")):
         with pytest.raises(dataclasses.FrozenInstanceError):
             setattr(value, field, 0)
+
+
+@pytest.mark.parametrize("acceleration", [(-10.0, 4.0), (-4.0, 10.0)])
+def test_chord_bound_is_the_worst_excursion_under_asymmetric_limits(cfg, acceleration):
+    """The tightened boxes' a T_p^2 / 8: a position whose acceleration stays in [a_lo, a_hi] strays from the
+    chord between two instants T_p apart by at most max(-a_lo, a_hi) T_p^2 / 8, reached by a constant
+    acceleration at the larger limit (above the chord at a_lo, below it at a_hi): the bound must cover both."""
+    limits = dataclasses.replace(cfg.limits, acceleration=acceleration)
+    c = dataclasses.replace(cfg, limits=limits)
+    Tp = cfg.timing.Tp
+    t = np.linspace(0.0, Tp, 2001)
+    excursions = [np.abs(0.5 * a * t * (t - Tp)).max() for a in acceleration]  # y(0) = y(T_p) = 0: the chord is 0
+    assert g.chord_bound(c) >= max(excursions) * (1 - 1e-12)
+    assert g.chord_bound(c) == pytest.approx(max(excursions), rel=1e-9)
