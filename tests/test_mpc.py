@@ -135,3 +135,23 @@ def test_a_fast_servo_builds_and_keeps_the_feasible_set():
         a = scipy.optimize.linprog(-c, A_ub=H_kept, b_ub=m.g, bounds=(None, None), method="highs")
         b = scipy.optimize.linprog(-c, A_ub=full[0], b_ub=full[1], bounds=(None, None), method="highs")
         assert a.fun == pytest.approx(b.fun, rel=1e-7, abs=1e-9)
+
+
+def test_tracking_terms_are_the_tracking_cost():
+    """0.5 w'Hw + (F_x x + F_r r)'w is q sum_l (y(t_k+l) - r(t_k+l))^2, l = 1..L, up to a constant in w, for a
+    weight q other than 1; the desired position at the last instant t_k+L is r(t_k+L-1) again (eq. 21 has L values)."""
+    from dualstage.controllers.mpc import tracking_terms
+
+    rng = np.random.default_rng(5)
+    L, n, nv, q = 5, 3, 4, 3.5
+    pos_x, pos_w = rng.normal(size=(L, n)), rng.normal(size=(L, nv))
+    x, r = rng.normal(size=n), rng.normal(size=L)  # r(t_k..t_k+L-1)
+
+    def tracking(w):
+        y = pos_x @ x + pos_w @ w  # y(t_k+1..t_k+L)
+        return q * sum((y[i] - r[min(i + 1, L - 1)]) ** 2 for i in range(L))
+
+    H, Fx, Fr = tracking_terms(pos_x, pos_w, q)
+    for _ in range(5):
+        w = rng.normal(size=nv)
+        np.testing.assert_allclose(0.5 * w @ H @ w + (Fx @ x + Fr @ r) @ w, tracking(w) - tracking(np.zeros(nv)), rtol=1e-10)
