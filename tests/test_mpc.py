@@ -36,12 +36,14 @@ def test_rows_are_irredundant_but_equivalent(cfg, resources, ctrl):
 
 def mpc_model_rows(cfg, terminal, H):
     """The unreduced rows, built independently of mpc_model: outputs at every constrained point of every
-    sub-step (matrix exponential at the offsets), the left limits at block ends, and the terminal set."""
+    sub-step (matrix exponential at the offsets), the left limits at block ends, and the terminal set; with
+    ``sets.intersample: paper``, Y at the T_p instants only (Sec. IV-A.1)."""
     from dualstage.plant import slow_stage
 
     model = sets.prediction_model(cfg)
     lo, hi = sets.bounds_at_instants(cfg)
-    q = cfg.sets.intersample_points
+    paper = cfg.sets.intersample == "paper"
+    q = 1 if paper else cfg.sets.intersample_points
     sys = slow_stage(cfg.plant.slow)
     n, N = model.n, cfg.timing.N
     big = np.zeros((n + 1, n + 1))
@@ -52,7 +54,7 @@ def mpc_model_rows(cfg, terminal, H):
     for k in range(H * N):
         e = np.zeros((1, n + H))
         e[0, n + k // N] = 1.0
-        for s in range(q + 1 if k % N == N - 1 else q):
+        for s in range(q + 1 if k % N == N - 1 and not paper else q):
             E = scipy.linalg.expm(big * s * cfg.timing.Tp / q)
             z = C @ (E[:n, :n] @ x + E[:n, n:] @ e) + D @ e
             rows += [z, -z]
@@ -155,3 +157,37 @@ def test_tracking_terms_are_the_tracking_cost():
     for _ in range(5):
         w = rng.normal(size=nv)
         np.testing.assert_allclose(0.5 * w @ H @ w + (Fx @ x + Fr @ r) @ w, tracking(w) - tracking(np.zeros(nv)), rtol=1e-10)
+
+
+def test_the_paper_reading_constrains_y_at_the_tp_instants_only(cfg):
+    """With ``sets.intersample: paper`` the MPC imposes Y at the T_p instants only, as the paper's set does: the
+    same feasible set as the rows written out here, and no bound on the acceleration's left limit at a block end
+    (the old command's, which only the tightened reading constrains): the LP reaches past a_max there."""
+    import dataclasses
+
+    from dualstage.controllers import Resources
+    from dualstage.controllers.mpc import mpc_model
+    from dualstage.plant import slow_stage
+
+    # an acceleration limit that binds (at the default 10 m/s^2 the velocity limit keeps every left limit below it)
+    limits = dataclasses.replace(cfg.limits, acceleration=(-1.0, 1.0))
+    paper = dataclasses.replace(cfg, sets=dataclasses.replace(cfg.sets, intersample="paper"), limits=limits)
+    terminal = Resources(paper).admissible_set(0)
+    m = mpc_model(paper, Params(), terminal)
+    G = np.hstack([m.Gx, m.Gu])
+    full = mpc_model_rows(paper, terminal, m.horizon)
+    model, sys, n, N = sets.prediction_model(paper), slow_stage(paper.plant.slow), m.Gx.shape[1], paper.timing.N
+    X = np.hstack([np.eye(n), np.zeros((n, m.horizon))])
+    first = np.zeros((1, n + m.horizon))
+    first[0, n] = 1.0
+    for _ in range(N):
+        X = model.A @ X + model.B @ first
+    left_limit = (np.asarray(sys.C) @ X + np.asarray(sys.D) @ first)[2]  # d2y/dt2 at the first block end under u_0
+    rng = np.random.default_rng(1)
+    highest = []
+    for c in [left_limit, *rng.normal(size=(5, G.shape[1]))]:
+        a = scipy.optimize.linprog(-c, A_ub=G, b_ub=m.g, bounds=(None, None), method="highs")
+        b = scipy.optimize.linprog(-c, A_ub=full[0], b_ub=full[1], bounds=(None, None), method="highs")
+        assert a.fun == pytest.approx(b.fun, rel=1e-7, abs=1e-9)
+        highest.append(-a.fun)
+    assert highest[0] > paper.limits.acceleration[1]
