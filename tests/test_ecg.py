@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 
 from dualstage.controllers.ecg import Params
@@ -22,3 +24,18 @@ def test_params_accept_their_ranges_edges_included():
 def test_params_refuse_values_outside_them_by_name(field, value):
     with pytest.raises(ValueError, match=f"^{field}: must be"):
         Params(**{field: value})
+
+
+def test_a_missed_deadline_discards_the_answer(cfg, resources, small_pattern, small_reference):
+    """A solve slower than ``deadline_s`` is late: its answer is discarded and the shifted plan applied (Sec. IV's
+    fallback), so with a deadline no solve can meet no step is optimal; without one, every step is."""
+    from dualstage.controllers import make
+    from dualstage.simulate import simulate
+
+    short = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, time_limit_s=20 * cfg.timing.Ts))
+    statuses = {}
+    for deadline in (0.0, 1e-9):  # 1 ns: shorter than any solve
+        run = simulate(make("ecg", "ecg", Params(deadline_s=deadline), short, resources), small_pattern, small_reference, short)
+        statuses[deadline] = set(run.steps["status"])
+    assert statuses[0.0] == {"optimal"}
+    assert statuses[1e-9] <= {"fallback_timeout", "fallback_unverified"} and "fallback_timeout" in statuses[1e-9]
