@@ -26,6 +26,12 @@ def test_params_refuse_values_outside_them_by_name(field, value):
         Params(**{field: value})
 
 
+def test_params_cannot_change_after_their_check():
+    """The parameters are checked once, when made: a field set later would bypass the check, so none can be."""
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        Params().fault_fraction = 2.0
+
+
 def test_a_missed_deadline_discards_the_answer(cfg, resources, small_pattern, small_reference):
     """A solve slower than ``deadline_s`` is late: its answer is discarded and the shifted plan applied (Sec. IV's
     fallback), so with a deadline no solve can meet no step is optimal; without one, every step is."""

@@ -106,6 +106,14 @@ def test_params_validated():
         Params(tracking_weight=0.0)
 
 
+def test_params_cannot_change_after_their_check():
+    """The parameters are checked once, when made: a field set later would bypass the check, so none can be."""
+    import dataclasses
+
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        Params().tracking_weight = -1.0
+
+
 @pytest.mark.slow
 def test_a_fast_servo_builds_and_keeps_the_feasible_set():
     """A 10 Hz servo's condensed rows once sent the redundancy removal into an endless loop (an LP answer
@@ -159,24 +167,26 @@ def test_tracking_terms_are_the_tracking_cost():
         np.testing.assert_allclose(0.5 * w @ H @ w + (Fx @ x + Fr @ r) @ w, tracking(w) - tracking(np.zeros(nv)), rtol=1e-10)
 
 
-def test_the_paper_reading_constrains_y_at_the_tp_instants_only(cfg):
-    """With ``sets.intersample: paper`` the MPC imposes Y at the T_p instants only, as the paper's set does: the
-    same feasible set as the rows written out here, and no bound on the acceleration's left limit at a block end
-    (the old command's, which only the tightened reading constrains): the LP reaches past a_max there."""
+@pytest.mark.parametrize("reading", ["paper", pytest.param("tightened", marks=pytest.mark.slow)])  # tightened: ~10 s (its margins)
+def test_rows_are_y_at_the_reading_s_points_with_a_binding_acceleration_limit(cfg, reading):
+    """The MPC imposes Y where the set's reading says: with ``sets.intersample: paper`` at the T_p instants only, as
+    the paper's set does; tightened, at every constrained point and at the acceleration's left limit at each block
+    end (the old command's). Same feasible set as the rows written out here, with an acceleration limit that binds
+    (at the default 10 m/s^2 the velocity limit keeps every left limit below it): paper, the LP reaches past a_max
+    at the first block end's left limit; tightened, it stops at the tightened bound."""
     import dataclasses
 
     from dualstage.controllers import Resources
     from dualstage.controllers.mpc import mpc_model
     from dualstage.plant import slow_stage
 
-    # an acceleration limit that binds (at the default 10 m/s^2 the velocity limit keeps every left limit below it)
     limits = dataclasses.replace(cfg.limits, acceleration=(-1.0, 1.0))
-    paper = dataclasses.replace(cfg, sets=dataclasses.replace(cfg.sets, intersample="paper"), limits=limits)
-    terminal = Resources(paper).admissible_set(0)
-    m = mpc_model(paper, Params(), terminal)
+    c = dataclasses.replace(cfg, sets=dataclasses.replace(cfg.sets, intersample=reading), limits=limits)
+    terminal = Resources(c).admissible_set(0)
+    m = mpc_model(c, Params(), terminal)
     G = np.hstack([m.Gx, m.Gu])
-    full = mpc_model_rows(paper, terminal, m.horizon)
-    model, sys, n, N = sets.prediction_model(paper), slow_stage(paper.plant.slow), m.Gx.shape[1], paper.timing.N
+    full = mpc_model_rows(c, terminal, m.horizon)
+    model, sys, n, N = sets.prediction_model(c), slow_stage(c.plant.slow), m.Gx.shape[1], c.timing.N
     X = np.hstack([np.eye(n), np.zeros((n, m.horizon))])
     first = np.zeros((1, n + m.horizon))
     first[0, n] = 1.0
@@ -185,9 +195,13 @@ def test_the_paper_reading_constrains_y_at_the_tp_instants_only(cfg):
     left_limit = (np.asarray(sys.C) @ X + np.asarray(sys.D) @ first)[2]  # d2y/dt2 at the first block end under u_0
     rng = np.random.default_rng(1)
     highest = []
-    for c in [left_limit, *rng.normal(size=(5, G.shape[1]))]:
-        a = scipy.optimize.linprog(-c, A_ub=G, b_ub=m.g, bounds=(None, None), method="highs")
-        b = scipy.optimize.linprog(-c, A_ub=full[0], b_ub=full[1], bounds=(None, None), method="highs")
+    for direction in [left_limit, *rng.normal(size=(5, G.shape[1]))]:
+        a = scipy.optimize.linprog(-direction, A_ub=G, b_ub=m.g, bounds=(None, None), method="highs")
+        b = scipy.optimize.linprog(-direction, A_ub=full[0], b_ub=full[1], bounds=(None, None), method="highs")
         assert a.fun == pytest.approx(b.fun, rel=1e-7, abs=1e-9)
         highest.append(-a.fun)
-    assert highest[0] > paper.limits.acceleration[1]
+    bound = sets.bounds_at_instants(c)[1][2]
+    if reading == "paper":
+        assert highest[0] > limits.acceleration[1]
+    else:
+        assert highest[0] == pytest.approx(bound, rel=1e-7)
