@@ -26,8 +26,10 @@ def test_params_refuse_values_outside_them_by_name(field, value):
         Params(**{field: value})
 
 
-def test_params_cannot_change_after_their_check():
-    """The parameters are checked once, when made: a field set later would bypass the check, so none can be."""
+def test_params_cannot_change_after_their_check(cfg):
+    """The parameters are checked once, when made: a field set later would bypass the check, so none can be.
+    An entry without parameters is the shipped ``ecg`` (the paper's)."""
+    assert Params() == cfg.controllers["ecg"].params
     with pytest.raises(dataclasses.FrozenInstanceError):
         Params().fault_fraction = 2.0
 

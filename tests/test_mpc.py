@@ -106,12 +106,19 @@ def test_params_validated():
         Params(tracking_weight=0.0)
 
 
-def test_params_cannot_change_after_their_check():
-    """The parameters are checked once, when made: a field set later would bypass the check, so none can be."""
+def test_params_and_model_cannot_change_after_they_are_made(cfg):
+    """The parameters are checked once, when made (a field set later would bypass the check), and the condensed
+    model is shared by the steps: neither can be changed. An entry without parameters is the shipped ``mpc``."""
     import dataclasses
 
+    from dualstage.controllers.mpc import MpcModel
+
+    assert Params() == cfg.controllers["mpc"].params
     with pytest.raises(dataclasses.FrozenInstanceError):
         Params().tracking_weight = -1.0
+    model = MpcModel(*(np.zeros((1, 1)),) * 7, horizon=1)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        model.horizon = 2
 
 
 @pytest.mark.slow
