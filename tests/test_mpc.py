@@ -212,3 +212,29 @@ def test_rows_are_y_at_the_reading_s_points_with_a_binding_acceleration_limit(cf
         assert highest[0] > limits.acceleration[1]
     else:
         assert highest[0] == pytest.approx(bound, rel=1e-7)
+
+
+def test_a_higher_order_stage_gets_the_margins_of_the_ecg_s_horizon():
+    """The MPC's plan of H commands is an ECG plan of H - 1 blocks, which the ECG's set's inter-sample margins
+    cover: with a fourth-order stage (its margins come from the admitted states, so they depend on the horizon)
+    its rows are those written out here with the ECG's margins, and the start's acceleration reaches their bound."""
+    from dualstage.config import load_config
+    from dualstage.controllers import Resources
+    from dualstage.controllers.mpc import mpc_model
+
+    w, w2 = 2 * np.pi * 4.0, 2 * np.pi * 20.0  # the default servo, and a 20 Hz mode in series
+    den = np.polymul([1.0, 2 * 0.8 * w, w * w], [1.0, 2 * 0.5 * w2, w2 * w2])
+    stage = {"model": "transfer_function", "num": [w * w * w2 * w2], "den": [float(c) for c in den]}
+    c = load_config(overrides={"governor.nbar": 2, "timing.N": 2, "plant.slow": stage})
+    terminal = Resources(c).admissible_set(0)
+    m = mpc_model(c, Params(), terminal)
+    G = np.hstack([m.Gx, m.Gu])
+    full = mpc_model_rows(c, terminal, m.horizon)
+    start = np.r_[np.asarray(sets.axis_stage(c, 0).C)[2], np.zeros(m.horizon)]  # d2y/dt2 at t_k (D = 0)
+    rng = np.random.default_rng(2)
+    for direction in [start, *rng.normal(size=(5, G.shape[1]))]:
+        a = scipy.optimize.linprog(-direction, A_ub=G, b_ub=m.g, bounds=(None, None), method="highs")
+        b = scipy.optimize.linprog(-direction, A_ub=full[0], b_ub=full[1], bounds=(None, None), method="highs")
+        assert a.fun == pytest.approx(b.fun, rel=1e-7, abs=1e-9)
+        if direction is start:
+            assert -a.fun == pytest.approx(sets.bounds_at_instants(c)[1][2], rel=1e-9)
