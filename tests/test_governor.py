@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import warnings
 
 import numpy as np
 import pytest
@@ -267,3 +268,22 @@ def test_chord_bound_is_the_worst_excursion_under_asymmetric_limits(cfg, acceler
     excursions = [np.abs(0.5 * a * t * (t - Tp)).max() for a in acceleration]  # y(0) = y(T_p) = 0: the chord is 0
     assert g.chord_bound(c) >= max(excursions) * (1 - 1e-12)
     assert g.chord_bound(c) == pytest.approx(max(excursions), rel=1e-9)
+
+
+def test_reference_path_returns_no_plan_from_an_unfinished_solve(cfg, model):
+    """The reference path is the independent check: a solve Clarabel stopped at its iteration limit (status
+    user_limit) is no answer, even where its iterate happens to meet every constraint."""
+    x = np.array([0.1, 0.0])
+    r = np.linspace(0.1, 0.16, model.nbar + 1)
+    no_box = np.full(len(model.box_w), g.UNBOUNDED)
+    met = 0
+    for iterations in range(1, 11):
+        qp = g.ReferenceQP(model, cfg.tolerances)
+        qp.options["max_iter"] = iterations
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # cvxpy: "Solution may be inaccurate"
+            w = qp.solve(x, r, -no_box, no_box)
+        if qp.problem.status == "user_limit":
+            assert w is None
+            met += g.violation(model, x, np.array(qp.w.value), -no_box, no_box) <= cfg.tolerances.verify
+    assert met > 0  # some unfinished iterate was admissible: the status alone refused it
