@@ -47,3 +47,23 @@ def test_a_missed_deadline_discards_the_answer(cfg, resources, small_pattern, sm
         statuses[deadline] = set(run.steps["status"])
     assert statuses[0.0] == {"optimal"}
     assert statuses[1e-9] <= {"fallback_timeout", "fallback_unverified"} and "fallback_timeout" in statuses[1e-9]
+
+
+def test_qp_selects_the_solver_path(cfg, resources, small_pattern, small_reference, monkeypatch):
+    """``qp: reference`` solves every step's QP on the reference path (cvxpy + Clarabel), ``fast`` (the default)
+    never touches it (DAQP)."""
+    from dualstage import governor
+    from dualstage.controllers import make
+    from dualstage.simulate import simulate
+
+    calls = []
+    solve = governor.ReferenceQP.solve
+    monkeypatch.setattr(governor.ReferenceQP, "solve", lambda self, *args: calls.append(1) or solve(self, *args))
+    short = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, time_limit_s=5 * cfg.timing.Ts))
+    counts = {}
+    for qp in ("fast", "reference"):
+        calls.clear()
+        run = simulate(make("ecg", "ecg", Params(qp=qp), short, resources), small_pattern, small_reference, short)
+        counts[qp] = len(calls), 2 * len(run.steps["status"])  # one QP per axis per step
+    assert counts["fast"][0] == 0
+    assert counts["reference"][0] == counts["reference"][1] > 0
