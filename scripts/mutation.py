@@ -67,7 +67,10 @@ MODULES = {
     "governor": (["tests/test_governor.py", "tests/test_golden.py", "tests/test_planning.py"], ["tests/test_governor.py"]),
     "sets": (["tests/test_golden.py", "tests/test_sets.py"], ["tests/test_sets.py"]),
     "simulate": (["tests/test_simulate.py", "tests/test_golden.py"], ["tests/test_simulate.py"]),
-    "controllers/ecg": (["tests/test_golden.py", "tests/test_controllers.py", "tests/test_planning.py", "tests/test_governor.py"], ["tests/test_planning.py"]),
+    "controllers/ecg": (
+        ["tests/test_ecg.py", "tests/test_golden.py", "tests/test_controllers.py", "tests/test_planning.py", "tests/test_governor.py"],
+        ["tests/test_ecg.py", "tests/test_planning.py"],
+    ),
     "controllers/mpc": (["tests/test_mpc.py", "tests/test_controllers.py"], ["tests/test_mpc.py", "tests/test_planning.py"]),
     "controllers/freqsplit": (["tests/test_freqsplit.py", "tests/test_controllers.py"], ["tests/test_freqsplit.py"]),
     "controllers/base": (["tests/test_controllers.py", "tests/test_bad_input.py"], []),
