@@ -287,3 +287,11 @@ def test_reference_path_returns_no_plan_from_an_unfinished_solve(cfg, model):
             assert w is None
             met += g.violation(model, x, np.array(qp.w.value), -no_box, no_box) <= cfg.tolerances.verify
     assert met > 0  # some unfinished iterate was admissible: the status alone refused it
+
+
+def test_a_point_at_exactly_the_reach_fits():
+    """A point fits an interval while within the reach of the slow stage, the bound included (|y - c| <= reach,
+    as the stroke |y_f| <= delta is closed): points exactly the reach away on either side of either axis fit."""
+    points = np.array([[0.1, 0.0], [-0.1, 0.0], [0.0, 0.1], [0.0, -0.1], [0.1 + 1e-12, 0.0]])
+    J = g.predict_indexes(points, 0, np.zeros((2, 2)), 10, 0.1, 1)
+    np.testing.assert_array_equal(J, [0, 4])  # the last, just beyond, does not
