@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import warnings
 
 import numpy as np
 import pytest
@@ -253,3 +254,30 @@ def test_constant_qp_data_are_values(cfg, model):
     for value, field in ((rule, "M"), (model, "nbar"), (t, "J")):
         with pytest.raises(dataclasses.FrozenInstanceError):
             setattr(value, field, 0)
+
+
+def test_reference_path_returns_no_plan_from_an_unfinished_solve(cfg, model):
+    """The reference path is the independent check: a solve Clarabel stopped at its iteration limit (status
+    user_limit) is no answer, even where its iterate happens to meet every constraint."""
+    x = np.array([0.1, 0.0])
+    r = np.linspace(0.1, 0.16, model.nbar + 1)
+    no_box = np.full(len(model.box_w), g.UNBOUNDED)
+    met = 0
+    for iterations in range(1, 11):
+        qp = g.ReferenceQP(model, cfg.tolerances)
+        qp.options["max_iter"] = iterations
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # cvxpy: "Solution may be inaccurate"
+            w = qp.solve(x, r, -no_box, no_box)
+        if qp.problem.status == "user_limit":
+            assert w is None
+            met += g.violation(model, x, np.array(qp.w.value), -no_box, no_box) <= cfg.tolerances.verify
+    assert met > 0  # some unfinished iterate was admissible: the status alone refused it
+
+
+def test_a_point_at_exactly_the_reach_fits():
+    """A point fits an interval while within the reach of the slow stage, the bound included (|y - c| <= reach,
+    as the stroke |y_f| <= delta is closed): points exactly the reach away on either side of either axis fit."""
+    points = np.array([[0.1, 0.0], [-0.1, 0.0], [0.0, 0.1], [0.0, -0.1], [0.1 + 1e-12, 0.0]])
+    J = g.predict_indexes(points, 0, np.zeros((2, 2)), 10, 0.1, 1)
+    np.testing.assert_array_equal(J, [0, 4])  # the last, just beyond, does not

@@ -37,12 +37,14 @@ def test_rows_are_irredundant_but_equivalent(cfg, resources, ctrl):
 def mpc_model_rows(cfg, terminal, H):
     """The unreduced rows, built independently of mpc_model: outputs at every constrained point of every
     sub-step (matrix exponential at the offsets; with the hull, its vertex maps, tested in test_sets), the left
-    limits at block ends, and the terminal set."""
+    limits at block ends, and the terminal set; with ``sets.intersample: paper``, Y at the T_p instants only
+    (Sec. IV-A.1)."""
     from dualstage.plant import slow_stage
 
     model = sets.prediction_model(cfg)
     lo, hi = sets.bounds_at_instants(cfg, 0, H - 1)
-    q = cfg.sets.intersample_points
+    paper = cfg.sets.intersample == "paper"
+    q = 1 if paper else cfg.sets.intersample_points
     Gx, Gv = sets.offset_maps(cfg)
     sys = slow_stage(cfg.plant.slow)
     n, N = model.n, cfg.timing.N
@@ -54,7 +56,7 @@ def mpc_model_rows(cfg, terminal, H):
     for k in range(H * N):
         e = np.zeros((1, n + H))
         e[0, n + k // N] = 1.0
-        for s in range(q + 1 if k % N == N - 1 else q):
+        for s in range(q + 1 if k % N == N - 1 and not paper else q):
             if sets.uses_hull(cfg):
                 z = Gx[s] @ x + Gv[s][:, None] @ e
             else:
@@ -109,6 +111,21 @@ def test_params_validated():
         Params(tracking_weight=0.0)
 
 
+def test_params_and_model_cannot_change_after_they_are_made(cfg):
+    """The parameters are checked once, when made (a field set later would bypass the check), and the condensed
+    model is shared by the steps: neither can be changed. An entry without parameters is the shipped ``mpc``."""
+    import dataclasses
+
+    from dualstage.controllers.mpc import MpcModel
+
+    assert Params() == cfg.controllers["mpc"].params
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        Params().tracking_weight = -1.0
+    model = MpcModel(*(np.zeros((1, 1)),) * 7, horizon=1)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        model.horizon = 2
+
+
 @pytest.mark.slow
 def test_a_fast_servo_builds_and_keeps_the_feasible_set():
     """A 10 Hz servo's condensed rows once sent the redundancy removal into an endless loop (an LP answer
@@ -140,3 +157,89 @@ def test_a_fast_servo_builds_and_keeps_the_feasible_set():
         a = scipy.optimize.linprog(-c, A_ub=H_kept, b_ub=m.g, bounds=(None, None), method="highs")
         b = scipy.optimize.linprog(-c, A_ub=full[0], b_ub=full[1], bounds=(None, None), method="highs")
         assert a.fun == pytest.approx(b.fun, rel=1e-7, abs=1e-9)
+
+
+def test_tracking_terms_are_the_tracking_cost():
+    """0.5 w'Hw + (F_x x + F_r r)'w is q sum_l (y(t_k+l) - r(t_k+l))^2, l = 1..L, up to a constant in w, for a
+    weight q other than 1; the desired position at the last instant t_k+L is r(t_k+L-1) again (eq. 21 has L values)."""
+    from dualstage.controllers.mpc import tracking_terms
+
+    rng = np.random.default_rng(5)
+    L, n, nv, q = 5, 3, 4, 3.5
+    pos_x, pos_w = rng.normal(size=(L, n)), rng.normal(size=(L, nv))
+    x, r = rng.normal(size=n), rng.normal(size=L)  # r(t_k..t_k+L-1)
+
+    def tracking(w):
+        y = pos_x @ x + pos_w @ w  # y(t_k+1..t_k+L)
+        return q * sum((y[i] - r[min(i + 1, L - 1)]) ** 2 for i in range(L))
+
+    H, Fx, Fr = tracking_terms(pos_x, pos_w, q)
+    for _ in range(5):
+        w = rng.normal(size=nv)
+        np.testing.assert_allclose(0.5 * w @ H @ w + (Fx @ x + Fr @ r) @ w, tracking(w) - tracking(np.zeros(nv)), rtol=1e-10)
+
+
+@pytest.mark.parametrize("reading", ["paper", pytest.param("tightened", marks=pytest.mark.slow)])  # tightened: ~10 s (its margins)
+def test_rows_are_y_at_the_reading_s_points_with_a_binding_acceleration_limit(cfg, reading):
+    """The MPC imposes Y where the set's reading says: with ``sets.intersample: paper`` at the T_p instants only, as
+    the paper's set does; tightened, at every constrained point and at the acceleration's left limit at each block
+    end (the old command's). Same feasible set as the rows written out here, with an acceleration limit that binds
+    (at the default 10 m/s^2 the velocity limit keeps every left limit below it): paper, the LP reaches past a_max
+    at the first block end's left limit; tightened, it stops at the tightened bound."""
+    import dataclasses
+
+    from dualstage.controllers import Resources
+    from dualstage.controllers.mpc import mpc_model
+    from dualstage.plant import slow_stage
+
+    limits = dataclasses.replace(cfg.limits, acceleration=(-1.0, 1.0))
+    c = dataclasses.replace(cfg, sets=dataclasses.replace(cfg.sets, intersample=reading), limits=limits)
+    terminal = Resources(c).admissible_set(0)
+    m = mpc_model(c, Params(), terminal)
+    G = np.hstack([m.Gx, m.Gu])
+    full = mpc_model_rows(c, terminal, m.horizon)
+    model, sys, n, N = sets.prediction_model(c), slow_stage(c.plant.slow), m.Gx.shape[1], c.timing.N
+    X = np.hstack([np.eye(n), np.zeros((n, m.horizon))])
+    first = np.zeros((1, n + m.horizon))
+    first[0, n] = 1.0
+    for _ in range(N):
+        X = model.A @ X + model.B @ first
+    left_limit = (np.asarray(sys.C) @ X + np.asarray(sys.D) @ first)[2]  # d2y/dt2 at the first block end under u_0
+    rng = np.random.default_rng(1)
+    highest = []
+    for direction in [left_limit, *rng.normal(size=(5, G.shape[1]))]:
+        a = scipy.optimize.linprog(-direction, A_ub=G, b_ub=m.g, bounds=(None, None), method="highs")
+        b = scipy.optimize.linprog(-direction, A_ub=full[0], b_ub=full[1], bounds=(None, None), method="highs")
+        assert a.fun == pytest.approx(b.fun, rel=1e-7, abs=1e-9)
+        highest.append(-a.fun)
+    bound = sets.bounds_at_instants(c)[1][2]
+    if reading == "paper":
+        assert highest[0] > limits.acceleration[1]
+    else:
+        assert highest[0] == pytest.approx(bound, rel=1e-7)
+
+
+def test_a_higher_order_stage_gets_the_margins_of_the_ecg_s_horizon():
+    """The MPC's plan of H commands is an ECG plan of H - 1 blocks, which the ECG's set's inter-sample margins
+    cover: with a fourth-order stage (its margins come from the admitted states, so they depend on the horizon)
+    its rows are those written out here with the ECG's margins, and the start's acceleration reaches their bound."""
+    from dualstage.config import load_config
+    from dualstage.controllers import Resources
+    from dualstage.controllers.mpc import mpc_model
+
+    w, w2 = 2 * np.pi * 4.0, 2 * np.pi * 20.0  # the default servo, and a 20 Hz mode in series
+    den = np.polymul([1.0, 2 * 0.8 * w, w * w], [1.0, 2 * 0.5 * w2, w2 * w2])
+    stage = {"model": "transfer_function", "num": [w * w * w2 * w2], "den": [float(c) for c in den]}
+    c = load_config(overrides={"governor.nbar": 2, "timing.N": 2, "plant.slow": stage})
+    terminal = Resources(c).admissible_set(0)
+    m = mpc_model(c, Params(), terminal)
+    G = np.hstack([m.Gx, m.Gu])
+    full = mpc_model_rows(c, terminal, m.horizon)
+    start = np.r_[np.asarray(sets.axis_stage(c, 0).C)[2], np.zeros(m.horizon)]  # d2y/dt2 at t_k (D = 0)
+    rng = np.random.default_rng(2)
+    for direction in [start, *rng.normal(size=(5, G.shape[1]))]:
+        a = scipy.optimize.linprog(-direction, A_ub=G, b_ub=m.g, bounds=(None, None), method="highs")
+        b = scipy.optimize.linprog(-direction, A_ub=full[0], b_ub=full[1], bounds=(None, None), method="highs")
+        assert a.fun == pytest.approx(b.fun, rel=1e-7, abs=1e-9)
+        if direction is start:
+            assert -a.fun == pytest.approx(sets.bounds_at_instants(c)[1][2], rel=1e-9)

@@ -1,0 +1,69 @@
+"""The extended command governor controller (controllers/ecg.py): its parameters and fault injection."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from dualstage.controllers.ecg import Params
+
+
+def test_params_accept_their_ranges_edges_included():
+    """The fault fraction is a probability (0 and 1 allowed), the deadline a duration (0: none)."""
+    for fraction in (0.0, 1.0):
+        assert Params(fault_fraction=fraction).fault_fraction == fraction
+    assert Params(deadline_s=0.0).deadline_s == 0.0
+    assert Params(qp="reference", eq21="interval_end", fault_kind="timeout").fault_kind == "timeout"
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [("fault_fraction", -0.25), ("fault_fraction", 1.25), ("deadline_s", -1e-3), ("qp", "slow"), ("eq21", "later"), ("fault_kind", "crash")],
+)
+def test_params_refuse_values_outside_them_by_name(field, value):
+    with pytest.raises(ValueError, match=f"^{field}: must be"):
+        Params(**{field: value})
+
+
+def test_params_cannot_change_after_their_check(cfg):
+    """The parameters are checked once, when made: a field set later would bypass the check, so none can be.
+    An entry without parameters is the shipped ``ecg`` (the paper's)."""
+    assert Params() == cfg.controllers["ecg"].params
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        Params().fault_fraction = 2.0
+
+
+def test_a_missed_deadline_discards_the_answer(cfg, resources, small_pattern, small_reference):
+    """A solve slower than ``deadline_s`` is late: its answer is discarded and the shifted plan applied (Sec. IV's
+    fallback), so with a deadline no solve can meet no step is optimal; without one, every step is."""
+    from dualstage.controllers import make
+    from dualstage.simulate import simulate
+
+    short = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, time_limit_s=20 * cfg.timing.Ts))
+    statuses = {}
+    for deadline in (0.0, 1e-9):  # 1 ns: shorter than any solve
+        run = simulate(make("ecg", "ecg", Params(deadline_s=deadline), short, resources), small_pattern, small_reference, short)
+        statuses[deadline] = set(run.steps["status"])
+    assert statuses[0.0] == {"optimal"}
+    assert statuses[1e-9] <= {"fallback_timeout", "fallback_unverified"} and "fallback_timeout" in statuses[1e-9]
+
+
+def test_qp_selects_the_solver_path(cfg, resources, small_pattern, small_reference, monkeypatch):
+    """``qp: reference`` solves every step's QP on the reference path (cvxpy + Clarabel), ``fast`` (the default)
+    never touches it (DAQP)."""
+    from dualstage import governor
+    from dualstage.controllers import make
+    from dualstage.simulate import simulate
+
+    calls = []
+    solve = governor.ReferenceQP.solve
+    monkeypatch.setattr(governor.ReferenceQP, "solve", lambda self, *args: calls.append(1) or solve(self, *args))
+    short = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, time_limit_s=5 * cfg.timing.Ts))
+    counts = {}
+    for qp in ("fast", "reference"):
+        calls.clear()
+        run = simulate(make("ecg", "ecg", Params(qp=qp), short, resources), small_pattern, small_reference, short)
+        counts[qp] = len(calls), 2 * len(run.steps["status"])  # one QP per axis per step
+    assert counts["fast"][0] == 0
+    assert counts["reference"][0] == counts["reference"][1] > 0
