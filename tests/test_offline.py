@@ -211,8 +211,9 @@ def test_tail_is_replanned_unclipped(planned_cfg, resources, offline, small_patt
     """On this pattern the greedy run's last points keep its ticks (an unclipped tick would delay the last point),
     and point 296 came in reach only at its tick, 6e-7 m out one tick before, where the simulator computes the fast
     stage's command: it was clipped there (the tolerance the exact re-simulation test used to allow). The tail's
-    LP, boxes at every point's tick and the tick before, re-plans it unclipped, here at no cost (d = 0), also
-    without compression."""
+    LP, boxes at every point's tick and the tick before, re-plans it unclipped, also without compression: the
+    last point d = 0, 1, 2, 4 ... ticks later, the first d that is feasible (with the hull's exact boxes d = 1
+    here, one T_f; with the former chord-shrunk boxes d = 0)."""
     ctrl, _ = offline
     delta = planned_cfg.stroke.delta
     problem, u, ticks = greedy_start(ctrl, small_pattern, small_reference)
@@ -225,7 +226,7 @@ def test_tail_is_replanned_unclipped(planned_cfg, resources, offline, small_patt
     plan = planner.plan_ticks(small_pattern, problem.x0, u, ticks)  # check_ticks inside: the tick before too
     Q = planner.positions(plan.x, plan.u)
     assert np.abs(Q[plan.ticks - 1] - small_pattern).max() <= delta and np.abs(Q[plan.ticks] - small_pattern).max() <= delta
-    assert plan.ticks[-1] == ticks[-1]  # no later than the run
+    assert 0 <= plan.ticks[-1] - ticks[-1] <= 1  # at most one tick later than the run
     assert plan.rounds["compress"] >= 1 and plan.u.shape[1] > u.shape[1]  # the tail's LP, its extra intervals
 
 
