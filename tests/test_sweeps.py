@@ -260,3 +260,17 @@ def test_finished_keeps_only_the_runs_in_place(tmp_path, monkeypatch):
     (tmp_path / e.runs[0].path.parent / f".{e.runs[0].path.name}.x.part").mkdir(parents=True)  # being written
     part = sweeps.finished(e)
     assert part.runs == (e.runs[1],) and part.points == (e.points[1],)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("path", sorted((ROOT / "config" / "sweeps").glob("*.yaml")), ids=lambda p: p.stem)
+def test_every_shipped_sweep_point_admits_its_steady_states(path):
+    """Each point of a shipped sweep passes the set's first check, V' inside the Y imposed at the T_p instants
+    (sets.bounds_at_instants): with the hull, the horizon sweep's N = 1 points need the wider margin its grid sets."""
+    from dualstage import sets
+
+    cfg = load_config(path)
+    for name in cfg.sweeps:
+        for point in sweeps.expand(cfg, name).points:
+            lo, hi = sets.bounds_at_instants(point.cfg)
+            assert lo[0] < point.cfg.reference_range[0] and point.cfg.reference_range[1] < hi[0], point.values

@@ -10,3 +10,6 @@ sweeps:
     grid:
       governor.nbar: [5, 10, 20, 40, 80]
       timing.N: [1, 2, 3, 5]
+      # one value, for this sweep's points only: at N = 1 (T_p = T_s) the hull imposes the position at the
+      # T_p instants with the chord margin a_max T_p^2 / 8 = 1.58 mm, and V' (eq. 5) must lie inside it
+      sets.steady_state_margin: [0.002]

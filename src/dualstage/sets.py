@@ -688,7 +688,8 @@ def bounds_at_instants(cfg: Config, axis: int = 0, nbar: int | None = None) -> t
     if cfg.sets.steady_state_margin <= max(lo_m[0], hi_m[0]):
         raise InputError(
             f"config key 'sets.steady_state_margin': must exceed the inter-sample position margin "
-            f"{max(lo_m[0], hi_m[0]):.3g} m so that V' lies inside the tightened Y (got {cfg.sets.steady_state_margin})"
+            f"{max(lo_m[0], hi_m[0]):.3g} m so that V' lies inside the tightened Y (got {cfg.sets.steady_state_margin}); "
+            "raise it, or shorten T_p (a larger timing.N)"
         )
     if np.any(hi <= lo) and cfg.robust.active:
         raise InputError(
