@@ -256,11 +256,49 @@ def test_save_load_round_trip_and_staleness(aset, small_cfg, tmp_path):
     np.testing.assert_array_equal(back.H, aset.H)
     np.testing.assert_array_equal(back.h, aset.h)
     assert (back.kstar, back.nbar, back.N) == (aset.kstar, aset.nbar, aset.N)
+    np.testing.assert_array_equal(back.robust, np.zeros(3))  # no robust option: no robust margin in its bounds
     other = load_config(overrides={"governor.nbar": aset.nbar, "limits.velocity": [-0.2, 0.2]})
     with pytest.raises(sets.InputError, match="built from other parameters .*limits"):
         sets.load(f, expect=sets.set_params(other))
     with pytest.raises(sets.InputError, match="no such set artifact"):
         sets.load(tmp_path / "missing.npz")
+
+
+def test_robust_margins_travel_with_the_artifact(tmp_path, monkeypatch):
+    """With the robust option the set build's robust margins are stored in the artifact, and a run's resources take
+    them from it: the index predictor's hysteresis (StrokeRule.hold) comes out the same with their computation
+    disabled. An artifact written before they were stored still loads, and then nothing is taken from it."""
+    from dualstage import governor
+    from dualstage.controllers import Resources
+
+    cfg = load_config(overrides={"governor.nbar": 4, "robust.natural_frequency": 0.1, "robust.damping": 0.1, "robust.noise_position": 2e-5})
+    aset = sets.admissible_set(cfg)
+    expected = sets.robust_margins(cfg)
+    assert expected[0] > 0
+    np.testing.assert_array_equal(aset.robust, expected)
+    f = tmp_path / "set.npz"
+    sets.save(aset, f)
+    np.testing.assert_array_equal(sets.load(f, expect=sets.set_params(cfg)).robust, expected)
+    hold = governor.StrokeRule.from_config(cfg).hold
+    assert hold == expected[0]  # both axes share the model
+
+    def recomputed(*args):
+        raise AssertionError("the robust margins were recomputed")
+
+    monkeypatch.setattr(sets, "_ROBUST", {})
+    monkeypatch.setattr(sets, "_robust_margins", recomputed)
+    Resources(cfg, [str(f)])
+    assert governor.StrokeRule.from_config(cfg).hold == hold
+    with pytest.raises(AssertionError, match="recomputed"):  # the check can fail: another configuration is not covered
+        sets.robust_margins(load_config(overrides={"governor.nbar": 4, "robust.damping": 0.2}))
+
+    old = tmp_path / "old.npz"
+    with np.load(f) as z:
+        np.savez(old, **{k: z[k] for k in z.files if k != "robust_margins"})
+    monkeypatch.setattr(sets, "_ROBUST", {})
+    assert sets.load(old, expect=sets.set_params(cfg)).robust is None
+    Resources(cfg, [str(old)])
+    assert sets._ROBUST == {}
 
 
 @pytest.mark.slow

@@ -78,6 +78,8 @@ class AdmissibleSet:
     rows_after: int
     timings: dict[str, float]
     params: dict[str, Any] = field(default_factory=dict)
+    robust: np.ndarray | None = None  # the robust margins its bounds include (:func:`robust_margins`; zeros without the
+    # robust option; None: not stated, as in an artifact from before they were stored: recomputed where needed)
 
     @property
     def n(self) -> int:
@@ -565,7 +567,10 @@ def admissible_vertices(cfg: Config, interval: float | None = None, axis: int = 
     return _vertices(A_poly, b_poly)
 
 
-def robust_margins(cfg: Config, samples: int = 60, axis: int = 0, nbar: int | None = None) -> np.ndarray:
+ROBUST_SAMPLES = 60  # instants per T_s at which the robust margins are evaluated
+
+
+def robust_margins(cfg: Config, samples: int = ROBUST_SAMPLES, axis: int = 0, nbar: int | None = None) -> np.ndarray:
     """How far the true outputs can stray from the nominal prediction during one T_s (both sides alike).
 
     The controller re-plans every T_s from the measured state, so within a
@@ -586,13 +591,25 @@ def robust_margins(cfg: Config, samples: int = 60, axis: int = 0, nbar: int | No
     feasibility is not guaranteed with mismatch: a step whose QP is
     infeasible falls back to the shifted plan.
     """
-    key = (cfg.plant.slow_axis(axis), cfg.timing, cfg.limits, cfg.sets, cfg.reference_range, cfg.robust, margin_horizon(cfg, nbar), samples)
+    key = _robust_key(cfg, samples, axis, nbar)
     if key not in _ROBUST:
         _ROBUST[key] = _robust_margins(cfg, samples, axis, nbar)
     return _ROBUST[key]
 
 
 _ROBUST: dict = {}  # margins by the values they depend on (the admitted-states bound solves LPs over a set)
+
+
+def _robust_key(cfg: Config, samples: int, axis: int, nbar: int | None) -> tuple:
+    return (cfg.plant.slow_axis(axis), cfg.timing, cfg.limits, cfg.sets, cfg.reference_range, cfg.robust, margin_horizon(cfg, nbar), samples)
+
+
+def adopt_margins(cfg: Config, aset: AdmissibleSet, axis: int = 0) -> None:
+    """Take the robust margins an artifact carries as those of ``cfg`` (its parameters checked against it by the
+    caller), so that :func:`robust_position_margin` (the index predictor's hysteresis) does not recompute them: for
+    a higher-order model that is a set build and LPs. An artifact from before they were stored adds nothing."""
+    if aset.robust is not None and cfg.robust.active:
+        _ROBUST.setdefault(_robust_key(cfg, ROBUST_SAMPLES, axis, aset.nbar), aset.robust)
 
 
 def robust_position_margin(cfg: Config) -> float:
@@ -739,10 +756,13 @@ def admissible_set(cfg: Config, nbar: int | None = None, axis: int = 0) -> Admis
     if nbar < 0:
         raise ValueError(f"nbar must be >= 0 (got {nbar})")
     lo, hi = bounds_at_instants(cfg, axis, nbar)
-    return _build(cfg, axis, nbar, lo, hi, time.perf_counter() - t0)
+    robust = robust_margins(cfg, axis=axis, nbar=nbar) if cfg.robust.active else np.zeros(len(lo))  # cached: computed for lo, hi
+    return _build(cfg, axis, nbar, lo, hi, time.perf_counter() - t0, robust=robust)
 
 
-def _build(cfg: Config, axis: int, nbar: int, lo: np.ndarray, hi: np.ndarray, t_margins: float = 0.0, reduce: bool = True) -> AdmissibleSet:
+def _build(
+    cfg: Config, axis: int, nbar: int, lo: np.ndarray, hi: np.ndarray, t_margins: float = 0.0, reduce: bool = True, robust: np.ndarray | None = None
+) -> AdmissibleSet:
     """P-tilde with the bounds [lo, hi] imposed at the constrained points (``reduce``: redundant rows removed)."""
     t0 = time.perf_counter() - t_margins
     N = cfg.timing.N
@@ -792,6 +812,7 @@ def _build(cfg: Config, axis: int, nbar: int, lo: np.ndarray, hi: np.ndarray, t_
             "total_s": t_total,
         },
         params=set_params(cfg, nbar, axis),
+        robust=robust,
     )
 
 
@@ -1043,6 +1064,7 @@ def save(aset: AdmissibleSet, path: str | Path) -> None:
                 timings=json.dumps(aset.timings),
                 params=json.dumps(aset.params, sort_keys=True),
                 signature=aset.signature,
+                **({} if aset.robust is None else {"robust_margins": aset.robust}),
             )
 
 
@@ -1086,4 +1108,5 @@ def load(path: str | Path, expect: dict[str, Any] | None = None) -> AdmissibleSe
         rows_after=int(d["rows_after"]),
         timings=json.loads(str(d["timings"])),
         params=params,
+        robust=d["robust_margins"] if "robust_margins" in d else None,  # absent: written before they were stored
     )

@@ -119,6 +119,7 @@ class Resources:
                 sets.check_params(aset.params, sets.set_params(cfg, aset.nbar, 0), path)
             for a in axes:
                 self._sets[(a, aset.nbar)] = aset
+                sets.adopt_margins(cfg, aset, a)  # the index predictor's hysteresis need not recompute them
 
     def admissible_set(self, nbar: int, axis: int = 0):
         from .. import sets
