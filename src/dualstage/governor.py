@@ -229,10 +229,15 @@ SUMS = {"reassoc", "contract"}
 
 
 def step_buffers(m: int, B: int, nv: int, stride: int) -> tuple[np.ndarray, ...]:
-    """What :func:`prepare` writes, allocated once per controller: shifted, Y, r, box_lo, box_hi, lower, upper, f."""
+    """What :func:`prepare` writes, allocated once per controller: shifted, Y, r, box_lo, box_hi, lower, upper, f.
+
+    The admissibility rows have no lower bound: lower[:, :m] is -INFINITE here, once.
+    """
     L = B // stride
     shapes = ((2, nv), (2, B + 1), (2, L), (2, B), (2, B), (2, m + B), (2, m + B), (2, nv))
-    return tuple(np.zeros(shape) for shape in shapes)
+    buffers = tuple(np.zeros(shape) for shape in shapes)
+    buffers[5][:, :m] = -INFINITE
+    return buffers
 
 
 @numba.njit(cache=True, fastmath=SUMS)
@@ -247,13 +252,13 @@ def prepare(first, plan, x, last, model_arrays, points, c_hat, j, reach, half, M
     box_lo (2, B), box_hi (2, B), lower (2, m + B), upper (2, m + B), f (2, nv)).
     ``hold`` and ``last_J`` (the last step's J): :func:`predict_indexes`'s hysteresis.
 
-    ``model_arrays`` = (Ax, b, box_x, box_w, Fx, Fr, f_last, source), each but
-    the last stacked per axis (axis a's in [a]: the axes may differ), the
-    positions at the B = L ``stride`` box instants; the shift that carries a
+    ``model_arrays`` = (Ax_t, b, box_x, box_x_t, box_w, Fx, Fr, f_last, source), each but
+    the last stacked per axis (axis a's in [a]: the axes may differ; ``_t``: the
+    matrix transposed), the positions at the B = L ``stride`` box instants; the shift that carries a
     plan one T_s on is a selection: shifted[i] = plan[source[i]] (0 where
     source[i] < 0; :func:`shift_source`).
     """
-    Ax, b, box_x, box_w, Fx, Fr, f_last, source = model_arrays
+    Ax_t, b, box_x, box_x_t, box_w, Fx, Fr, f_last, source = model_arrays
     shifted, Y, r, box_lo, box_hi, lower, upper, f = buffers
     B = box_x.shape[1]
     L = B // stride
@@ -281,16 +286,18 @@ def prepare(first, plan, x, last, model_arrays, points, c_hat, j, reach, half, M
             for k in range(L):
                 s += Fr[a, i, k] * r[a, k]
             f[a, i] = s
-        for i in range(m):
-            s = b[a, i]
-            for k in range(n):
-                s -= Ax[a, i, k] * x[a, k]
-            upper[a, i] = s
-            lower[a, i] = -INFINITE
+        # b - A_x x and the boxes' offsets column by column (A_x and box_x stored transposed), so that
+        # the long loops are the contiguous ones; lower[a, :m] stays -INFINITE (step_buffers)
+        upper[a, :m] = b[a]
+        lower[a, m:] = 0.0
+        for k in range(n):
+            xk = x[a, k]
+            for i in range(m):
+                upper[a, i] -= Ax_t[a, k, i] * xk
+            for i in range(B):
+                lower[a, m + i] += box_x_t[a, k, i] * xk
         for i in range(B):
-            offset = 0.0
-            for k in range(n):
-                offset += box_x[a, i, k] * x[a, k]
+            offset = lower[a, m + i]
             upper[a, m + i] = box_hi[a, i] - offset
             lower[a, m + i] = box_lo[a, i] - offset
     return J

@@ -107,6 +107,7 @@ class ExtendedCommandGovernor(RegisterPlanner):
 
         super().__init__(name, params, cfg, resources)
         self.reference_qps = [governor.ReferenceQP(m, cfg.tolerances) for m in self.models] if params.qp == "reference" else None
+        self.plain = self.reference_qps is None and params.fault_fraction == 0 and params.deadline_s == 0  # nothing to inject or time
 
     def plan_for(self, model) -> PlanModel:
         return ecg_plan(model)
@@ -117,6 +118,8 @@ class ExtendedCommandGovernor(RegisterPlanner):
 
     def solve(self, axis, x, f, lower, upper, r, box_lo, box_hi):
         """(plan or None, whether it missed its deadline); injected faults act here."""
+        if self.plain:
+            return self.qps[axis].solve(f, lower, upper), False
         p = self.params
         injected = p.fault_fraction > 0 and self.faults.random() < p.fault_fraction
         if injected and p.fault_kind == "fail":

@@ -161,7 +161,9 @@ class PlanningController(Controller):
         self.rule = (rule.reach, rule.half_box, rule.M, rule.stride, rule.hold)
         self.after = getattr(self.params, "eq21", EQ21_READINGS[0]) == "interval_end"
         stack = lambda keys: tuple(np.array([getattr(p, k) for p in padded], dtype=float) for k in keys)  # noqa: E731
-        self.arrays = stack(("Ax", "b", "box_x", "box_w", "Fx", "Fr", "f_last")) + (governor.shift_source(pm.shift),)
+        Ax, b, box_x, box_w, Fx, Fr, f_last = stack(("Ax", "b", "box_x", "box_w", "Fx", "Fr", "f_last"))
+        transposed = lambda M: np.ascontiguousarray(M.transpose(0, 2, 1))  # noqa: E731
+        self.arrays = (transposed(Ax), b, box_x, transposed(box_x), box_w, Fx, Fr, f_last, governor.shift_source(pm.shift))
         self.positions = stack(("pos_x", "pos_w"))
         self.buffers = governor.step_buffers(len(pm.b), pm.box_w.shape[0], pm.Aw.shape[1], rule.stride)
         self._compile()  # prepare compiles the index predictor and the boxes it calls
@@ -200,15 +202,16 @@ class PlanningController(Controller):
         J = g.prepare(obs.k == 0, self.plan, x, self.last, self.arrays, self.points, self.c_hat, obs.j, reach, half, M, stride, self.after, self.buffers, hold, self.last_J)
         shifted, _, r, box_lo, box_hi, lower, upper, f = self.buffers
         plan = np.empty_like(shifted)
-        statuses = []
+        status = STATUS_OPTIMAL
         for a in range(2):
             w, late = self.solve(a, x[a], f[a], lower[a], upper[a], r[a], box_lo[a], box_hi[a])
-            lo, up = lower[a], upper[a]
-            plan[a], status = g.choose(w, shifted[a], lambda p: g.excess(self.A[a], p, lo, up), self.verify_tol, late)
-            statuses.append(status)
+            if w is None:  # the fallback, checked (a QP path returns only a verified plan)
+                lo, up = lower[a], upper[a]
+                w, fallback = g.choose(w, shifted[a], lambda p: g.excess(self.A[a], p, lo, up), self.verify_tol, late)
+                status = g.worst((status, fallback))
+            plan[a] = w
         self.plan = plan
         predicted, command = g.finish(x, plan, *self.positions, self.command_vec)
         self.last = command
-        status = g.worst(statuses)
         self.last_J = J if status == STATUS_OPTIMAL else self.nothing_held  # hold only what a solved plan was made for
         return Decision(command=command, status=status, predicted=predicted, planned=J)
