@@ -8,15 +8,18 @@ pattern, generated if no file is given). Per T_s step it measures the
 controller's wall time (as the simulator logs it) and, inside it, the time
 spent in the QP solver's calls (DAQP's update and solve, both axes; for the
 reference path, the cvxpy solve); the rest is the step's own work (index
-prediction, bounds, verification, bookkeeping). Reports the medians and p99
-over all steps of ``--repeats`` runs, the QP's share of the median step, the
-median of each step's non-QP share, and the median wall time of the whole run
-(simulation included). The reference path is run once (it is slow).
+prediction, bounds, verification, bookkeeping). Reports, over all steps of
+``--repeats`` runs, the median and p99 of the step, of its QP part and of the
+rest, the median of each step's non-QP share, the median wall time of the
+whole run (simulation included), the tracking ECG's median step over the
+ECG's, and the load average before and after (the timings are only as good
+as the machine is quiet). The reference path is run once (it is slow).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import time
 
@@ -90,12 +93,13 @@ def main():
     resources.admissible_set(cfg.governor.nbar)
     resources.admissible_set(0)
     Ts = cfg.timing.Ts
+    load = os.getloadavg()
     print(f"pattern: {len(points)} points; T_s = {Ts * 1e3:.1f} ms; {args.repeats} runs each (reference path: 1)\n")
     print(
-        "| controller | steps | median [ms] | p99 [ms] | p99 / median | QP median [ms] | QP share of median step "
-        "| non-QP share (median of steps) | T_s / p99 | run wall time [s] | machining time [s] |"
+        "| controller | steps | median [ms] | p99 [ms] | p99 / median | QP median [ms] | QP p99 [ms] | rest median [ms] "
+        "| rest p99 [ms] | QP share of median step | non-QP share (median of steps) | T_s / p99 | run wall time [s] | machining time [s] |"
     )
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     ecg = cfg.controllers["ecg"]
     cases = [("ecg (fast)", "ecg", ecg.params, args.repeats)] + ([] if args.no_reference else [("ecg (reference)", "ecg", Params(qp="reference"), 1)])
     cases += [(name, cfg.controllers[name].kind, cfg.controllers[name].params, args.repeats) for name in ("ecg_track", "mpc")]
@@ -112,13 +116,15 @@ def main():
         s, q = np.concatenate(steps), np.concatenate(qps)
         med, p99 = np.median(s), np.percentile(s, 99)
         medians[label] = med
+        ms = lambda v: f"{v * 1e3:.3f}"  # noqa: E731
         print(
-            f"| {label} | {len(run.steps['k'])} | {med * 1e3:.3f} | {p99 * 1e3:.3f} | {p99 / med:.2f} | {np.median(q) * 1e3:.3f} | "
-            f"{np.median(q) / med:.0%} | {np.median(1 - q / s):.0%} | {Ts / p99:,.0f} | {statistics.median(walls):.2f} | "
-            f"{run.metrics['machining_time_s']:.3f} |",
+            f"| {label} | {len(run.steps['k'])} | {ms(med)} | {ms(p99)} | {p99 / med:.2f} | {ms(np.median(q))} | {ms(np.percentile(q, 99))} | "
+            f"{ms(np.median(s - q))} | {ms(np.percentile(s - q, 99))} | {np.median(q) / med:.0%} | {np.median(1 - q / s):.0%} | "
+            f"{Ts / p99:,.0f} | {statistics.median(walls):.2f} | {run.metrics['machining_time_s']:.3f} |",
             flush=True,
         )
     print(f"\ntracking ECG median / paper ECG median: {medians['ecg_track'] / medians['ecg (fast)']:.2f}")
+    print("load average (1, 5, 15 min): before " + ", ".join(f"{v:.2f}" for v in load) + "; after " + ", ".join(f"{v:.2f}" for v in os.getloadavg()))
 
 
 if __name__ == "__main__":

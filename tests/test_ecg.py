@@ -67,3 +67,21 @@ def test_qp_selects_the_solver_path(cfg, resources, small_pattern, small_referen
         counts[qp] = len(calls), 2 * len(run.steps["status"])  # one QP per axis per step
     assert counts["fast"][0] == 0
     assert counts["reference"][0] == counts["reference"][1] > 0
+
+
+def test_direct_path_plans_as_the_timed_one(cfg, resources, small_pattern, small_reference):
+    """With nothing injected and no deadline the ECG calls DAQP directly (``plain``); a deadline no solve can miss
+    takes the timed path: the two apply the same commands at every step of a run."""
+    import numpy as np
+
+    from dualstage.controllers import make
+    from dualstage.simulate import simulate
+
+    runs = {}
+    for deadline in (0.0, 1e9):
+        ctrl = make("ecg", "ecg", Params(deadline_s=deadline), cfg, resources)
+        assert ctrl.plain == (deadline == 0.0)
+        runs[deadline] = simulate(ctrl, small_pattern, small_reference, cfg)
+    assert len(runs[0.0].steps["k"]) > 50
+    for col in ("vx", "vy", "j"):
+        np.testing.assert_array_equal(runs[0.0].steps[col], runs[1e9].steps[col])
