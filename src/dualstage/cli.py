@@ -495,7 +495,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         metavar="FILE.npz",
         help="admissible set artifact(s) from `dualstage sets` (the workflow passes them); "
-        "without it the run recomputes the set first (1-3 s per horizon)",
+        "without it the run recomputes the set first (7-13 s for the default horizon on a loaded 2-core machine)",
     )
     p.add_argument("--no-recording", action="store_true", help="skip the rerun recording")
     p.add_argument(
