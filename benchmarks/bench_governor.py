@@ -57,8 +57,12 @@ class Timed:
 
 
 def instrument(ctrl):
-    """Time the QP calls of a controller; returns the list that receives each step's QP time."""
-    clock, per_step = [0.0], []
+    """Time the QP calls of a controller; returns the lists that receive each step's QP time and CPU time.
+
+    The CPU time (the thread's, time.thread_time) leaves out the time the step
+    was preempted, which on a shared machine is what its wall-time p99 measures.
+    """
+    clock, per_step, cpu = [0.0], [], []
     for qp in ctrl.qps:
         qp.qp = Timed(qp.qp, clock, ("update", "solve"))
     if getattr(ctrl, "reference_qps", None):
@@ -67,12 +71,14 @@ def instrument(ctrl):
 
     def timed_step(obs):
         clock[0] = 0.0
+        t0 = time.thread_time()
         out = step(obs)
+        cpu.append(time.thread_time() - t0)
         per_step.append(clock[0])
         return out
 
     ctrl.step = timed_step
-    return per_step
+    return per_step, cpu
 
 
 def main():
@@ -97,30 +103,33 @@ def main():
     print(f"pattern: {len(points)} points; T_s = {Ts * 1e3:.1f} ms; {args.repeats} runs each (reference path: 1)\n")
     print(
         "| controller | steps | median [ms] | p99 [ms] | p99 / median | QP median [ms] | QP p99 [ms] | rest median [ms] "
-        "| rest p99 [ms] | QP share of median step | non-QP share (median of steps) | T_s / p99 | run wall time [s] | machining time [s] |"
+        "| rest p99 [ms] | QP share of median step | non-QP share (median of steps) | T_s / p99 | CPU median [ms] | CPU p99 [ms] "
+        "| CPU p99 / median | run wall time [s] | machining time [s] |"
     )
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print("|---|" + "---:|" * 16)
     ecg = cfg.controllers["ecg"]
     cases = [("ecg (fast)", "ecg", ecg.params, args.repeats)] + ([] if args.no_reference else [("ecg (reference)", "ecg", Params(qp="reference"), 1)])
     cases += [(name, cfg.controllers[name].kind, cfg.controllers[name].params, args.repeats) for name in ("ecg_track", "mpc")]
     medians = {}
     for label, kind, params, repeats in cases:
-        walls, steps, qps = [], [], []
+        walls, steps, qps, cpus = [], [], [], []
         for _ in range(repeats):
             ctrl = make(label, kind, params, cfg, resources)
-            per_step = instrument(ctrl)
+            per_step, cpu = instrument(ctrl)
             run = experiment.run(cfg, points, ctrl, reference=reference, resources=resources)
             walls.append(run.metrics["wall_time_s"])  # the simulation's wall time
             steps.append(run.steps["solve_s"])
             qps.append(per_step)
-        s, q = np.concatenate(steps), np.concatenate(qps)
+            cpus.append(cpu)
+        s, q, c = np.concatenate(steps), np.concatenate(qps), np.concatenate(cpus)
         med, p99 = np.median(s), np.percentile(s, 99)
         medians[label] = med
         ms = lambda v: f"{v * 1e3:.3f}"  # noqa: E731
         print(
             f"| {label} | {len(run.steps['k'])} | {ms(med)} | {ms(p99)} | {p99 / med:.2f} | {ms(np.median(q))} | {ms(np.percentile(q, 99))} | "
             f"{ms(np.median(s - q))} | {ms(np.percentile(s - q, 99))} | {np.median(q) / med:.0%} | {np.median(1 - q / s):.0%} | "
-            f"{Ts / p99:,.0f} | {statistics.median(walls):.2f} | {run.metrics['machining_time_s']:.3f} |",
+            f"{Ts / p99:,.0f} | {ms(np.median(c))} | {ms(np.percentile(c, 99))} | {np.percentile(c, 99) / np.median(c):.2f} | "
+            f"{statistics.median(walls):.2f} | {run.metrics['machining_time_s']:.3f} |",
             flush=True,
         )
     print(f"\ntracking ECG median / paper ECG median: {medians['ecg_track'] / medians['ecg (fast)']:.2f}")
