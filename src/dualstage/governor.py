@@ -164,8 +164,10 @@ def predict_indexes(points, j0, Y, M, reach, stride, half=np.inf, hold=0.0, last
         x_lo, x_hi, y_lo, y_hi = np.inf, -np.inf, np.inf, -np.inf
         for i in range(start, J[ell]):
             x_lo, x_hi, y_lo, y_hi = min(x_lo, points[i, 0]), max(x_hi, points[i, 0]), min(y_lo, points[i, 1]), max(y_hi, points[i, 1])
-        span = Y[:, ell * stride : (ell + 1) * stride + 1]
-        top0, bottom0, top1, bottom1 = span[0].max(), span[0].min(), span[1].max(), span[1].min()
+        top0, bottom0, top1, bottom1 = -np.inf, np.inf, -np.inf, np.inf  # the span of the interval's box instants
+        for i in range(ell * stride, (ell + 1) * stride + 1):  # (indexed, not sliced: a view per interval costs more than the scan)
+            top0, bottom0 = max(top0, Y[0, i]), min(bottom0, Y[0, i])
+            top1, bottom1 = max(top1, Y[1, i]), min(bottom1, Y[1, i])
         kept = j0 if last is None else last[min(ell + 2, L)]  # the last plan's count by this interval's end
         j = J[ell]
         stop = min(total, J[ell] + M)
