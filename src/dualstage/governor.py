@@ -288,8 +288,9 @@ def prepare(first, plan, x, last, model_arrays, points, c_hat, j, reach, half, M
             for k in range(L):
                 s += Fr[a, i, k] * r[a, k]
             f[a, i] = s
-        # b - A_x x and the boxes' offsets column by column (A_x and box_x stored transposed), so that
-        # the long loops are the contiguous ones; lower[a, :m] stays -INFINITE (step_buffers)
+        # b - A_x x and the boxes' offsets box_x x column by column (A_x and box_x stored transposed), so
+        # that the long loops are the contiguous ones; the offsets accumulate in lower[a, m:] before it
+        # takes the boxes' lower bounds; lower[a, :m] stays -INFINITE (step_buffers)
         upper[a, :m] = b[a]
         lower[a, m:] = 0.0
         for k in range(n):
