@@ -10,7 +10,9 @@ spent in the QP solver's calls (DAQP's update and solve, both axes; for the
 reference path, the cvxpy solve); the rest is the step's own work (index
 prediction, bounds, verification, bookkeeping). Reports, over all steps of
 ``--repeats`` runs, the median and p99 of the step, of its QP part and of the
-rest, the median of each step's non-QP share, the median wall time of the
+rest, the median of each step's non-QP share, the median and p99 of each
+step's CPU time (without the preemptions a loaded machine adds to the wall
+time's p99), the median wall time of the
 whole run (simulation included), the tracking ECG's median step over the
 ECG's, and the load average before and after (the timings are only as good
 as the machine is quiet). The reference path is run once (it is slow).
