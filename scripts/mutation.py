@@ -46,6 +46,10 @@ Writes ``results/mutation/{module}.sqlite`` (resumable sessions),
 from __future__ import annotations
 
 import argparse
+import ast
+import collections
+import difflib
+import hashlib
 import json
 import math
 import os
@@ -74,6 +78,7 @@ MODULES = {
     "controllers/mpc": (["tests/test_mpc.py", "tests/test_controllers.py"], ["tests/test_mpc.py", "tests/test_planning.py"]),
     "controllers/freqsplit": (["tests/test_freqsplit.py", "tests/test_controllers.py"], ["tests/test_freqsplit.py"]),
     "controllers/base": (["tests/test_controllers.py", "tests/test_bad_input.py"], []),
+    "controllers/offline": (["tests/test_offline.py", "tests/test_controllers.py"], ["tests/test_offline.py"]),
 }
 # the slow tests of test_planning.py are parametrised by controller: those of the other planning controllers cannot
 # see a mutant of ecg.py or mpc.py (neither imports the other), so the slow part runs only the module's own
@@ -115,17 +120,175 @@ def config(module: str) -> Path:
     return path
 
 
-def test(module: str) -> int:
-    """The test command of one mutant: 0 if the module's tests pass (the mutant survives), else non-zero."""
-    fast, slow = MODULES[module]
+def pytest_command(module: str) -> list[str]:
     cache = ["-p", "no:cacheprovider"] if module in SET_MODULES else ["-o", f"cache_dir={OUT / 'pytest_cache'}"]
-    base = [str(BIN / "python"), "-m", "pytest", "-x", "-q", "--no-header", "-p", "no:randomly", *cache]
-    status = subprocess.run([*base, "-m", "not slow", *fast], cwd=ROOT).returncode
-    if status == 0 and slow:
-        keywords = ["-k", SLOW_KEYWORDS[module]] if module in SLOW_KEYWORDS else []
-        status = subprocess.run([*base, "-m", "slow", *keywords, *slow], cwd=ROOT).returncode
-        status = 0 if status == 5 else status  # no slow test in those files: nothing more to run
-    return status
+    return [str(BIN / "python"), "-m", "pytest", "-q", "--no-header", "-p", "no:randomly", *cache]
+
+
+def parts(module: str) -> dict[str, tuple[list[str], list[str]]]:
+    """The test command's two parts (options, files): the module's test files without their slow tests, then the slow tests of its own."""
+    fast, slow = MODULES[module]
+    keywords = ["-k", SLOW_KEYWORDS[module]] if module in SLOW_KEYWORDS else []
+    return {"fast": (["-m", "not slow"], fast), "slow": (["-m", "slow", *keywords], slow)}
+
+
+def test(module: str, full: bool = False) -> int:
+    """The test command of one mutant: 0 if the module's tests pass (the mutant survives), else non-zero.
+
+    The fast part with -x, then, only if it passed, the slow part. Unless ``full``, each part runs only the
+    tests that execute the mutated lines on the unmutated source (:func:`select`); a mutant no test reaches
+    survives without a run.
+    """
+    chosen = None if full else select(module)
+    if chosen is not None and not any(ids is None or ids for ids in chosen.values()):
+        print(f"mutation.py: no test of {module} executes the mutated lines: survives without a run", flush=True)
+        return 0
+    for part, (options, files) in parts(module).items():
+        ids = files if chosen is None or chosen[part] is None else chosen[part]
+        if not ids:
+            continue
+        status = subprocess.run([*pytest_command(module), "-x", *options, *ids], cwd=ROOT).returncode
+        if status == 4 and ids is not files:  # a test id pytest cannot find (renamed?): the whole part instead
+            status = subprocess.run([*pytest_command(module), "-x", *options, *files], cwd=ROOT).returncode
+        status = 0 if status == 5 else status  # no test in that part (a file without slow tests): nothing to run
+        if status != 0:
+            return status
+    return 0
+
+
+def stem(module: str) -> str:
+    return module.replace("/", ".")
+
+
+def tests_hash(module: str) -> str:
+    """What the line map depends on besides the module's source: the test files, conftest, the plugin, pytest's settings."""
+    fast, slow = MODULES[module]
+    files = sorted({*fast, *slow, "tests/conftest.py", "scripts/mutation_coverage.py", "pyproject.toml"})
+    return hashlib.sha256(b"".join((ROOT / f).read_bytes() for f in files)).hexdigest()
+
+
+def line_map(module: str) -> dict:
+    """Which tests of each part execute each line of the unmutated module (coverage, per-test contexts), cached.
+
+    Written to ``results/mutation/{module}.lines.json`` with the source and test files it was made from, and
+    made again when either changed. A line run at import or collection (a ``def``, a default, a class
+    body: every test depends on it) is listed as imported.
+    """
+    from coverage import CoverageData
+
+    path, source = OUT / f"{stem(module)}.lines.json", (ROOT / "src" / "dualstage" / f"{module}.py").read_text()
+    if path.exists():
+        old = json.loads(path.read_text())
+        if old["source"] == source and old["tests"] == tests_hash(module):
+            return old
+    print(f"mutation.py: mapping the lines of {module} to the tests that run them (coverage, once) ...", flush=True)
+    made = {"source": source, "tests": tests_hash(module), "parts": {}}
+    ran_file = OUT / f"{stem(module)}.tests.json"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT / "src"), str(ROOT / "scripts")]), "MUTATION_COVERAGE_TESTS": str(ran_file)}
+    for part, (options, files) in parts(module).items():
+        made["parts"][part] = {"order": [], "lines": {}, "imported": []}
+        if not files:
+            continue
+        data_file = OUT / f"{stem(module)}.{part}.coverage"
+        data_file.unlink(missing_ok=True)
+        include = ROOT / "src" / "dualstage" / f"{module}.py"
+        command = [BIN / "python", "-m", "coverage", "run", f"--data-file={data_file}", f"--include={include}", "-m", "pytest"]
+        status = subprocess.run([*command, *pytest_command(module)[3:], "-p", "mutation_coverage", *options, *files], cwd=ROOT, env=env).returncode
+        if status not in (0, 5):
+            raise SystemExit(f"mutation.py: the {part} tests of {module} fail under coverage (exit {status}); fix them first")
+        ran = json.loads(ran_file.read_text())["tests"]
+        order = list(ran)  # the order they ran in (a module's fixtures are set up once)
+        index = {t: i for i, t in enumerate(order)}
+        users = collections.defaultdict(set)  # fixture -> the tests that use it (it ran in the first one's setup only)
+        for t, fixtures in ran.items():
+            for name in fixtures:
+                users[name].add(index[t])
+        data = CoverageData(basename=str(data_file))
+        data.read()
+        measured = [f for f in data.measured_files() if Path(f).resolve() == include.resolve()]
+        lines, imported = {}, []
+        for lineno, contexts in (data.contexts_by_lineno(measured[0]) if measured else {}).items():
+            chosen = set()
+            for context in contexts:
+                if context.startswith("test:"):
+                    chosen.add(index[context[len("test:") :]])
+                elif context.startswith("fixture:"):
+                    chosen |= users[context[len("fixture:") :]]
+                else:
+                    imported.append(lineno)
+            lines[str(lineno)] = sorted(chosen)
+        made["parts"][part] = {"order": order, "lines": lines, "imported": sorted(imported)}
+        data_file.unlink()
+    path.write_text(json.dumps(made))
+    return made
+
+
+def changed_lines(before: str, after: str) -> set[int]:
+    """The lines of ``before`` (1-based) that ``after`` changes."""
+    out = set()
+    for tag, i1, i2, _, _ in difflib.SequenceMatcher(None, before.splitlines(), after.splitlines(), autojunk=False).get_opcodes():
+        if tag != "equal":
+            out.update(range(i1 + 1, i2 + 1) if i2 > i1 else [i1])
+    return out
+
+
+def reached_lines(source: str, changed: set[int], module: str) -> set[int] | None:
+    """The lines whose execution runs the changed lines: their whole statements (a multi-line one, a compound
+    statement's header with its decorators), and for a line in a numba-compiled function, which coverage
+    cannot see, the statements that call that function. None if such a function is called from another module.
+    """
+    tree = ast.parse(source)
+    spans = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.stmt):
+            start = min([node.lineno] + [d.lineno for d in getattr(node, "decorator_list", [])])
+            body = getattr(node, "body", None)
+            spans.append((start, max(node.lineno, body[0].lineno - 1) if isinstance(body, list) and body else node.end_lineno))
+    compiled = [
+        f for f in ast.walk(tree)
+        if isinstance(f, ast.FunctionDef) and any("jit" in ast.unparse(d) for d in f.decorator_list)
+    ]  # fmt: skip
+    others = [p.read_text() for p in (ROOT / "src" / "dualstage").rglob("*.py") if p.resolve() != (ROOT / "src" / "dualstage" / f"{module}.py").resolve()]
+    out, todo, seen = set(), sorted(changed), set()
+    while todo:
+        line = todo.pop()
+        if line in seen:
+            continue
+        seen.add(line)
+        kernel = next((f for f in compiled if f.body[0].lineno <= line <= f.end_lineno), None)
+        if kernel is not None:
+            if any(re.search(rf"\b{kernel.name}\b", text) for text in others):
+                return None
+            todo += [n.lineno for n in ast.walk(tree) if getattr(n, "id", getattr(n, "attr", None)) == kernel.name and not kernel.lineno <= n.lineno <= kernel.end_lineno]
+            continue
+        inside = [(b - a, a, b) for a, b in spans if a <= line <= b]
+        _, a, b = min(inside, default=(0, line, line))
+        out.update(range(a, b + 1))
+    return out
+
+
+def select(module: str) -> dict[str, list[str] | None] | None:
+    """The tests of each part that execute the mutated lines on the unmutated source (None: the whole part).
+
+    None for the whole command: no line map, a map of other tests, the unmutated source (the baseline), or
+    a line run at import (every test depends on it) or of a compiled function called from elsewhere.
+    """
+    path = OUT / f"{stem(module)}.lines.json"
+    if not path.exists():
+        return None
+    made = json.loads(path.read_text())
+    if made["tests"] != tests_hash(module):
+        print(f"mutation.py: {path.name} is of other test files: the whole command", flush=True)
+        return None
+    changed = changed_lines(made["source"], (ROOT / "src" / "dualstage" / f"{module}.py").read_text())
+    lines = reached_lines(made["source"], changed, module) if changed else None
+    if lines is None:
+        return None
+    out = {}
+    for part, m in made["parts"].items():
+        chosen = set().union(*(m["lines"].get(str(line), []) for line in lines))
+        out[part] = None if lines & set(m["imported"]) else [m["order"][i] for i in sorted(chosen)]
+    return out
 
 
 def sample(db: Path, size: int, seed: int) -> None:
@@ -210,6 +373,8 @@ def run(module: str, execute: bool = True, size: int | None = None, seed: int = 
         subprocess.run([BIN / "cosmic-ray", "init", cfg, db], check=True, cwd=ROOT)
         subprocess.run([BIN / "cr-filter-operators", db, cfg], check=True, cwd=ROOT)
         subprocess.run([BIN / "cr-filter-pragma", db], check=True, cwd=ROOT)
+    if execute:
+        line_map(module)
     if size is not None and execute:
         sample(db, size, seed)
     if retest:
@@ -258,15 +423,16 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--retest", action="store_true", help="run the surviving mutants of the sessions again (new tests)")
     parser.add_argument("--seed", type=int, default=0, help="the sample's seed (default 0)")
     parser.add_argument("--test", metavar="MODULE", help=argparse.SUPPRESS)  # one mutant's test command (cosmic-ray calls it)
+    parser.add_argument("--full", action="store_true", help=argparse.SUPPRESS)  # with --test: every test, no selection (to check it)
     args = parser.parse_args(argv)
     if args.test:
-        return test(args.test)
+        return test(args.test, args.full)
     if args.sample is not None and args.sample < 1:
         parser.error(f"--sample: must be >= 1 (got {args.sample})")
     unknown = sorted(set(args.modules) - set(MODULES))
     if unknown:
         parser.error(f"unknown module {unknown[0]!r} (known: {', '.join(MODULES)})")
-    if not (BIN / "cosmic-ray").exists():
+    if not (BIN / "cosmic-ray").exists() or subprocess.run([BIN / "python", "-c", "import coverage"], capture_output=True).returncode:
         lock = "requirements.lock" if sys.version_info[:2] == (3, 11) else "requirements-py%d.%d.lock" % sys.version_info[:2]
         pip = [BIN / "python", "-m", "pip", "install", "-q", "-c", ROOT / lock, "-r", ROOT / "requirements-mutation.lock"]
         subprocess.run(pip, check=True)
