@@ -19,7 +19,17 @@ sample's: reported with K and a 95 % Wilson interval, never as a full run.
 Each mutant's test command is ``scripts/mutation.py --test MODULE``: the
 module's test files without their slow tests first (``-x``: most mutants fail
 in seconds), then, only if all of that passed, the slow tests of the module's
-own test files. The admissible sets the tests build are kept in a pytest cache
+own test files. Of each part it runs only the tests that execute the mutated
+lines on the unmutated source: a map from each line of the module to those
+tests is made once per source and test files (``coverage run`` with a
+context per test and per fixture, ``scripts/mutation_coverage.py``; a
+module- or session-scoped fixture's lines count for every test that uses it)
+and kept in ``results/mutation/{module}.lines.json``. A line run at import or
+collection (a ``def`` and its defaults, a module constant, a class body)
+selects the whole part; a line of a numba-compiled function (which coverage
+cannot see) selects the tests that run its callers; a mutant no test
+executes survives without a run. ``--test MODULE --full`` runs the whole
+command (benchmarks/bench_mutation.py compares the two). The admissible sets the tests build are kept in a pytest cache
 of the mutation runs (``results/mutation/pytest_cache``, keyed by the source of
 the modules that compute them, as ``tests/conftest.py`` does), so a mutant of
 ``simulate`` does not rebuild them; a mutant of ``sets`` changes that source

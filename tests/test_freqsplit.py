@@ -157,3 +157,25 @@ def test_the_tuned_split_tries_rates_from_the_slowest_that_fits_the_time_limit_t
     rates = sorted({c.rate for c in tried})
     J, T = len(small_pattern), cfg.simulation.time_limit_s
     np.testing.assert_allclose(rates, np.geomspace(J / (0.9 * T), 1 / cfg.timing.Tf, 5), rtol=1e-12)
+
+
+def test_parameters_are_frozen_and_hashable():
+    """A controller's parameters are part of the validated configuration: they cannot change after the check."""
+    from dualstage.controllers.freqsplit import TunedParams
+
+    for params in (Params(), TunedParams()):
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            params.order = 3
+        assert hash(params) == hash(dataclasses.replace(params))
+
+
+def test_the_tuned_defaults_are_the_shipped_entry(cfg):
+    """An entry without parameters is the shipped freqsplit_tuned (the pausing variant, the same grid): config.yaml
+    and TunedParams's defaults say the same."""
+    from dualstage.controllers.freqsplit import TunedParams
+
+    def fields(params):
+        return {k: tuple(v) if isinstance(v, list) else v for k, v in dataclasses.asdict(params).items()}
+
+    assert fields(TunedParams()) == fields(cfg.controllers["freqsplit_tuned"].params)
+    assert TunedParams().pause is True

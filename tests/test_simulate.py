@@ -10,7 +10,7 @@ import scipy.linalg
 
 from dualstage.controllers.base import Controller, Decision
 from dualstage.plant import slow_stage
-from dualstage.simulate import GREEDY, TickModel, machine, simulate
+from dualstage.simulate import GREEDY, OUTPUTS, TickModel, excess, initial_state, machine, simulate
 
 
 def exact_step(cfg, dt, axis=0):
@@ -250,3 +250,164 @@ def test_after_the_last_point_the_fast_stage_stays_at_it():
         want = lag * want + (1 - lag) * u
     np.testing.assert_allclose(yf, want, rtol=0, atol=1e-15)
     assert fast_max == pytest.approx(want[0], abs=1e-15)
+
+
+def test_excess_is_the_largest_violation_per_output_over_ticks_and_axes():
+    """Per output (position, velocity, acceleration): the largest of z - hi and lo - z over every tick and both axes."""
+    z = np.random.default_rng(7).normal(size=(6, 2, 3))
+    lo, hi = np.array([-0.5, -1.0, -2.0]), np.array([0.4, 0.9, 1.5])
+    got = excess(z, lo, hi, "tf")
+    assert [name for name, _ in got] == [f"excess_{q}_tf" for q in OUTPUTS]
+    for i, (_, value) in enumerate(got):
+        assert value == max(max(z[k, a, i] - hi[i], lo[i] - z[k, a, i]) for k in range(6) for a in range(2))
+
+
+def test_machining_nothing_reports_no_tool_error_and_strokes_are_per_axis():
+    """A step that machines no point has a tool error of 0 (not a leftover); the strokes are (count, 2), one column an axis."""
+    pos = np.zeros((5, 2))
+    _, ticks, strokes, _, tool_error, _, _ = machine(pos, np.array([[1.0, 1.0]]), 0, 0.045, np.zeros(2), 0.5, GREEDY)
+    assert len(ticks) == 0 and strokes.shape == (0, 2) and tool_error == 0.0
+    _, ticks, strokes, _, tool_error, _, _ = machine(pos, np.array([[0.01, -0.02], [0.0, 0.03]]), 0, 0.045, np.zeros(2), 0.5, GREEDY)
+    np.testing.assert_array_equal(strokes, [[0.01, -0.02], [0.0, 0.03]])  # c_j - y_s per axis, y_s = 0
+    j, ticks, _, fast_max, tool_error, _, _ = machine(np.zeros((1, 2)), np.zeros((1, 2)), 0, 0.045, np.zeros(2), 0.5, GREEDY)
+    assert j == 0 and len(ticks) == 0 and fast_max == 0.0 and tool_error == 0.0  # no tick at all: maxima over nothing are 0
+    j, ticks, *_ = machine(np.zeros((11, 2)), np.zeros((12, 2)), 0, 0.045, np.zeros(2), 0.5, 10)  # 10 planned of 10 ticks
+    assert j == 10 and list(ticks) == list(range(1, 11))  # the default schedule: one a tick, to the last
+
+
+def test_path_lengths_are_per_axis(cfg, small_reference):
+    """path_x and path_y are each axis's own travel on the T_f grid: a run that moves x only has path_y 0."""
+    start = small_reference[0]
+    target = start + np.array([0.002, 0.0])
+    short = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, time_limit_s=20 * cfg.timing.Ts))
+    run = simulate(Replay([target]), np.array([target + 1.0]), small_reference, short)  # a point never in reach
+    assert run.steps["path_y"].sum() <= 1e-9  # rounding only (the y state at rest drifts by ~1e-15 a tick)
+    assert 0.0019 < run.steps["path_x"].sum() < 0.0021  # 2 mm, with at most a small overshoot
+
+
+def test_a_point_exactly_delta_away_is_within_the_stroke():
+    """The stroke is closed (eq. 11: |c_j - y_s| <= delta on each axis): a point exactly delta away on x, on y or both is machined."""
+    delta = 0.045
+    for point in ([delta, 0.0], [0.0, -delta], [delta, delta]):
+        j, ticks, _, _, _, violations, _ = machine(np.zeros((3, 2)), np.array([point]), 0, delta, np.zeros(2), 0.0, GREEDY)
+        assert j == 1 and list(ticks) == [1] and violations == 0
+        j, ticks, _, _, _, violations, _ = machine(np.zeros((3, 2)), np.array([point]), 0, delta, np.zeros(2), 0.0, 1)
+        assert j == 1 and violations == 0  # planned: machined on tick 1, in reach
+
+
+def test_a_plan_ending_before_the_next_point_machines_nothing(cfg, planned_cfg, small_pattern, small_reference):
+    """In planned mode a plan whose end is before the next point (j_end < j) is a count of 0, not greedy machining:
+    the same controller, in reach of the first point, machines it in greedy mode and nothing in planned mode."""
+
+    class Behind(Replay):
+        def step(self, obs):
+            return Decision(command=small_reference[0], status="optimal", planned=np.array([obs.j, obs.j - 1]))
+
+    for base, want_any in ((planned_cfg, False), (cfg, True)):
+        short = dataclasses.replace(base, simulation=dataclasses.replace(base.simulation, time_limit_s=5 * base.timing.Ts))
+        run = simulate(Behind([small_reference[0]]), small_pattern, small_reference, short)
+        assert (len(run.machined["j"]) > 0) == want_any
+
+
+def test_the_controller_measures_the_state_with_the_configured_noise(cfg, small_pattern, small_reference):
+    """simulation.noise: the controller sees the true state plus Gaussian noise of the configured std, per state."""
+    sim = cfg.simulation
+    noise = dataclasses.replace(sim.noise, position=1e-5, velocity=0.0, seed=3)
+    noisy = dataclasses.replace(cfg, simulation=dataclasses.replace(sim, noise=noise, time_limit_s=200 * cfg.timing.Ts))
+    seen = []
+
+    class Watch(Replay):
+        def step(self, obs):
+            seen.append(obs.x.copy())
+            return super().step(obs)
+
+    run = simulate(Watch([small_reference[0]]), np.array([small_reference[0] + 1.0]), small_reference, noisy)
+    measured = np.array(seen)  # (steps, 2 axes, states)
+    error = measured[:, :, 0] - np.column_stack([run.steps["yx"], run.steps["yy"]])
+    assert 0.8e-5 < error.std() < 1.2e-5 and abs(error.mean()) < 0.3e-5  # 400 draws: the std within ~7 % (3 sigma)
+    # seeded: the first step's error is the generator's first draw (both axes, both states) times the std
+    np.testing.assert_allclose(error[0], np.random.default_rng(3).normal(size=(2, 2))[:, 0] * 1e-5, rtol=1e-9, atol=1e-15)
+    assert np.abs(measured[:, :, 1]).max() < 1e-9  # no velocity noise: at rest (held), to rounding
+
+
+def test_the_fine_grid_maxima_are_of_velocity_and_acceleration(cfg, ecg_run):
+    """vel_max_tf and acc_max_tf are the largest |velocity| and |acceleration| on the T_f grid: every T_p instant is within
+    T_f / 2 of a tick, so the fine grid's maximum is at least the T_p instants' less what changes in T_f / 2."""
+    steps, Tf = ecg_run.steps, cfg.timing.Tf
+    a_max = max(-cfg.limits.acceleration[0], cfg.limits.acceleration[1])
+    assert np.all(steps["vel_max_tf"] >= steps["vel_max_tp"] - a_max * Tf / 2)
+    assert np.all(steps["vel_max_tf"] <= max(-cfg.limits.velocity[0], cfg.limits.velocity[1]) * (1 + 1e-9))
+    assert np.all(steps["acc_max_tf"] <= a_max * (1 + 1e-9))
+    # the acceleration moves little in T_f / 2 (T_f = T_s / 500): a thousandth of its range is ample
+    assert np.all(steps["acc_max_tf"] >= steps["acc_max_tp"] - 1e-3 * a_max)
+
+
+def test_the_run_starts_at_rest_at_the_first_reference_point(cfg):
+    """initial_state: each axis at rest at c-hat_1 (position, zero velocity), not at a later reference point."""
+    reference = np.array([[0.01, -0.02], [0.03, 0.04], [0.05, 0.06]])
+    np.testing.assert_array_equal(initial_state(reference), [[0.01, 0.0], [-0.02, 0.0]])
+    np.testing.assert_array_equal(initial_state(reference, cfg)[:, 0], reference[0])
+    # a model of another order (the resonant example, fourth order): each axis at rest in its own model's state,
+    # dx/dt = A x + B u = 0 for the held command u = c-hat_1, with output c-hat_1
+    from dualstage.config import load_config
+    from dualstage.plant import axis_models
+
+    resonant = load_config("config/examples/resonant_stage.yaml")
+    X = initial_state(reference, resonant)
+    for a, model in enumerate(axis_models(resonant)):
+        sys = slow_stage(model)
+        x = X[a, : sys.nstates]
+        np.testing.assert_allclose(np.asarray(sys.A) @ x + np.asarray(sys.B)[:, 0] * reference[0, a], 0.0, atol=1e-9)
+        assert np.asarray(sys.C)[0] @ x == pytest.approx(reference[0, a], abs=1e-12)
+
+
+def test_an_empty_schedule_of_ticks_plans_nothing():
+    """A plan of no points comes with no ticks: accepted (nothing machined), not an index error."""
+    pos = np.column_stack([np.linspace(0.0, 0.01, 11), np.zeros(11)])
+    j, ticks, *_ = machine(pos, np.zeros((3, 2)), 1, 0.045, np.zeros(2), 0.0, 0, np.array([], dtype=np.int64))
+    assert j == 1 and len(ticks) == 0
+
+
+def test_the_logged_solve_time_is_the_controllers_step(cfg, small_pattern, small_reference):
+    """solve_s is how long controller.step took (here a step that sleeps 5 ms), not a clock reading."""
+    import time
+
+    class Slow(Replay):
+        def step(self, obs):
+            time.sleep(0.005)
+            return super().step(obs)
+
+    short = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, time_limit_s=2 * cfg.timing.Ts))
+    run = simulate(Slow([small_reference[0]]), np.array([small_reference[0] + 1.0]), small_reference, short)
+    assert np.all((run.steps["solve_s"] >= 0.005) & (run.steps["solve_s"] < 5.0))
+
+
+def test_the_prediction_instant_maxima_cover_the_logged_samples(cfg, ecg_run):
+    """vel_max_tp and acc_max_tp are the largest |velocity| and |acceleration| at a step's T_p instants: at least those of
+    the samples logged at its instants 0..N-1 (the left limit at instant N may add to them)."""
+    N, samples, steps = cfg.timing.N, ecg_run.samples, ecg_run.steps
+    for q, column in (("vel", "yd"), ("acc", "ydd")):
+        logged = np.maximum(np.abs(np.asarray(samples[f"{column}x"])), np.abs(np.asarray(samples[f"{column}y"]))).reshape(-1, N).max(axis=1)
+        assert np.all(steps[f"{q}_max_tp"] >= logged)
+
+
+def test_the_progress_bar_counts_the_points_machined(cfg, small_pattern, small_reference, monkeypatch):
+    """With ``progress`` the bar advances by the points each step machined: it ends at the number machined."""
+    import tqdm
+
+    counted = []
+
+    class Bar:
+        def __init__(self, total, **kwargs):
+            assert total == len(small_pattern)
+
+        def update(self, n):
+            counted.append(n)
+
+        def close(self):
+            pass
+
+    monkeypatch.setattr(tqdm, "tqdm", Bar)
+    short = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, time_limit_s=20 * cfg.timing.Ts))
+    run = simulate(Replay([small_reference[0]]), small_pattern, small_reference, short, progress=True)
+    assert len(counted) == len(run.steps["k"]) and sum(counted) == len(run.machined["j"]) > 0
