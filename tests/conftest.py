@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import hashlib
+import os
 from pathlib import Path
 
 import pytest
@@ -44,32 +47,63 @@ def small_reference(cfg, small_pattern):
 SET_SOURCES = ("sets.py", "plant.py", "realization.py")
 
 
-def cached_resources(cfg, request):
-    """Admissible sets of ``cfg`` computed once for the whole session, and kept between sessions in pytest's cache.
+def set_folder(request):
+    """Where the session keeps the sets it computes, shared by the xdist workers of a run.
+
+    pytest's cache (``.pytest_cache/d/dualstage-sets/``) keeps them between sessions; with
+    ``-p no:cacheprovider`` (as in CI's fast runs) the run's own temporary folder does, so every set is
+    computed afresh, but once per run rather than once per worker.
+    """
+    cache = getattr(request.config, "cache", None)
+    if cache is not None:
+        return cache.mkdir("dualstage-sets")
+    base = request.getfixturevalue("tmp_path_factory").getbasetemp()
+    folder = (base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base) / "dualstage-sets"  # a worker's basetemp is popen-gwN/ in the run's
+    folder.mkdir(exist_ok=True)
+    return folder
+
+
+@contextlib.contextmanager
+def locked(path):
+    """Hold an exclusive lock on ``path`` + ".lock": one xdist worker computes a shared file, the others wait for it."""
+    with open(f"{path}.lock", "w") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
+def cached_set(request, cfg, nbar=None, axis=0, compute=None):
+    """The admissible set of ``cfg`` (``sets.admissible_set(cfg, nbar, axis)``, or ``compute()``), computed once
+    for the whole run (every xdist worker) and kept in :func:`set_folder`.
 
     A cached set is keyed by its parameters and by the source of the modules
-    that compute it, so an edit there recomputes it; ``-p no:cacheprovider``
-    (as in CI) computes every set afresh.
+    that compute it, so an edit there recomputes it; it is checked against
+    the configuration as a --set-file is.
     """
+    from dualstage import sets
+
+    nbar = cfg.governor.nbar if nbar is None else nbar
+    package = Path(dualstage.__file__).parent
+    code = hashlib.sha256(b"".join((package / name).read_bytes() for name in SET_SOURCES)).hexdigest()[:12]
+    path = set_folder(request) / f"nbar{nbar}-{sets.params_signature(sets.set_params(cfg, nbar, axis))}-{code}.npz"
+    with locked(path):
+        if not path.exists():
+            sets.save(compute() if compute else sets.admissible_set(cfg, nbar, axis), path)  # atomically: never half a file
+    aset = sets.load(path)
+    sets.check_params(aset.params, sets.set_params(cfg, nbar, axis), path)
+    return aset
+
+
+def cached_resources(cfg, request):
+    """The sets of ``cfg`` for controllers, each from :func:`cached_set`."""
     from dualstage.controllers import Resources
 
     class CachedResources(Resources):
         def compute(self, nbar, axis):
-            from dualstage import sets
+            return cached_set(request, cfg, nbar, axis, compute=lambda: super(CachedResources, self).compute(nbar, axis))
 
-            path = folder / f"nbar{nbar}-{sets.params_signature(sets.set_params(cfg, nbar, axis))}-{code}.npz"
-            if not path.exists():
-                sets.save(super().compute(nbar, axis), path)
-            aset = sets.load(path)
-            sets.check_params(aset.params, sets.set_params(cfg, nbar, axis), path)  # as a --set-file is checked
-            return aset
-
-    cache = getattr(request.config, "cache", None)
-    if cache is None:
-        return Resources(cfg)
-    folder = cache.mkdir("dualstage-sets")
-    package = Path(dualstage.__file__).parent
-    code = hashlib.sha256(b"".join((package / name).read_bytes() for name in SET_SOURCES)).hexdigest()[:12]
     return CachedResources(cfg)
 
 

@@ -243,3 +243,22 @@ def test_a_higher_order_stage_gets_the_margins_of_the_ecg_s_horizon():
         assert a.fun == pytest.approx(b.fun, rel=1e-7, abs=1e-9)
         if direction is start:
             assert -a.fun == pytest.approx(sets.bounds_at_instants(c)[1][2], rel=1e-9)
+
+
+@pytest.mark.slow  # three MPC models and two sets: seconds
+def test_axes_with_one_model_share_one_mpc_model(cfg, resources):
+    """The default axes share a slow-stage model: the y axis gets the x axis's MPC model, built once, and it is the
+    model the y axis builds by itself; axes that differ get each its own (a short horizon keeps the builds quick)."""
+    from dualstage.config import load_config
+    from dualstage.controllers import Resources
+    from dualstage.controllers.mpc import mpc_model
+
+    params = Params(horizon=3)
+    shared = make("mpc", "mpc", params, cfg, resources)
+    assert shared.models[1] is shared.models[0]
+    alone = mpc_model(cfg, params, resources.admissible_set(0, 1), 1)
+    for field in ("Gx", "Gu", "g", "pos_x", "pos_u", "box_x", "box_u"):
+        np.testing.assert_array_equal(getattr(alone, field), getattr(shared.models[1], field))
+    differ = load_config(overrides={"plant.slow_y": {"model": "second_order", "natural_frequency_hz": 2.5, "damping": 1.0}})
+    own = make("mpc", "mpc", params, differ, Resources(differ))
+    assert own.models[1] is not own.models[0] and not np.array_equal(own.models[1].pos_u, own.models[0].pos_u)

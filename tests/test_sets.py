@@ -30,8 +30,10 @@ def small_cfg(request):
 
 
 @pytest.fixture(scope="module")
-def aset(small_cfg):
-    return sets.admissible_set(small_cfg)
+def aset(small_cfg, request):
+    from conftest import cached_set
+
+    return cached_set(request, small_cfg)  # once per run, not once per xdist worker
 
 
 class Simulator:

@@ -137,5 +137,8 @@ class BoundedTrackingErrorMPC(PlanningController):
 
     def __init__(self, name, params, cfg, resources):
         super().__init__(name, params, cfg, resources)
-        self.models = [mpc_model(cfg, params, resources.admissible_set(0, a), a) for a in range(2)]
+        from ..sets import set_axes
+
+        built = {a: mpc_model(cfg, params, resources.admissible_set(0, a), a) for a in set_axes(cfg)}
+        self.models = [built.get(a, built[0]) for a in range(2)]  # axes with one model share it, as their sets do: built once
         self.setup([mpc_plan(m, params) for m in self.models])
