@@ -126,3 +126,38 @@ def ecg_run(cfg, small_pattern, small_reference, resources):
     from dualstage import experiment
 
     return experiment.run(cfg, small_pattern, "ecg", source="small.csv", reference=small_reference, resources=resources)
+
+
+def configured(cfg, kind):
+    """The configured controller of this kind, or the kind with default parameters: (name, params)."""
+    from dualstage.controllers import REGISTRY
+
+    for spec in cfg.controllers.values():
+        if spec.kind == kind:
+            return spec.name, spec.params
+    return kind, REGISTRY[kind].Params()
+
+
+@pytest.fixture(scope="session")
+def prepared(cfg, resources, small_pattern, small_reference):
+    """``prepared(kind)``: the configured controller of ``kind``, made, tuned and reset on the small pattern once
+    per session (xdist worker), and tune's record. Making and tuning cost seconds for some (the offline plan: four
+    closed-loop warm runs and its LPs; the MPC's rows; a rate search): the tests that only step or run it share it
+    (each run resets it; their xdist_group keeps them on one worker)."""
+    from dualstage.controllers import Problem, make
+    from dualstage.simulate import initial_state
+
+    made = {}
+
+    def get(kind):
+        if kind not in made:
+            name, params = configured(cfg, kind)
+            ctrl = make(name, kind, params, cfg, resources)
+            problem = Problem(points=small_pattern, reference=small_reference, x0=initial_state(small_reference))
+            record = ctrl.tune(problem)  # the pre-run hook, in the order dualstage.experiment calls it
+            ctrl.reset(problem)
+            made[kind] = ctrl, record
+        return made[kind]
+
+    return get
+

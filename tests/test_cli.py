@@ -137,6 +137,18 @@ def test_reference_table(tmp_path):
     assert (t.travel_rel_diff < 1e-7).all()
 
 
+@pytest.fixture(scope="module")
+def set_file(tmp_path_factory, cfg, resources):
+    """The default nbar = 40 set as an artifact (`dualstage sets` writes the same file): the runs below that are not
+    about the set load it with --set-file instead of computing it in process, seconds each (test_run_writes_a_run_directory
+    computes it)."""
+    from dualstage import sets
+
+    path = tmp_path_factory.mktemp("set") / "nbar40.npz"
+    sets.save(resources.admissible_set(cfg.governor.nbar), path)
+    return str(path)
+
+
 @pytest.mark.slow
 def test_run_writes_a_run_directory(tmp_path, small_pattern):
     pat = tmp_path / "p.csv"
@@ -215,12 +227,12 @@ def test_interrupted_run_leaves_no_run_directory(tmp_path, sig):
 
 
 @pytest.mark.slow
-def test_incomplete_run_says_so_and_fails_unless_allowed(tmp_path, small_pattern):
+def test_incomplete_run_says_so_and_fails_unless_allowed(tmp_path, small_pattern, set_file):
     """Points left at the time limit: INCOMPLETE on the summary line, exit 3; --allow-incomplete exits 0.
     The run directory is written either way (the comparison still gets its row)."""
     pat = tmp_path / "p.csv"
     write_csv(pat, small_pattern[:120])
-    short = ("--set", "simulation.time_limit_s=0.5")
+    short = ("--set", "simulation.time_limit_s=0.5", "--set-file", set_file)
     out = tmp_path / "stuck"
     r = run("run", "--pattern", str(pat), "--controller", "ecg", "--out", str(out), "--no-recording", *short)
     assert r.returncode == 3, r.stderr
@@ -233,7 +245,7 @@ def test_incomplete_run_says_so_and_fails_unless_allowed(tmp_path, small_pattern
 
 
 @pytest.mark.slow
-def test_quiet_and_verbose(tmp_path):
+def test_quiet_and_verbose(tmp_path, set_file):
     """--quiet: nothing but errors; default: the result on stdout and 'done in' on stderr; --verbose: details."""
     out = str(tmp_path / "p.csv")
     args = ["pattern", "--family", "spiral", "--param", "n_points=100", "--out", out]
@@ -241,7 +253,7 @@ def test_quiet_and_verbose(tmp_path):
     assert quiet.returncode == normal.returncode == verbose.returncode == 0
     assert quiet.stdout == "" and quiet.stderr == ""
     assert "100 points (spiral)" in normal.stdout and "dualstage pattern: done in" in normal.stderr
-    r = run("run", "--pattern", out, "--controller", "ecg", "--out", str(tmp_path / "r"), "--no-recording", "-v")
+    r = run("run", "--pattern", out, "--controller", "ecg", "--out", str(tmp_path / "r"), "--no-recording", "-v", "--set-file", set_file)
     assert "machining 100 points" in r.stderr and "controller parameters:" in r.stderr  # DEBUG only with -v
 
 

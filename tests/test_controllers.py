@@ -8,43 +8,39 @@ import numpy as np
 import pytest
 
 from dualstage import experiment
-from dualstage.config import ControllerSpec, load_config
+from dualstage.config import load_config
 from dualstage.controllers import REGISTRY, Decision, Observation, Problem, make, params_from
 from dualstage.errors import ConfigError
 from dualstage.simulate import initial_state
 
 
 SLOW_KINDS = {"mpc", "offline", "freqsplit", "freqsplit_tuned"}  # seconds each: a large set, a whole-pattern LP, a rate search
-KINDS = [pytest.param(k, marks=pytest.mark.slow) if k in SLOW_KINDS else k for k in sorted(REGISTRY)]
-
-
-def configured(cfg, kind):
-    """The configured controller of this kind, or the kind with default parameters."""
-    for spec in cfg.controllers.values():
-        if spec.kind == kind:
-            return spec.name, spec.params
-    return kind, REGISTRY[kind].Params()
+# the controllers `prepared` shares with test_offline / between the two contract tests: one xdist worker each
+SHARED = {"offline": "offline", "mpc": "mpc"}
+KINDS = [
+    pytest.param(k, marks=[pytest.mark.slow, *([pytest.mark.xdist_group(SHARED[k])] if k in SHARED else [])]) if k in SLOW_KINDS else k
+    for k in sorted(REGISTRY)
+]
 
 
 @pytest.mark.parametrize("kind", KINDS)
-def test_step_contract(kind, cfg, resources, small_pattern, small_reference):
-    name, params = configured(cfg, kind)
-    ctrl = make(name, kind, params, cfg, resources)
+def test_step_contract(kind, prepared, small_pattern, small_reference):
+    ctrl, record = prepared(kind)  # made, tuned and reset on the small pattern
     x0 = initial_state(small_reference)
     problem = Problem(points=small_pattern, reference=small_reference, x0=x0)
-    record = ctrl.tune(problem)  # the pre-run hook, in the order dualstage.experiment calls it
     assert record is None or {"parameter", "value", "completes", "history"} <= set(record)
-    ctrl.reset(problem)
+    ctrl.reset(problem)  # again: another test may have run it since
     d = ctrl.step(Observation(k=0, t=0.0, x=x0.copy(), j=0))
     assert isinstance(d, Decision) and isinstance(d.status, str)
     assert np.asarray(d.command).shape == (2,) and np.all(np.isfinite(d.command))
 
 
 @pytest.mark.parametrize("kind", KINDS)
-def test_runs_the_small_pattern(kind, cfg, resources, small_pattern, small_reference):
+def test_runs_the_small_pattern(kind, cfg, resources, prepared, small_pattern, small_reference):
     """Every controller makes progress; one that claims to enforce the constraints completes within them."""
-    name, params = configured(cfg, kind)
-    run = experiment.run(cfg, small_pattern, ControllerSpec(name, kind, params), reference=small_reference, resources=resources)
+    ctrl, _ = prepared(kind)  # the contract test's controller (an offline plan or the MPC's rows are not made again)
+    name = ctrl.name
+    run = experiment.run(cfg, small_pattern, ctrl, reference=small_reference, resources=resources)
     assert set(run.steps) >= {"k", "t", "vx", "vy", "yx", "yy", "j", "solve_s", "status"}
     assert run.info["controller"] == name and run.metrics["n_machined"] > 0
     if REGISTRY[kind].enforces_constraints:

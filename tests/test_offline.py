@@ -20,10 +20,17 @@ def planned_cfg(cfg):
     return dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, machining="planned"))
 
 
+# the tests of the planned small pattern share one plan (`prepared`, with test_controllers' contract tests): one worker
+pytestmark = pytest.mark.xdist_group("offline")
+
+
 @pytest.fixture(scope="module")
-def offline(planned_cfg, resources, small_pattern, small_reference):
-    spec = planned_cfg.controllers["offline"]
-    ctrl = make("offline", spec.kind, spec.params, planned_cfg, resources)
+def offline(planned_cfg, prepared, small_pattern, small_reference):
+    """The configured offline controller's plan of the small pattern, machined in planned mode. The plan does not
+    depend on the machining rule (Planner.reset: the same problem again is the same plan), so it is the one the
+    contract tests made (in greedy mode), not planned again."""
+    ctrl, _ = prepared("offline")
+    assert ctrl.name == "offline" and ctrl.params == planned_cfg.controllers["offline"].params
     run = simulate(ctrl, small_pattern, small_reference, planned_cfg)
     return ctrl, run
 

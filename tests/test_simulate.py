@@ -104,18 +104,22 @@ def check_on_fine_grid(cfg, run, pattern):
     tick_pos = np.empty((len(steps["k"]) * M, 2))
     for a, (y, v) in enumerate((("yx", "vx"), ("yy", "vy"))):
         A, B, C, D = exact_step(cfg, Tf, a)
+        # m ticks into a step, with its command u held from the state x: P[m] x + S[m] u (P[m] = A^m,
+        # S[m] = A^(m-1) B + ... + B), m = 0..M: every tick of a step at once, the last one t_k+1
+        P, S = np.empty((M + 1, *A.shape)), np.empty((M + 1, len(A)))
+        P[0], S[0] = np.eye(len(A)), 0.0
+        for m in range(M):
+            P[m + 1], S[m + 1] = A @ P[m], A @ S[m] + B
         x = np.linalg.solve(np.eye(len(A)) - A, B) * steps[y][0]  # at rest at the first logged position
         worst = -np.inf
         for k in range(len(steps["k"])):
             np.testing.assert_allclose(x[0], steps[y][k], atol=1e-12)
             u = steps[v][k]
-            for m in range(M):
-                z = C @ x + D * u
-                worst = max(worst, np.max(np.maximum(z - hi, lo - z)))
-                x = A @ x + B * u
-                tick_pos[k * M + m, a] = x[0]
-            z = C @ x + D * u  # left limit at t_k+1
-            worst = max(worst, np.max(np.maximum(z - hi, lo - z)))
+            X = P @ x + S * u  # (M + 1, n): the state at ticks 0..M of the step
+            Z = X @ C.T + D * u  # the outputs there, the last the left limit at t_k+1 (the step's own command)
+            worst = max(worst, np.max(np.maximum(Z - hi, lo - Z)))
+            tick_pos[k * M : (k + 1) * M, a] = X[1:, 0]
+            x = X[M]
         assert worst <= 0.0, f"constraint exceeded by {worst} on the T_f grid (axis {'xy'[a]})"
     ticks = np.round(machined["t"] / Tf).astype(int) - 1
     gap = np.abs(pattern[machined["j"]] - tick_pos[ticks]).max()
