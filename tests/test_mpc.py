@@ -13,6 +13,10 @@ from dualstage.controllers.mpc import Params
 from dualstage.governor import UNBOUNDED
 
 
+# the module's controller (its rows: seconds to build) is built once: the module on one xdist worker
+pytestmark = pytest.mark.xdist_group("mpc")
+
+
 @pytest.fixture(scope="module")
 def ctrl(cfg, resources):
     return make("mpc", "mpc", cfg.controllers["mpc"].params, cfg, resources)

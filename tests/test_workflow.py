@@ -12,7 +12,7 @@ import yaml
 
 from dualstage.config import load_config
 
-pytestmark = pytest.mark.slow  # a tiny pipeline end to end: about 3 minutes
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("workflow")]  # a tiny pipeline end to end, once: one xdist worker
 
 ROOT = Path(__file__).resolve().parents[1]
 SNAKEMAKE = str(Path(sys.executable).with_name("snakemake"))
