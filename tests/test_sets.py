@@ -545,12 +545,14 @@ def test_hull_vertices_bound_every_output_between_the_instants(points):
     assert np.median(loose[:, 1]) <= np.median(bulge[:, 1]) + 1e-12
 
 
-def test_hull_set_keeps_y_between_the_instants_without_margin(small_cfg):
+def test_hull_set_keeps_y_between_the_instants_without_margin(small_cfg, request):
     """Points of the hull's set stay in Y on a grid of T_p / 24 and at the block ends' left limits; the velocity and
     acceleration bounds are Y itself but for the verification's tolerance (no inter-sample margin), the position's
     shrunk by the chord bound a T_p^2 / 8; and some point nearly reaches the velocity limit (not vacuous)."""
+    from conftest import cached_set
+
     cfg = hull_cfg(small_cfg)
-    aset = sets.admissible_set(cfg)
+    aset = cached_set(request, cfg)  # at nbar = 40 the default's set: computed once per run
     margin = aset.z_hi - aset.z_hi_tight
     assert np.all(margin[1:] > 0) and np.all(margin[1:] <= 1e-4 * aset.z_hi[1:])
     assert margin[0] == pytest.approx(sets.chord_bound(cfg, 1), rel=1e-2)
@@ -574,11 +576,13 @@ def test_hull_on_a_higher_order_axis_falls_back_to_the_margins():
         sets.hull_maps(slow_stage(cfg.plant.slow), cfg.timing.Tp, 1)
 
 
-def test_hull_points_just_outside_a_facet_violate(small_cfg):
+def test_hull_points_just_outside_a_facet_violate(small_cfg, request):
     """A point of a loosened facet (rows loosened by 1e-4 one at a time) breaks the bounds at a vertex (the states
     at the T_p instants simulated, the package's vertex maps applied) or V': no hull row is needlessly tight."""
+    from conftest import cached_set
+
     cfg = hull_cfg(small_cfg)
-    aset = sets.admissible_set(cfg)
+    aset = cached_set(request, cfg)
     Gx, Gv = sets.offset_maps(cfg)
     q = len(Gx) - 1
     sim = Simulator(cfg, fine=1)
