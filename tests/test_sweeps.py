@@ -13,6 +13,7 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
+import pandas as pd
 import pytest
 import yaml
 
@@ -274,3 +275,20 @@ def test_every_shipped_sweep_point_admits_its_steady_states(path):
         for point in sweeps.expand(cfg, name).points:
             lo, hi = sets.bounds_at_instants(point.cfg)
             assert lo[0] < point.cfg.reference_range[0] and point.cfg.reference_range[1] < hi[0], point.values
+
+
+def test_figure_draws_no_axis_for_a_key_with_one_value(tmp_path):
+    """A key the grid holds at one value is named in the title, not drawn as a degenerate column of panels."""
+    import matplotlib.image
+
+    def rows(grid):
+        sweep = sweeps.expand(with_sweep(grid=grid), "s").sweep
+        values = sweeps.point_values(sweep, {})
+        df = pd.DataFrame([{**v, "pattern": "paper_like", "controller": "ecg", "n_machined": 4, "n_points": 4, "complete": True,
+                            "machining_time_s": 30.0 + i, "lower_bound_s": 10.0, "controller_median_ms": 0.2,
+                            "controller_p99_ms": 0.5, "set_s": 1.0} for i, v in enumerate(values)])  # fmt: skip
+        return matplotlib.image.imread(sweeps.figure(df, sweep, tmp_path / f"{len(grid)}.png")).shape[1]
+
+    one = rows({"stroke.delta": [0.02, 0.03]})
+    assert rows({"stroke.delta": [0.02, 0.03], "governor.nbar": [40]}) == one
+    assert rows({"stroke.delta": [0.02, 0.03], "governor.nbar": [20, 40]}) == 2 * one

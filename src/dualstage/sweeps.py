@@ -376,6 +376,11 @@ def write_table(df, out_dir: Path) -> list[Path]:
     return [csv, parquet]
 
 
+def _setting(key: str, value: Any) -> str:
+    """key=value for a figure's legend or title, floats to 4 significant digits."""
+    return f"{key}={value:.4g}" if isinstance(value, float) else f"{key}={value}"
+
+
 # rows of the figure: (column, axis label, companion column or None, log scale)
 FIGURE_ROWS = (
     ("machined_pct", "points machined [%]\n(< 100: stuck or out of time)", None, False),
@@ -390,12 +395,16 @@ def figure(df, sweep: Sweep, path: Path) -> Path:
 
     With several keys, the other keys' values make separate lines of the same
     colour (lighter for later values); sampled sweeps are drawn as points. A
-    stuck run has no machining time: its point is left out.
+    stuck run has no machining time: its point is left out. A key with one
+    value in the table (set for the sweep's points only) is no axis: the title
+    names it.
     """
     from .palette import REFERENCE, colour
     from .plots import plt, save
 
-    keys = list(sweep.keys)
+    varied = [k for k in sweep.keys if df[k].nunique() > 1] or list(sweep.keys[:1])
+    fixed = [k for k in sweep.keys if k not in varied]
+    keys = varied
     df = df.assign(machined_pct=100.0 * df["n_machined"] / df["n_points"])
     markers = dict(zip(sweep.patterns, "os^vDP*X"))
     line = "-" if sweep.grid is not None else "none"
@@ -407,7 +416,7 @@ def figure(df, sweep: Sweep, path: Path) -> Path:
             for i, (other, lines) in enumerate(subsets):
                 lines = lines.sort_values(key)
                 other = other if isinstance(other, tuple) else (other,)
-                tag = ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in zip(others, other))
+                tag = ", ".join(_setting(k, v) for k, v in zip(others, other))
                 style = dict(color=colour(controller), marker=markers[pattern], ms=4, alpha=1.0 - 0.6 * i / max(len(subsets) - 1, 1))
                 label = f"{controller} on {pattern}" + (f" ({tag})" if tag else "")
                 for r, (metric, _, companion, _) in enumerate(FIGURE_ROWS):
@@ -428,6 +437,7 @@ def figure(df, sweep: Sweep, path: Path) -> Path:
                 ax.set_yscale("log")
         axes[-1, c].set_xlabel(key)
         axes[0, c].legend(fontsize=6.5, loc="best")
-    fig.suptitle(f"sweep {sweep.name}: {len(df)} runs")
+    held = ", ".join(_setting(k, df[k].iloc[0]) for k in fixed)
+    fig.suptitle(f"sweep {sweep.name}: {len(df)} runs" + (f" ({held})" if held else ""))
     fig.tight_layout()
     return save(fig, path)
