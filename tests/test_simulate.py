@@ -67,6 +67,8 @@ def test_planned_machining_at_given_ticks():
     assert j == 3 and list(ticks) == [1, 4, 8] and violations == 0 and clipped == 0
     j, ticks, _, _, _, violations, _ = machine(pos, points, 0, 0.045, np.zeros(2), 0.0, 3, np.array([1, 2, 3]))
     assert list(ticks) == [1, 2, 3] and violations == 1  # the default's ticks, given
+    j, ticks, *_ = machine(pos, points, 0, 0.045, np.zeros(2), 0.0, 1, np.array([10]))
+    assert j == 1 and list(ticks) == [10]  # the last tick, M, is in 1..M
     for bad in ([1, 4], [1, 4, 4], [0, 4, 8], [1, 4, 11]):
         with pytest.raises(ValueError, match="planned ticks"):
             machine(pos, points, 0, 0.045, np.zeros(2), 0.0, 3, np.array(bad))
@@ -415,3 +417,25 @@ def test_the_progress_bar_counts_the_points_machined(cfg, small_pattern, small_r
     short = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, time_limit_s=20 * cfg.timing.Ts))
     run = simulate(Replay([small_reference[0]]), small_pattern, small_reference, short, progress=True)
     assert len(counted) == len(run.steps["k"]) and sum(counted) == len(run.machined["j"]) > 0
+
+
+def test_planned_points_are_machined_at_the_controllers_ticks(planned_cfg, small_pattern, small_reference):
+    """In planned mode the points are machined at the ticks the decision names (Decision.ticks, here 3 and M), not one
+    per tick from tick 1."""
+    M, Tf = planned_cfg.timing.M, planned_cfg.timing.Tf
+
+    class Scheduled(Replay):
+        def step(self, obs):
+            return Decision(command=small_reference[0], status="optimal", planned=np.array([obs.j, obs.j + 2]), ticks=np.array([3, M]))
+
+    short = dataclasses.replace(planned_cfg, simulation=dataclasses.replace(planned_cfg.simulation, time_limit_s=2 * planned_cfg.timing.Ts))
+    run = simulate(Scheduled([small_reference[0]]), small_pattern, small_reference, short)
+    steps = len(run.steps["k"])
+    assert steps == 3 and len(small_pattern) > 2 * steps
+    np.testing.assert_allclose(run.machined["t"], ((np.arange(steps)[:, None] * M + [3, M]) * Tf).ravel(), rtol=1e-12)
+
+
+def test_the_step_and_point_columns_are_integers(ecg_run):
+    """steps["k"] and steps["j"] are int64 (indices, written as such to the run's files), the other columns float."""
+    assert ecg_run.steps["k"].dtype == np.int64 and ecg_run.steps["j"].dtype == np.int64
+    assert ecg_run.steps["t"].dtype == np.float64
