@@ -439,3 +439,25 @@ def test_the_step_and_point_columns_are_integers(ecg_run):
     """steps["k"] and steps["j"] are int64 (indices, written as such to the run's files), the other columns float."""
     assert ecg_run.steps["k"].dtype == np.int64 and ecg_run.steps["j"].dtype == np.int64
     assert ecg_run.steps["t"].dtype == np.float64
+
+
+@pytest.mark.slow
+def test_compiled_kernels_stay_in_bounds(tmp_path, cfg, small_pattern, resources):
+    """numba does not check indexes: a kernel reading past an array (e.g. a fast-stage buffer one entry short) runs
+    on undefined memory and can pass every other test. A run with bounds checking on (NUMBA_BOUNDSCHECK, compiled
+    afresh into its own cache) fails with an IndexError instead; it must complete and machine every point."""
+    import os
+    import subprocess
+    import sys
+
+    from dualstage import sets
+    from dualstage.patterns import write_csv
+
+    pattern, set_file = tmp_path / "p.csv", tmp_path / "set.npz"
+    write_csv(pattern, small_pattern[:60])
+    sets.save(resources.admissible_set(cfg.governor.nbar), set_file)
+    env = {**os.environ, "NUMBA_BOUNDSCHECK": "1", "NUMBA_CACHE_DIR": str(tmp_path / "numba")}
+    args = ["run", "--pattern", str(pattern), "--controller", "ecg", "--out", str(tmp_path / "r"), "--no-recording", "--set-file", str(set_file)]
+    r = subprocess.run([sys.executable, "-m", "dualstage", *args], capture_output=True, text=True, env=env)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "60/60" in r.stdout or "machined 60" in r.stdout, r.stdout
