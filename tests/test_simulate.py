@@ -460,4 +460,4 @@ def test_compiled_kernels_stay_in_bounds(tmp_path, cfg, small_pattern, resources
     args = ["run", "--pattern", str(pattern), "--controller", "ecg", "--out", str(tmp_path / "r"), "--no-recording", "--set-file", str(set_file)]
     r = subprocess.run([sys.executable, "-m", "dualstage", *args], capture_output=True, text=True, env=env)
     assert r.returncode == 0, r.stderr[-2000:]
-    assert "60/60" in r.stdout or "machined 60" in r.stdout, r.stdout
+    assert "machined 60/60 points" in r.stdout, r.stdout

@@ -402,9 +402,8 @@ def figure(df, sweep: Sweep, path: Path) -> Path:
     from .palette import REFERENCE, colour
     from .plots import plt, save
 
-    varied = [k for k in sweep.keys if df[k].nunique() > 1] or list(sweep.keys[:1])
-    fixed = [k for k in sweep.keys if k not in varied]
-    keys = varied
+    keys = [k for k in sweep.keys if df[k].nunique() > 1] or list(sweep.keys[:1])
+    fixed = [k for k in sweep.keys if k not in keys]
     df = df.assign(machined_pct=100.0 * df["n_machined"] / df["n_points"])
     markers = dict(zip(sweep.patterns, "os^vDP*X"))
     line = "-" if sweep.grid is not None else "none"
