@@ -1,19 +1,23 @@
-"""Benchmark: one mutant's test command with and without the coverage selection (scripts/mutation.py).
+"""Benchmark: one mutant's test command two ways (scripts/mutation.py): A against B.
 
     nice -n 10 .venv/bin/python benchmarks/bench_mutation.py simulate --mutants 8 --seed 3
+    nice -n 10 .venv/bin/python benchmarks/bench_mutation.py controllers/freqsplit --compare server
 
 For a seeded sample of the module's mutants (cosmic-ray's, after scripts/mutation.py's operator
 filter; a session database of its own), applies each mutant to the source in place (so: only in a
-worktree of your own), runs ``scripts/mutation.py --test MODULE --full`` (every test of the command) and
-``--test MODULE`` (only the tests that execute the mutated lines), back to back, the order alternating
-from one mutant to the next and numba's cache of the module cleared before each run (as for a freshly
-written mutant), restores the source, and prints both verdicts (they must agree), both times, their
-medians and ratio, and the 1-minute load average.
+worktree of your own), runs the test command both ways, back to back, the order alternating from one
+mutant to the next and numba's cache of the module cleared before each run (as for a freshly written
+mutant), restores the source, and prints both verdicts (they must agree), both times, their medians
+and ratio, and the 1-minute load average. ``--compare selection`` (default): A is
+``--test MODULE --full`` (every test of the command), B ``--test MODULE`` (only the tests that execute
+the mutated lines). ``--compare server``: both ``--test MODULE``, A starting pytest in processes of its
+own, B forked by the fork server (scripts/mutation_server.py, started once before the first mutant).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import random
 import statistics
@@ -27,12 +31,12 @@ sys.path.insert(0, str(ROOT / "scripts"))
 import mutation  # noqa: E402
 
 
-def timed(module: str, full: bool) -> tuple[bool, float]:
+def timed(module: str, full: bool, env: dict) -> tuple[bool, float]:
     for cached in (ROOT / "src" / "dualstage" / "__pycache__").glob(f"{Path(module).name}.*.nb[ic]"):
         cached.unlink()
     command = [sys.executable, ROOT / "scripts" / "mutation.py", "--test", module, *(["--full"] if full else [])]
     t0 = time.perf_counter()
-    status = subprocess.run(command, cwd=ROOT, capture_output=True, env={**os.environ, "PYTHONPATH": str(ROOT / "src")}).returncode
+    status = subprocess.run(command, cwd=ROOT, capture_output=True, env=env).returncode
     return status != 0, time.perf_counter() - t0
 
 
@@ -41,6 +45,7 @@ def main() -> int:
     ap.add_argument("module", choices=sorted(mutation.MODULES))
     ap.add_argument("--mutants", type=int, default=8)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--compare", choices=("selection", "server"), default="selection")
     args = ap.parse_args()
     from cosmic_ray.work_db import WorkDB, use_db
 
@@ -55,30 +60,36 @@ def main() -> int:
         items = sorted((w for w in work_db.work_items if w.job_id not in done), key=lambda w: mutation.place(w.mutations[0]))
     source = ROOT / "src" / "dualstage" / f"{args.module}.py"
     original = source.read_text()
-    times = {True: [], False: []}
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    names = ("full", "selected") if args.compare == "selection" else ("process", "server")
+    times = {name: [] for name in names}
     agree = 0
     picked = random.Random(args.seed).sample(items, min(args.mutants, len(items)))
     print(f"load {os.getloadavg()[0]:.1f}")
-    try:
+    with contextlib.ExitStack() as stack:
+        served = stack.enter_context(mutation.server(args.module, env)) if args.compare == "server" else env
+        ways = {"full": (True, env), "selected": (False, env), "process": (False, env), "server": (False, served)}
+        stack.callback(source.write_text, original)
         for k, item in enumerate(picked):
             m = item.mutations[0]
             subprocess.run([mutation.BIN / "cosmic-ray", "apply", source, m.operator_name, str(m.occurrence)], check=True, cwd=ROOT)
             line = next(n for n, (a, b) in enumerate(zip(original.splitlines(), source.read_text().splitlines()), 1) if a != b)
             verdict = {}
-            for full in (k % 2 == 0, k % 2 == 1):
-                verdict[full], dt = timed(args.module, full)
-                times[full].append(dt)
+            for name in names if k % 2 == 0 else names[::-1]:
+                verdict[name], dt = timed(args.module, *ways[name])
+                times[name].append(dt)
             source.write_text(original)
-            agree += verdict[True] == verdict[False]
+            agree += verdict[names[0]] == verdict[names[1]]
             print(
-                f"line {line} {m.operator_name}: full {'killed' if verdict[True] else 'survived'} {times[True][-1]:.1f} s, "
-                f"selected {'killed' if verdict[False] else 'survived'} {times[False][-1]:.1f} s",
+                f"line {line} {m.operator_name}: "
+                + ", ".join(f"{n} {'killed' if verdict[n] else 'survived'} {times[n][-1]:.1f} s" for n in names),
                 flush=True,
             )
-    finally:
-        source.write_text(original)
-    full, chosen = statistics.median(times[True]), statistics.median(times[False])
-    print(f"{agree}/{len(picked)} verdicts agree; median full {full:.1f} s, selected {chosen:.1f} s, ratio {full / chosen:.1f}; load {os.getloadavg()[0]:.1f}")
+    a, b = (statistics.median(times[n]) for n in names)
+    print(
+        f"{agree}/{len(picked)} verdicts agree; median {names[0]} {a:.1f} s, {names[1]} {b:.1f} s, ratio {a / b:.2f}; "
+        f"load {os.getloadavg()[0]:.1f}"
+    )
     return 0 if agree == len(picked) else 1
 
 

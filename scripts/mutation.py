@@ -35,6 +35,13 @@ the modules that compute them, as ``tests/conftest.py`` does), so a mutant of
 ``simulate`` does not rebuild them; a mutant of ``sets`` changes that source
 and builds them afresh.
 
+The test commands of a run are forked by a server (``scripts/mutation_server.py``, started by the
+run and stopped after it): it imports the tests' third-party modules once, and each command's pytest
+imports only the project, from the mutated source on disk. On freqsplit, 8 mutants at load 1.1
+(``benchmarks/bench_mutation.py --compare server``), it took a median 2.1 s per mutant against 4.6 s
+for a pytest process of its own (ratio 2.2), with the same 8 verdicts. ``--test`` alone (without the
+run's server) starts pytest in a process of its own.
+
 Why cosmic-ray (not mutmut): it mutates the real source files one mutant at a
 time and runs an ordinary test command, so numba-compiled functions (the index
 predictor, the stroke boxes, the machining rule, the taut string) are mutated
@@ -58,6 +65,7 @@ from __future__ import annotations
 import argparse
 import ast
 import collections
+import contextlib
 import difflib
 import hashlib
 import json
@@ -65,8 +73,11 @@ import math
 import os
 import random
 import re
+import socket
 import subprocess
 import sys
+import tempfile
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -85,14 +96,26 @@ MODULES = {
         ["tests/test_ecg.py", "tests/test_golden.py", "tests/test_controllers.py", "tests/test_planning.py", "tests/test_governor.py"],
         ["tests/test_ecg.py", "tests/test_planning.py"],
     ),
-    "controllers/mpc": (["tests/test_mpc.py", "tests/test_controllers.py"], ["tests/test_mpc.py", "tests/test_planning.py"]),
+    "controllers/mpc": (
+        ["tests/test_mpc.py", "tests/test_ecg_track.py", "tests/test_controllers.py"],
+        ["tests/test_mpc.py", "tests/test_ecg_track.py", "tests/test_planning.py"],
+    ),
+    "controllers/ecg_track": (
+        ["tests/test_ecg_track.py", "tests/test_planning.py", "tests/test_controllers.py"],
+        ["tests/test_ecg_track.py", "tests/test_planning.py"],
+    ),
+    "controllers/planning": (
+        ["tests/test_planning.py", "tests/test_ecg.py", "tests/test_ecg_track.py", "tests/test_mpc.py", "tests/test_controllers.py", "tests/test_governor.py"],
+        ["tests/test_planning.py", "tests/test_ecg_track.py", "tests/test_mpc.py"],
+    ),
     "controllers/freqsplit": (["tests/test_freqsplit.py", "tests/test_controllers.py"], ["tests/test_freqsplit.py"]),
     "controllers/base": (["tests/test_controllers.py", "tests/test_bad_input.py"], []),
     "controllers/offline": (["tests/test_offline.py", "tests/test_controllers.py"], ["tests/test_offline.py"]),
 }
 # the slow tests of test_planning.py are parametrised by controller: those of the other planning controllers cannot
-# see a mutant of ecg.py or mpc.py (neither imports the other), so the slow part runs only the module's own
-SLOW_KEYWORDS = {"controllers/ecg": "not mpc", "controllers/mpc": "mpc"}
+# see a mutant of ecg.py, ecg_track.py or mpc.py (mpc imports neither; ecg_track builds on ecg and takes mpc's
+# tracking terms), so the slow part runs only those that can (-k matches the file's name too)
+SLOW_KEYWORDS = {"controllers/ecg": "not mpc", "controllers/mpc": "mpc or ecg_track", "controllers/ecg_track": "ecg_track"}
 SET_MODULES = {"sets"}  # a mutant of these changes the sets' cache key: nothing cached is reused
 KEEP_BINARY = {("Add", "Sub"), ("Sub", "Add"), ("Mul", "Div"), ("Div", "Mul"), ("Pow", "Mul"), ("FloorDiv", "Div"), ("Mod", "FloorDiv")}
 KEEP_COMPARISON = {
@@ -102,6 +125,8 @@ KEEP_COMPARISON = {
 DROP = ("core/VariableInserter", "core/VariableReplacer", "core/RemoveDecorator")  # name swaps, and @njit removal (equivalent)
 TIMEOUT_S = 600  # several times the slowest test command (slow tests included) on a loaded machine; a mutant that hangs is killed
 NOT_SAMPLED = "mutation.py: not in the sample"  # the output of a work item --sample skipped
+SERVER = "MUTATION_SERVER"  # the socket of the fork server run() starts (scripts/mutation_server.py), for --test
+SERVER_START_S = 900  # one run of the module's fast tests (to learn what they import), on a loaded machine
 
 
 def excluded_operators() -> list[str]:
@@ -130,9 +155,44 @@ def config(module: str) -> Path:
     return path
 
 
-def pytest_command(module: str) -> list[str]:
+def pytest_options(module: str) -> list[str]:
     cache = ["-p", "no:cacheprovider"] if module in SET_MODULES else ["-o", f"cache_dir={OUT / 'pytest_cache'}"]
-    return [str(BIN / "python"), "-m", "pytest", "-q", "--no-header", "-p", "no:randomly", *cache]
+    return ["-q", "--no-header", "-p", "no:randomly", *cache]
+
+
+def pytest(args: list[str]) -> int:
+    """pytest's exit code for ``args``: forked by the server run() started, else in a process of its own."""
+    path = os.environ.get(SERVER)
+    if not path:
+        return subprocess.run([BIN / "python", "-m", "pytest", *args], cwd=ROOT).returncode
+    output = Path(f"{path}.{os.getpid()}.out")
+    with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as conn:
+        conn.connect(path)
+        conn.sendall((json.dumps({"args": args, "cwd": str(ROOT), "output": str(output)}) + "\n").encode())
+        reply = conn.makefile().readline()
+    sys.stdout.write(output.read_text(errors="replace"))
+    output.unlink()
+    if not reply:
+        raise SystemExit(f"mutation.py: the fork server at {path} stopped without an answer")
+    return int(reply)
+
+
+@contextlib.contextmanager
+def server(module: str, env: dict) -> dict:
+    """Run the fork server of ``module``'s tests; yields ``env`` with its socket, for the test commands."""
+    options, files = parts(module)["fast"]
+    path = Path(tempfile.gettempdir()) / f"dualstage-mutation-{os.getpid()}.sock"  # short: a socket path has ~100 bytes
+    process = subprocess.Popen([BIN / "python", ROOT / "scripts" / "mutation_server.py", path, *pytest_options(module), *options, *files], cwd=ROOT, env=env)
+    try:
+        deadline = time.monotonic() + SERVER_START_S
+        while not path.exists():
+            if process.poll() is not None or time.monotonic() > deadline:
+                raise SystemExit(f"mutation.py: the fork server did not start (exit {process.poll()})")
+            time.sleep(0.1)
+        yield {**env, SERVER: str(path)}
+    finally:
+        process.terminate()
+        process.wait()
 
 
 def parts(module: str) -> dict[str, tuple[list[str], list[str]]]:
@@ -157,9 +217,9 @@ def test(module: str, full: bool = False) -> int:
         ids = files if chosen is None or chosen[part] is None else chosen[part]
         if not ids:
             continue
-        status = subprocess.run([*pytest_command(module), "-x", *options, *ids], cwd=ROOT).returncode
+        status = pytest([*pytest_options(module), "-x", *options, *ids])
         if status == 4 and ids is not files:  # a test id pytest cannot find (renamed?): the whole part instead
-            status = subprocess.run([*pytest_command(module), "-x", *options, *files], cwd=ROOT).returncode
+            status = pytest([*pytest_options(module), "-x", *options, *files])
         status = 0 if status == 5 else status  # no test in that part (a file without slow tests): nothing to run
         if status != 0:
             return status
@@ -203,7 +263,7 @@ def line_map(module: str) -> dict:
         data_file.unlink(missing_ok=True)
         include = ROOT / "src" / "dualstage" / f"{module}.py"
         command = [BIN / "python", "-m", "coverage", "run", f"--data-file={data_file}", f"--include={include}", "-m", "pytest"]
-        status = subprocess.run([*command, *pytest_command(module)[3:], "-p", "mutation_coverage", *options, *files], cwd=ROOT, env=env).returncode
+        status = subprocess.run([*command, *pytest_options(module), "-p", "mutation_coverage", *options, *files], cwd=ROOT, env=env).returncode
         if status not in (0, 5):
             raise SystemExit(f"mutation.py: the {part} tests of {module} fail under coverage (exit {status}); fix them first")
         ran = json.loads(ran_file.read_text())["tests"]
@@ -392,7 +452,8 @@ def run(module: str, execute: bool = True, size: int | None = None, seed: int = 
     # this tree's src first, so that a copy of the project (one per parallel session) tests its own mutants
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
     if execute:
-        subprocess.run([BIN / "cosmic-ray", "exec", cfg, db], check=True, cwd=ROOT, env=env)
+        with server(module, env) as served:
+            subprocess.run([BIN / "cosmic-ray", "exec", cfg, db], check=True, cwd=ROOT, env=served)
     dump = subprocess.run([BIN / "cosmic-ray", "dump", db], capture_output=True, text=True, check=True, cwd=ROOT).stdout
     eq = equivalent()
     counts = {"mutants": 0, "killed": 0, "survived": 0, "equivalent": 0, "incompetent": 0, "not_run": 0, "not_sampled": 0}
