@@ -119,13 +119,13 @@ def test_latin_hypercube_has_one_point_in_each_stratum():
 
 
 def test_point_configuration_round_trips(tmp_path):
-    e = sweeps.expand(with_sweep(grid={"stroke.delta": [1.5e-2], "sets.steady_state_margin": [1.0e-5]}), "s")
+    e = sweeps.expand(with_sweep(grid={"stroke.delta": [1.5e-2], "sets.steady_state_margin": [2.5e-3]}), "s")
     from dualstage.cli import main
 
     out = tmp_path / "point.yaml"
     assert main(["sweep-point", "--point", sweeps.point_json(e.points[0].values), "--out", str(out), "-q"]) == 0
     written = load_config(out)
-    assert written.stroke.delta == 0.015 and written.sets.steady_state_margin == 1e-5
+    assert written.stroke.delta == 0.015 and written.sets.steady_state_margin == 2.5e-3
     assert "sweeps" not in yaml.safe_load(out.read_text()) or not yaml.safe_load(out.read_text())["sweeps"]
 
 
@@ -263,7 +263,6 @@ def test_finished_keeps_only_the_runs_in_place(tmp_path, monkeypatch):
     assert part.runs == (e.runs[1],) and part.points == (e.points[1],)
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("path", sorted((ROOT / "config" / "sweeps").glob("*.yaml")), ids=lambda p: p.stem)
 def test_every_shipped_sweep_point_admits_its_steady_states(path):
     """Each point of a shipped sweep passes the set's first check, V' inside the Y imposed at the T_p instants
@@ -275,6 +274,15 @@ def test_every_shipped_sweep_point_admits_its_steady_states(path):
         for point in sweeps.expand(cfg, name).points:
             lo, hi = sets.bounds_at_instants(point.cfg)
             assert lo[0] < point.cfg.reference_range[0] and point.cfg.reference_range[1] < hi[0], point.values
+
+
+def test_a_point_whose_set_cannot_be_built_stops_the_expansion():
+    """With the hull at N = 1 (T_p = T_s) the position's chord margin a T_p^2 / 8 = 1.6 mm exceeds the default
+    1 mm steady-state margin: the sweep fails when it is expanded, naming the point and the key, not at its set's build."""
+    cfg = with_sweep(grid={"timing.N": [5, 1]})
+    with pytest.raises(ConfigError, match=r"sweep 's', point timing\.N=1: config key 'sets\.steady_state_margin': must exceed"):
+        sweeps.expand(cfg, "s")
+    sweeps.expand(with_sweep(grid={"timing.N": [5, 1], "sets.steady_state_margin": [0.002]}), "s")  # the remedy it names
 
 
 def test_figure_draws_no_axis_for_a_key_with_one_value(tmp_path):

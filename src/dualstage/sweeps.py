@@ -4,7 +4,8 @@ A sweep (config ``sweeps.NAME``) names patterns, controllers and either a
 ``grid`` (the Cartesian product of value lists, one per dotted key) or
 ``samples`` (``n`` points drawn with ``seed`` from a range per key, by a Latin
 hypercube or uniformly). :func:`expand` validates every point like a normal
-configuration before any work starts, and says which artifacts the sweep
+configuration, and checks every set it needs as that set's build would first,
+before any work starts, and says which artifacts the sweep
 needs: one run per (point, pattern, controller), one admissible set per
 distinct set signature (a sweep over delta needs one set, a sweep over nbar
 one per value) and one pattern file per distinct pattern signature.
@@ -34,7 +35,7 @@ from typing import Any, Iterable, Mapping
 import numpy as np
 
 from .config import value_at
-from .errors import ConfigError
+from .errors import ConfigError, InputError
 
 RESULTS = Path("results")
 METHODS = ("lhs", "uniform")
@@ -260,18 +261,23 @@ def point_config(base: Mapping[str, Any], values: Mapping[str, Any]):
 def expand(cfg, name: str) -> Expansion:
     """Every point of sweep ``name`` validated, and its runs with the set and pattern files they read.
 
+    Each distinct set is also checked as its build would first check it
+    (:func:`dualstage.sets.bounds_at_instants`, V' inside the Y imposed at
+    the T_p instants, for every axis with a set of its own: milliseconds), so
+    a point whose set cannot be built stops the sweep before its first job.
+
     Raises
     ------
     ConfigError
         Naming the sweep, the point's values and what is wrong, at the first
         bad point (nothing has been written).
     """
-    from .sets import params_signature, set_params
+    from .sets import bounds_at_instants, params_signature, set_axes, set_params
     from .workflow import horizons
 
     sweep = cfg.sweeps[name]
     base = base_config(cfg)
-    points, runs = [], []
+    points, runs, checked = [], [], set()
     for values in point_values(sweep, base):
         pid = point_id(values)
         label = ", ".join(f"{k}={v!r}" for k, v in values.items())
@@ -287,6 +293,13 @@ def expand(cfg, name: str) -> Expansion:
             psig = hashlib.sha256(json.dumps(picked, sort_keys=True).encode()).hexdigest()[:16]
             for controller in sweep.controllers:
                 needs = tuple(SetNeed(params_signature(set_params(pcfg, n)), n) for n in horizons(pcfg, controller))
+                for need in (n for n in needs if n.signature not in checked):
+                    try:
+                        for axis in set_axes(pcfg):
+                            bounds_at_instants(pcfg, axis, need.nbar)
+                    except InputError as err:
+                        raise ConfigError(f"sweep '{name}', point {label}: {err}") from None
+                    checked.add(need.signature)
                 runs.append(RunSpec(point, pattern, controller, psig, needs))
     if len({p.id for p in points}) < len(points):
         raise ConfigError(f"config key 'sweeps.{name}': two points have the same values")
