@@ -157,7 +157,7 @@ def predict_indexes(points, j0, Y, M, reach, stride, half=np.inf, hold=0.0, last
     """
     L = (Y.shape[1] - 1) // stride
     J = np.empty(L + 1, dtype=np.int64)
-    J[ 1] = j0
+    J[0] = j0
     total = points.shape[0]
     for ell in range(L):
         start = J[ell - 1] if ell else j0  # the points whose box instants include this interval's first
