@@ -281,3 +281,41 @@ def test_a_point_at_exactly_the_reach_fits():
     points = np.array([[0.1, 0.0], [-0.1, 0.0], [0.0, 0.1], [0.0, -0.1], [0.1 + 1e-12, 0.0]])
     J = g.predict_indexes(points, 0, np.zeros((2, 2)), 10, 0.1, 1)
     np.testing.assert_array_equal(J, [0, 4])  # the last, just beyond, does not
+
+
+def brute_force_indexes_within_half(points, j0, Y, M, reach, stride, half):
+    """predict_indexes's contract with a finite half box, by enumeration: interval l takes the next points while
+    each is within ``reach`` of every box instant of the interval and the points sharing its first instant
+    (interval l-1's and its own) spread at most 2 half on each axis."""
+    J = [j0]
+    for ell in range((Y.shape[1] - 1) // stride):
+        j = J[-1]
+        start = J[-2] if ell else j0
+        instants = range(ell * stride, (ell + 1) * stride + 1)
+        while j < len(points) and j - J[-1] < M:
+            near = all(abs(points[j, a] - Y[a, i]) <= reach for a in range(2) for i in instants)
+            group = points[start : j + 1]
+            if not (near and np.all(np.ptp(group, axis=0) <= 2 * half)):
+                break
+            j += 1
+        J.append(j)
+    return np.array(J)
+
+
+def test_predict_indexes_keeps_each_stroke_box_nonempty():
+    """With a finite half box, no interval takes a point that would spread the points sharing a box instant
+    beyond 2 half on either axis (an empty box); the axes sit at different offsets, so each axis's spread is
+    its own."""
+    rng = np.random.default_rng(5)
+    spread_limited = 0
+    for _ in range(40):
+        pts = np.cumsum(rng.normal(0, 0.004, (300, 2)), axis=0) + [0.12, -0.07]
+        along = np.sort(rng.integers(0, 300, 13))
+        Y = pts[along].T + rng.normal(0, 0.003, (2, 13))  # the slow stage follows the path, roughly
+        j0 = int(rng.integers(0, along[0] + 1))
+        for stride in (1, 3):
+            for half in (0.004, 0.008):
+                J = g.predict_indexes(pts, j0, Y, 50, 0.02, stride, half)
+                np.testing.assert_array_equal(J, brute_force_indexes_within_half(pts, j0, Y, 50, 0.02, stride, half))
+                spread_limited += not np.array_equal(J, g.predict_indexes(pts, j0, Y, 50, 0.02, stride))
+    assert spread_limited > 20  # the half box limited many predictions
