@@ -283,17 +283,20 @@ def test_a_point_at_exactly_the_reach_fits():
     np.testing.assert_array_equal(J, [0, 4])  # the last, just beyond, does not
 
 
-def brute_force_indexes_within_half(points, j0, Y, M, reach, stride, half):
+def brute_force_indexes_within_half(points, j0, Y, M, reach, stride, half, hold=0.0, last=None):
     """predict_indexes's contract with a finite half box, by enumeration: interval l takes the next points while
     each is within ``reach`` of every box instant of the interval and the points sharing its first instant
-    (interval l-1's and its own) spread at most 2 half on each axis."""
+    (interval l-1's and its own) spread at most 2 half on each axis; a point the last step's plan (``last``, its J
+    at t_k-1..) was to machine by the interval's end, t_k+l+1 = t_(k-1)+(l+2), fits within ``reach + hold``."""
     J = [j0]
     for ell in range((Y.shape[1] - 1) // stride):
         j = J[-1]
         start = J[-2] if ell else j0
         instants = range(ell * stride, (ell + 1) * stride + 1)
+        kept = j0 if last is None else last[min(ell + 2, len(last) - 1)]
         while j < len(points) and j - J[-1] < M:
-            near = all(abs(points[j, a] - Y[a, i]) <= reach for a in range(2) for i in instants)
+            fits = reach + hold if j < kept else reach
+            near = all(abs(points[j, a] - Y[a, i]) <= fits for a in range(2) for i in instants)
             group = points[start : j + 1]
             if not (near and np.all(np.ptp(group, axis=0) <= 2 * half)):
                 break
@@ -319,3 +322,24 @@ def test_predict_indexes_keeps_each_stroke_box_nonempty():
                 np.testing.assert_array_equal(J, brute_force_indexes_within_half(pts, j0, Y, 50, 0.02, stride, half))
                 spread_limited += not np.array_equal(J, g.predict_indexes(pts, j0, Y, 50, 0.02, stride))
     assert spread_limited > 20  # the half box limited many predictions
+
+
+def test_predict_indexes_holds_the_points_the_last_plan_was_for():
+    """The robust option's hysteresis against the enumeration: with a last step's J, a point that plan was to
+    machine by the end of an interval fits it within reach + hold, every other point within reach."""
+    rng = np.random.default_rng(6)
+    held = 0
+    for _ in range(40):
+        pts = np.cumsum(rng.normal(0, 0.004, (300, 2)), axis=0) + [0.12, -0.07]
+        along = np.sort(rng.integers(0, 300, 13))
+        Y = pts[along].T + rng.normal(0, 0.01, (2, 13))
+        j0 = int(rng.integers(0, along[0] + 1))
+        for stride in (1, 3):
+            L = 12 // stride
+            last = np.r_[max(j0 - 3, 0), np.sort(rng.integers(j0, j0 + 60, L))]  # the last step's J, one T_s earlier
+            for half in (0.008, np.inf):
+                J = g.predict_indexes(pts, j0, Y, 50, 0.015, stride, half, 0.01, last)
+                want = brute_force_indexes_within_half(pts, j0, Y, 50, 0.015, stride, half, 0.01, last)
+                np.testing.assert_array_equal(J, want)
+                held += not np.array_equal(J, g.predict_indexes(pts, j0, Y, 50, 0.015, stride, half))
+    assert held > 20  # the hold let many predictions take more points
