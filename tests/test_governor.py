@@ -343,3 +343,18 @@ def test_predict_indexes_holds_the_points_the_last_plan_was_for():
                 np.testing.assert_array_equal(J, want)
                 held += not np.array_equal(J, g.predict_indexes(pts, j0, Y, 50, 0.015, stride, half))
     assert held > 20  # the hold let many predictions take more points
+
+
+def test_reference_path_returns_no_plan_when_the_solver_fails(cfg, model, monkeypatch):
+    """A solver error (cvxpy's SolverError, e.g. Clarabel's numerical failure) is no answer: the reference path
+    returns None, as for any unfinished solve, and the caller falls back."""
+    import cvxpy as cp
+
+    qp = g.ReferenceQP(model, cfg.tolerances)
+    no_box = np.full(len(model.box_w), g.UNBOUNDED)
+
+    def fail(*args, **kwargs):
+        raise cp.SolverError("Solver 'CLARABEL' failed.")
+
+    monkeypatch.setattr(qp.problem, "solve", fail)
+    assert qp.solve(np.array([0.1, 0.0]), np.full(model.nbar + 1, 0.12), -no_box, no_box) is None
