@@ -358,3 +358,21 @@ def test_reference_path_returns_no_plan_when_the_solver_fails(cfg, model, monkey
 
     monkeypatch.setattr(qp.problem, "solve", fail)
     assert qp.solve(np.array([0.1, 0.0]), np.full(model.nbar + 1, 0.12), -no_box, no_box) is None
+
+
+def test_choose_applies_the_plan_else_the_verified_shifted_plan():
+    """The QP's plan when there is one; else the shifted plan, verified to the tolerance as the QP paths verify
+    theirs (a violation equal to it passes, as in DenseQP and ReferenceQP), late or failed as the solve was."""
+    plan, shifted, tol = np.array([1.0, 2.0]), np.array([3.0, 4.0]), 1e-9
+    never = lambda w: pytest.fail("the QP's own plan is verified by its path")  # noqa: E731
+    at_tol, beyond = (lambda w: tol), (lambda w: np.nextafter(tol, 1.0))  # noqa: E731
+    cases = [
+        ((plan, never, False), plan, g.STATUS_OPTIMAL),
+        ((None, at_tol, False), shifted, g.STATUS_FALLBACK),
+        ((None, at_tol, True), shifted, g.STATUS_LATE),
+        ((None, beyond, False), shifted, g.STATUS_UNVERIFIED),
+        ((None, beyond, True), shifted, g.STATUS_UNVERIFIED),
+    ]
+    for (candidate, violation, late), applied, status in cases:
+        got, why = g.choose(candidate, shifted, violation, tol, late)
+        assert got is applied and why == status
