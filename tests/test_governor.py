@@ -376,3 +376,11 @@ def test_choose_applies_the_plan_else_the_verified_shifted_plan():
     for (candidate, violation, late), applied, status in cases:
         got, why = g.choose(candidate, shifted, violation, tol, late)
         assert got is applied and why == status
+
+
+def test_shift_source_refuses_a_row_that_sums_entries():
+    """A selection takes one earlier entry per entry: a shift row with two ones (a sum of two entries) is not one."""
+    shift = np.eye(4, k=1)
+    shift[0, 3] = 1.0  # entry 0 would take entries 1 and 3
+    with pytest.raises(ValueError, match="select one"):
+        g.shift_source(shift)
