@@ -384,3 +384,35 @@ def test_shift_source_refuses_a_row_that_sums_entries():
     shift[0, 3] = 1.0  # entry 0 would take entries 1 and 3
     with pytest.raises(ValueError, match="select one"):
         g.shift_source(shift)
+
+
+class Scripted:
+    """Stands in for DAQP's model in a DenseQP: returns the given answers (w, flag) in turn, records the senses."""
+
+    def __init__(self, answers):
+        self.answers, self.senses = list(answers), []
+
+    def update(self, f, bupper, blower, sense):
+        self.senses.append(None if sense is None else sense.copy())
+
+    def solve(self):
+        w, flag = self.answers.pop(0)
+        return np.array(w, dtype=float), 0.0, flag, {"lam": np.zeros(2)}
+
+
+def test_dense_qp_returns_only_an_optimal_answer_that_meets_its_constraints():
+    """An answer is the optimum only if DAQP calls it optimal and it meets lower <= A w <= upper to check_tol:
+    an 'optimal' point that violates them (a warm start gone wrong) is solved again from a cold start, and an
+    answer of an unfinished solve (iteration limit) is refused even where it happens to meet them."""
+    qp = g.DenseQP(2.0 * np.eye(2), np.eye(2), 1e-12, 1e-9)
+    f, lower, upper = np.array([-2.0, -2.0]), np.full(2, -g.INFINITE), np.array([0.5, 2.0])
+    good, bad = [0.5, 1.0], [0.9, 1.0]  # the optimum; a point beyond the first row's bound
+    qp.qp = Scripted([(bad, 1), (good, 1)])
+    np.testing.assert_array_equal(qp.solve(f, lower, upper), good)
+    assert qp.qp.senses[0] is None and np.array_equal(qp.qp.senses[1], qp.cold)  # DAQP's own start, then cold
+    qp.qp = Scripted([(good, -4), (good, -4)])  # stopped at the iteration limit, twice
+    assert qp.solve(f, lower, upper) is None and qp.lam is None
+    qp.qp = Scripted([(bad, 1), (bad, 2)])
+    assert qp.solve(f, lower, upper) is None
+    qp.qp = Scripted([(good, 2)])  # DAQP's other optimal exit (soft constraints met) is an answer too
+    np.testing.assert_array_equal(qp.solve(f, lower, upper), good)
