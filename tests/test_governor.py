@@ -416,3 +416,14 @@ def test_dense_qp_returns_only_an_optimal_answer_that_meets_its_constraints():
     assert qp.solve(f, lower, upper) is None
     qp.qp = Scripted([(good, 2)])  # DAQP's other optimal exit (soft constraints met) is an answer too
     np.testing.assert_array_equal(qp.solve(f, lower, upper), good)
+
+
+def test_reference_path_verifies_its_answer_to_the_tolerance(cfg, model, monkeypatch):
+    """The reference path returns Clarabel's answer only if its largest violation is within tolerances.verify,
+    the bound included (as DenseQP and choose verify theirs)."""
+    qp = g.ReferenceQP(model, cfg.tolerances)
+    x, r, no_box = np.array([0.1, 0.0]), np.full(model.nbar + 1, 0.12), np.full(len(model.box_w), g.UNBOUNDED)
+    tol = cfg.tolerances.verify
+    for found, answered in ((tol, True), (np.nextafter(tol, 1.0), False)):
+        monkeypatch.setattr(g, "violation", lambda *args, found=found: found)
+        assert (qp.solve(x, r, -no_box, no_box) is not None) == answered
