@@ -416,6 +416,9 @@ def test_dense_qp_returns_only_an_optimal_answer_that_meets_its_constraints():
     assert qp.solve(f, lower, upper) is None
     qp.qp = Scripted([(good, 2)])  # DAQP's other optimal exit (soft constraints met) is an answer too
     np.testing.assert_array_equal(qp.solve(f, lower, upper), good)
+    at_tol, upper_at_0 = [1e-9, 1.0], np.array([0.0, 2.0])  # beyond the first row's bound by exactly check_tol
+    qp.qp = Scripted([(at_tol, 1)])
+    np.testing.assert_array_equal(qp.solve(f, lower, upper_at_0), at_tol)  # within it: the tolerance is closed
 
 
 def test_reference_path_verifies_its_answer_to_the_tolerance(cfg, model, monkeypatch):
