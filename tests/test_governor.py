@@ -281,3 +281,152 @@ def test_a_point_at_exactly_the_reach_fits():
     points = np.array([[0.1, 0.0], [-0.1, 0.0], [0.0, 0.1], [0.0, -0.1], [0.1 + 1e-12, 0.0]])
     J = g.predict_indexes(points, 0, np.zeros((2, 2)), 10, 0.1, 1)
     np.testing.assert_array_equal(J, [0, 4])  # the last, just beyond, does not
+
+
+def brute_force_indexes_within_half(points, j0, Y, M, reach, stride, half, hold=0.0, last=None):
+    """predict_indexes's contract with a finite half box, by enumeration: interval l takes the next points while
+    each is within ``reach`` of every box instant of the interval and the points sharing its first instant
+    (interval l-1's and its own) spread at most 2 half on each axis; a point the last step's plan (``last``, its J
+    at t_k-1..) was to machine by the interval's end, t_k+l+1 = t_(k-1)+(l+2), fits within ``reach + hold``."""
+    J = [j0]
+    for ell in range((Y.shape[1] - 1) // stride):
+        j = J[-1]
+        start = J[-2] if ell else j0
+        instants = range(ell * stride, (ell + 1) * stride + 1)
+        kept = j0 if last is None else last[min(ell + 2, len(last) - 1)]
+        while j < len(points) and j - J[-1] < M:
+            fits = reach + hold if j < kept else reach
+            near = all(abs(points[j, a] - Y[a, i]) <= fits for a in range(2) for i in instants)
+            group = points[start : j + 1]
+            if not (near and np.all(np.ptp(group, axis=0) <= 2 * half)):
+                break
+            j += 1
+        J.append(j)
+    return np.array(J)
+
+
+def test_predict_indexes_keeps_each_stroke_box_nonempty():
+    """With a finite half box, no interval takes a point that would spread the points sharing a box instant
+    beyond 2 half on either axis (an empty box); the axes sit at different offsets, so each axis's spread is
+    its own."""
+    rng = np.random.default_rng(5)
+    spread_limited = 0
+    for _ in range(40):
+        pts = np.cumsum(rng.normal(0, 0.004, (300, 2)), axis=0) + [0.12, -0.07]
+        along = np.sort(rng.integers(0, 300, 13))
+        Y = pts[along].T + rng.normal(0, 0.003, (2, 13))  # the slow stage follows the path, roughly
+        j0 = int(rng.integers(0, along[0] + 1))
+        for stride in (1, 3):
+            for half in (0.004, 0.008):
+                J = g.predict_indexes(pts, j0, Y, 50, 0.02, stride, half)
+                np.testing.assert_array_equal(J, brute_force_indexes_within_half(pts, j0, Y, 50, 0.02, stride, half))
+                spread_limited += not np.array_equal(J, g.predict_indexes(pts, j0, Y, 50, 0.02, stride))
+    assert spread_limited > 20  # the half box limited many predictions
+
+
+def test_predict_indexes_holds_the_points_the_last_plan_was_for():
+    """The robust option's hysteresis against the enumeration: with a last step's J, a point that plan was to
+    machine by the end of an interval fits it within reach + hold, every other point within reach."""
+    rng = np.random.default_rng(6)
+    held = 0
+    for _ in range(40):
+        pts = np.cumsum(rng.normal(0, 0.004, (300, 2)), axis=0) + [0.12, -0.07]
+        along = np.sort(rng.integers(0, 300, 13))
+        Y = pts[along].T + rng.normal(0, 0.01, (2, 13))
+        j0 = int(rng.integers(0, along[0] + 1))
+        for stride in (1, 3):
+            L = 12 // stride
+            last = np.r_[max(j0 - 3, 0), np.sort(rng.integers(j0, j0 + 60, L))]  # the last step's J, one T_s earlier
+            for half in (0.008, np.inf):
+                J = g.predict_indexes(pts, j0, Y, 50, 0.015, stride, half, 0.01, last)
+                want = brute_force_indexes_within_half(pts, j0, Y, 50, 0.015, stride, half, 0.01, last)
+                np.testing.assert_array_equal(J, want)
+                held += not np.array_equal(J, g.predict_indexes(pts, j0, Y, 50, 0.015, stride, half))
+    assert held > 20  # the hold let many predictions take more points
+
+
+def test_reference_path_returns_no_plan_when_the_solver_fails(cfg, model, monkeypatch):
+    """A solver error (cvxpy's SolverError, e.g. Clarabel's numerical failure) is no answer: the reference path
+    returns None, as for any unfinished solve, and the caller falls back."""
+    import cvxpy as cp
+
+    qp = g.ReferenceQP(model, cfg.tolerances)
+    no_box = np.full(len(model.box_w), g.UNBOUNDED)
+
+    def fail(*args, **kwargs):
+        raise cp.SolverError("Solver 'CLARABEL' failed.")
+
+    monkeypatch.setattr(qp.problem, "solve", fail)
+    assert qp.solve(np.array([0.1, 0.0]), np.full(model.nbar + 1, 0.12), -no_box, no_box) is None
+
+
+def test_choose_applies_the_plan_else_the_verified_shifted_plan():
+    """The QP's plan when there is one; else the shifted plan, verified to the tolerance as the QP paths verify
+    theirs (a violation equal to it passes, as in DenseQP and ReferenceQP), late or failed as the solve was."""
+    plan, shifted, tol = np.array([1.0, 2.0]), np.array([3.0, 4.0]), 1e-9
+    never = lambda w: pytest.fail("the QP's own plan is verified by its path")  # noqa: E731
+    at_tol, beyond = (lambda w: tol), (lambda w: np.nextafter(tol, 1.0))  # noqa: E731
+    cases = [
+        ((plan, never, False), plan, g.STATUS_OPTIMAL),
+        ((None, at_tol, False), shifted, g.STATUS_FALLBACK),
+        ((None, at_tol, True), shifted, g.STATUS_LATE),
+        ((None, beyond, False), shifted, g.STATUS_UNVERIFIED),
+        ((None, beyond, True), shifted, g.STATUS_UNVERIFIED),
+    ]
+    for (candidate, violation, late), applied, status in cases:
+        got, why = g.choose(candidate, shifted, violation, tol, late)
+        assert got is applied and why == status
+
+
+def test_shift_source_refuses_a_row_that_sums_entries():
+    """A selection takes one earlier entry per entry: a shift row with two ones (a sum of two entries) is not one."""
+    shift = np.eye(4, k=1)
+    shift[0, 3] = 1.0  # entry 0 would take entries 1 and 3
+    with pytest.raises(ValueError, match="select one"):
+        g.shift_source(shift)
+
+
+class Scripted:
+    """Stands in for DAQP's model in a DenseQP: returns the given answers (w, flag) in turn, records the senses."""
+
+    def __init__(self, answers):
+        self.answers, self.senses = list(answers), []
+
+    def update(self, f, bupper, blower, sense):
+        self.senses.append(None if sense is None else sense.copy())
+
+    def solve(self):
+        w, flag = self.answers.pop(0)
+        return np.array(w, dtype=float), 0.0, flag, {"lam": np.zeros(2)}
+
+
+def test_dense_qp_returns_only_an_optimal_answer_that_meets_its_constraints():
+    """An answer is the optimum only if DAQP calls it optimal and it meets lower <= A w <= upper to check_tol:
+    an 'optimal' point that violates them (a warm start gone wrong) is solved again from a cold start, and an
+    answer of an unfinished solve (iteration limit) is refused even where it happens to meet them."""
+    qp = g.DenseQP(2.0 * np.eye(2), np.eye(2), 1e-12, 1e-9)
+    f, lower, upper = np.array([-2.0, -2.0]), np.full(2, -g.INFINITE), np.array([0.5, 2.0])
+    good, bad = [0.5, 1.0], [0.9, 1.0]  # the optimum; a point beyond the first row's bound
+    qp.qp = Scripted([(bad, 1), (good, 1)])
+    np.testing.assert_array_equal(qp.solve(f, lower, upper), good)
+    assert qp.qp.senses[0] is None and np.array_equal(qp.qp.senses[1], qp.cold)  # DAQP's own start, then cold
+    qp.qp = Scripted([(good, -4), (good, -4)])  # stopped at the iteration limit, twice
+    assert qp.solve(f, lower, upper) is None and qp.lam is None
+    qp.qp = Scripted([(bad, 1), (bad, 2)])
+    assert qp.solve(f, lower, upper) is None
+    qp.qp = Scripted([(good, 2)])  # DAQP's other optimal exit (soft constraints met) is an answer too
+    np.testing.assert_array_equal(qp.solve(f, lower, upper), good)
+    at_tol, upper_at_0 = [1e-9, 1.0], np.array([0.0, 2.0])  # beyond the first row's bound by exactly check_tol
+    qp.qp = Scripted([(at_tol, 1)])
+    np.testing.assert_array_equal(qp.solve(f, lower, upper_at_0), at_tol)  # within it: the tolerance is closed
+
+
+def test_reference_path_verifies_its_answer_to_the_tolerance(cfg, model, monkeypatch):
+    """The reference path returns Clarabel's answer only if its largest violation is within tolerances.verify,
+    the bound included (as DenseQP and choose verify theirs)."""
+    qp = g.ReferenceQP(model, cfg.tolerances)
+    x, r, no_box = np.array([0.1, 0.0]), np.full(model.nbar + 1, 0.12), np.full(len(model.box_w), g.UNBOUNDED)
+    tol = cfg.tolerances.verify
+    for found, answered in ((tol, True), (np.nextafter(tol, 1.0), False)):
+        monkeypatch.setattr(g, "violation", lambda *args, found=found: found)
+        assert (qp.solve(x, r, -no_box, no_box) is not None) == answered
