@@ -179,3 +179,212 @@ def test_the_tuned_defaults_are_the_shipped_entry(cfg):
 
     assert fields(TunedParams()) == fields(cfg.controllers["freqsplit_tuned"].params)
     assert TunedParams().pause is True
+
+
+def test_the_causal_filter_starts_at_rest_at_the_first_point():
+    """Without zero phase (or on a pattern too short for it) the low-pass starts in the steady state of the first
+    point: its first output is that point, and a pattern that stays put comes out unchanged."""
+    from dualstage.controllers.freqsplit import filtered_path
+
+    points = np.array([[0.1, 0.2], [0.15, 0.1], [0.2, 0.3], [0.12, 0.25], [0.3, 0.05]])
+    for params in (Params(zero_phase=False), Params()):  # five points: too short for the zero-phase filter
+        _, low = filtered_path(points, 100.0, params)
+        np.testing.assert_allclose(low[0], points[0], rtol=0, atol=1e-12)
+        _, still = filtered_path(np.repeat(points[:1], 5, axis=0), 100.0, params)
+        np.testing.assert_allclose(still, np.repeat(points[:1], 5, axis=0), rtol=0, atol=1e-12)
+
+
+def pausing_split(cfg, resources, points):
+    """A pausing split reset on ``points`` (at rest at the first), and its start state."""
+    ctrl = make("f", "freqsplit", Params(pause=True), cfg, resources)
+    x0 = initial_state(points)
+    ctrl.reset(Problem(points, points, x0))
+    return ctrl, x0
+
+
+def test_pause_waits_on_the_measured_position_only(cfg, resources):
+    """The clock waits while the next point is out of stroke of the measured slow-stage *position* (the state's
+    first column): a point within stroke is not waited for whatever the velocity, one 2 delta away is."""
+    from dualstage.controllers import Observation
+
+    points = np.column_stack([0.1 + 1e-3 * np.arange(5), np.full(5, 0.12)])
+    ctrl, x0 = pausing_split(cfg, resources, points)
+    moving = x0.copy()
+    moving[:, 1] = 1.0  # 1 m/s on both axes, at the first point
+    assert not ctrl._waiting(Observation(k=0, t=0.0, x=moving, j=0))
+    away = x0.copy()
+    away[1, 0] += 2 * cfg.stroke.delta
+    assert ctrl._waiting(Observation(k=0, t=0.0, x=away, j=0))
+
+
+def test_pause_after_the_last_point_follows_the_clock(cfg, resources):
+    """With every point machined (j = J) there is nothing to wait for: the pausing split steps as the plain one
+    does (no index past the pattern), wherever the slow stage is."""
+    from dualstage.controllers import Observation
+
+    points = np.column_stack([0.1 + 1e-3 * np.arange(5), np.full(5, 0.12)])
+    ctrl, x0 = pausing_split(cfg, resources, points)
+    plain = make("f", "freqsplit", Params(), cfg, resources)
+    plain.reset(Problem(points, points, x0))
+    away = x0.copy()
+    away[:, 0] += 2 * cfg.stroke.delta
+    for k in range(3):
+        obs = Observation(k=k, t=k * cfg.timing.Ts, x=away, j=len(points))
+        np.testing.assert_array_equal(ctrl.step(obs).command, plain.step(obs).command)
+    assert ctrl.clock == plain.clock == 2 * cfg.timing.Ts
+
+
+def test_filter_orders_are_one_to_eight():
+    """Orders 1 to 8 are valid, both ends included, for the plain split and for the tuned one's grid; 0 and 9 are
+    refused."""
+    from dualstage.controllers.freqsplit import TunedParams
+
+    assert Params(order=1).order == 1 and Params(order=8).order == 8 and TunedParams(orders=(1, 8)).orders == (1, 8)
+    for bad in (0, 9):
+        with pytest.raises(ValueError, match=rf"order: must be an integer in \[1, 8\] \(got {bad}\)"):
+            Params(order=bad)
+        with pytest.raises(ValueError, match=r"orders: must be a non-empty list of integers in \[1, 8\]"):
+            TunedParams(orders=(bad,))
+
+
+def test_the_command_follows_the_filtered_path_on_the_Ts_grid(cfg, resources):
+    """Open loop, the plain split's command at t_k is the filtered path at t_k = k T_s: the time parametrisation
+    starts at the first point at k = 0 and advances T_s a step (here the path is slow enough that the saturation
+    never engages)."""
+    from dualstage.controllers import Observation
+    from dualstage.controllers.freqsplit import filtered_path
+
+    rate, Ts = 50.0, cfg.timing.Ts
+    points = np.column_stack([0.1 + 1e-5 * np.arange(40), 0.12 - 2e-5 * np.arange(40)])  # 0.5 and 1 mm/s
+    x0 = initial_state(points)
+    ctrl = make("f", "freqsplit", Params(rate=rate), cfg, resources)
+    ctrl.reset(Problem(points, points, x0))
+    t, low = filtered_path(points, rate, Params(rate=rate))
+    for k in range(int(t[-1] / Ts)):
+        command = ctrl.step(Observation(k=k, t=k * Ts, x=x0, j=0)).command
+        np.testing.assert_allclose(command, [np.interp(k * Ts, t, low[:, a]) for a in range(2)], rtol=0, atol=1e-12)
+
+
+def test_the_zero_phase_filter_is_the_butterworth_forwards_and_backwards():
+    """The default low-pass is scipy's Butterworth of the given order and cut-off run forwards and backwards, from
+    the shortest pattern that filter takes (more points than its padding, 9 for one second-order section) on; a
+    shorter one is filtered causally instead (no error)."""
+    from scipy import signal
+
+    from dualstage.controllers.freqsplit import filtered_path
+
+    rate = 100.0
+    rng = np.random.default_rng(3)
+    for J, cutoff, order in ((10, 40.0, 2), (60, 40.0, 2), (60, 2.0, 3), (60, 5.0, 1)):  # 40 Hz: below 0.99 Nyquist
+        points = 0.1 + 1e-3 * rng.standard_normal((J, 2))
+        _, low = filtered_path(points, rate, Params(cutoff_hz=cutoff, order=order))
+        want = signal.sosfiltfilt(signal.butter(order, cutoff, fs=rate, output="sos"), points, axis=0)
+        np.testing.assert_allclose(low, want, rtol=0, atol=1e-12)
+    short = 0.1 + 1e-3 * rng.standard_normal((9, 2))
+    _, low = filtered_path(short, rate, Params(cutoff_hz=40.0))
+    _, causal = filtered_path(short, rate, Params(cutoff_hz=40.0, zero_phase=False))
+    np.testing.assert_array_equal(low, causal)
+
+
+def test_a_cut_off_above_nyquist_passes_the_pattern():
+    """A cut-off at or above the Nyquist frequency (rate / 2, where a digital Butterworth has none) is taken just
+    below it: a 40 Hz oscillation of a pattern at 100 points/s passes almost unchanged (away from the ends)."""
+    from dualstage.controllers.freqsplit import filtered_path
+
+    rate, n = 100.0, np.arange(400)
+    points = np.column_stack([0.1 + 1e-3 * np.cos(2 * np.pi * 40.0 * n / rate), np.full(len(n), 0.12)])
+    for cutoff in (50.0, 1e3):
+        _, low = filtered_path(points, rate, Params(cutoff_hz=cutoff))
+        np.testing.assert_allclose(low[100:300], points[100:300], rtol=0, atol=1e-6)
+
+
+def test_the_plain_defaults_are_the_shipped_entry(cfg):
+    """A freqsplit entry without parameters is the shipped plain split (config.yaml's values are Params's
+    defaults: full point rate, 0.5 Hz, second order, zero phase, no search, no pause, no derating)."""
+    assert Params() == cfg.controllers["freqsplit"].params
+    assert dataclasses.replace(Params(), bisect=True) == cfg.controllers["freqsplit_fastest"].params
+
+
+def test_the_tuned_grid_refuses_a_cut_off_of_zero_or_below():
+    from dualstage.controllers.freqsplit import TunedParams
+
+    for bad in ((0.0,), (1.0, -0.5), ()):
+        with pytest.raises(ValueError, match="cutoffs_hz: must be a non-empty list of values > 0"):
+            TunedParams(cutoffs_hz=bad)
+
+
+def test_the_tuned_search_tries_the_least_derated_fastest_settings_first(cfg, resources, small_pattern, small_reference, monkeypatch):
+    """The grid is searched from the least derating and the fastest rate down (the likeliest fastest first, so
+    the cut-off at the best time so far stops the slower trials early, and on a tie the least derated, fastest
+    setting wins): derates non-increasing, and within one derating the rates non-increasing."""
+    from dualstage import tuning
+    from dualstage.controllers.freqsplit import TunedParams
+
+    tried = []
+
+    def record(kind, candidates, problem, cfg, resources):
+        tried.extend(candidates)
+        return candidates[0], {"completes": True, "history": []}
+
+    monkeypatch.setattr(tuning, "fastest_setting", record)
+    params = TunedParams(rates=3, cutoffs_hz=(1.0, 0.5), derates=(0.75, 1.0, 0.9))
+    make("t", "freqsplit_tuned", params, cfg, resources).tune(Problem(small_pattern, small_reference, initial_state(small_reference)))
+    assert len(tried) == 3 * 2 * 3
+    derates = [c.derate for c in tried]
+    assert derates == sorted(derates, reverse=True) and derates[0] == 1.0
+    for d in (1.0, 0.9, 0.75):
+        rates = [c.rate for c in tried if c.derate == d]
+        assert rates == sorted(rates, reverse=True) and rates[0] == pytest.approx(1 / cfg.timing.Tf)
+
+
+def test_a_tuned_split_made_without_experiment_searches_once_at_reset(cfg, resources, small_pattern, small_reference, monkeypatch):
+    """Made and reset directly (no dualstage.experiment to call tune() first), the tuned split searches at its
+    first reset and runs the setting found; a reset after a search (tune() called, or a second reset) does not
+    search again."""
+    from dualstage import tuning
+    from dualstage.controllers.freqsplit import TunedParams
+
+    calls = []
+
+    def record(kind, candidates, problem, cfg, resources):
+        calls.append(len(candidates))
+        return candidates[-1], {"completes": True, "history": []}
+
+    monkeypatch.setattr(tuning, "fastest_setting", record)
+    problem = Problem(small_pattern, small_reference, initial_state(small_reference))
+    params = TunedParams(rates=2, cutoffs_hz=(1.0,), derates=(0.9,))
+    ctrl = make("t", "freqsplit_tuned", params, cfg, resources)
+    ctrl.reset(problem)
+    assert calls == [2] and ctrl.inner.params == ctrl.chosen and ctrl.chosen.rate == pytest.approx(len(small_pattern) / (0.9 * cfg.simulation.time_limit_s))
+    ctrl.reset(problem)
+    tuned = make("t", "freqsplit_tuned", params, cfg, resources)
+    tuned.tune(problem)
+    tuned.reset(problem)
+    assert calls == [2, 2] and tuned.inner.params == tuned.chosen
+
+
+def test_pause_does_not_wait_for_a_point_exactly_delta_away(cfg, resources):
+    """The stroke is |y_f| <= delta (eq. 11): a next point exactly delta from the measured position is within it, not
+    waited for; a hair further is. (delta = 2^-5 m here, so that the differences are exact in binary.)"""
+    from dualstage.controllers import Observation
+
+    exact = dataclasses.replace(cfg, stroke=dataclasses.replace(cfg.stroke, delta=2.0**-5))
+    points = np.array([[0.125, 0.125], [0.126, 0.125]])
+    ctrl, x0 = pausing_split(exact, resources, points)
+    at = x0.copy()
+    at[0, 0] = 0.125 - 2.0**-5
+    assert abs(points[0, 0] - at[0, 0]) == exact.stroke.delta
+    assert not ctrl._waiting(Observation(k=0, t=0.0, x=at, j=0))
+    at[0, 0] = np.nextafter(at[0, 0], 0.0)
+    assert ctrl._waiting(Observation(k=0, t=0.0, x=at, j=0))
+
+
+def test_plain_parameters_out_of_range_are_refused():
+    """derate in (0, 1] and rate >= 0 (0: the full rate): the ends and beyond are refused with the allowed range."""
+    assert Params(derate=1e-3).derate == 1e-3 and Params(rate=0.0).rate == 0.0
+    for bad in (0.0, -0.5, 1.5):
+        with pytest.raises(ValueError, match=rf"derate: must be in \(0, 1\] \(got {bad}\)"):
+            Params(derate=bad)
+    for bad in (-0.5, -1.0, -2.0):
+        with pytest.raises(ValueError, match=rf"rate: must be >= 0 points/s \(got {bad}\)"):
+            Params(rate=bad)
