@@ -334,3 +334,60 @@ def test_growing_stops_at_max_rounds(cfg, resources, small_pattern, small_refere
     planner = Planner(cfg, [resources.admissible_set(0, a) for a in range(2)], Params(max_rounds=1))
     with pytest.raises(RuntimeError, match=r"no feasible schedule after 1 rounds \(offline.max_rounds\)"):
         planner.plan(small_pattern, initial_state(small_reference))
+
+
+def check_plan(cfg, plan, points):
+    """A plan against the exact T_f response of its commands (the second model): the boundary states as planned,
+    every point within delta at its tick and at the tick before (the fast stage is never clipped), every point of
+    an interval schedule's interval within the stroke box at every tick of that interval, the ticks in order."""
+    tick, M = TickModel(cfg), cfg.timing.M
+    assert np.all(np.diff(plan.ticks) >= 1) and plan.J[0] == 0 and plan.J[-1] == len(points)
+    np.testing.assert_array_equal(plan.J, tick_intervals(plan.ticks, plan.u.shape[1], M))
+    X = plan.x[:, 0].copy()
+    for k in range(plan.u.shape[1]):
+        states = tick.ticks(X, plan.u[:, k])
+        sel = slice(plan.J[k], plan.J[k + 1])
+        m = plan.ticks[sel] - k * M
+        assert np.all((m >= 1) & (m <= M))
+        for before in (0, 1):
+            assert np.abs(points[sel] - states[m - before, :, 0]).max(initial=0.0) <= cfg.stroke.delta
+        if plan.start.endswith("planned") or plan.start == "optimistic":
+            gap = np.abs(points[sel][:, None, :] - states[None, :, :, 0]).max(initial=0.0)
+            assert gap <= cfg.box_half_width + cfg.tolerances.solver
+        X = states[-1]
+        np.testing.assert_allclose(X, plan.x[:, k + 1], rtol=0, atol=1e-9)
+
+
+@pytest.fixture(scope="module")
+def short_problem(cfg, small_pattern):
+    """The first 40 points of the small pattern and their reference: a plan of a few LPs."""
+    from dualstage.reference import minimal_motion_reference
+
+    points = small_pattern[:40].copy()
+    return points, minimal_motion_reference(points, cfg.stroke.half_width)
+
+
+@pytest.mark.parametrize("warm_start", [("ecg_track",), ()], ids=["ecg_track", "optimistic"])
+def test_a_short_pattern_is_planned_within_the_limits_and_no_slower_than_its_starts(warm_start, planned_cfg, resources, short_problem):
+    """Fast: on 40 points, from the tracking ECG's planned and greedy runs and from the optimistic schedule, every
+    candidate plan checked by exact re-simulation (check_plan); the plan machined in planned mode completes within
+    Y on the T_f grid, never clipped, at its last point's tick, no later than any start's own run."""
+    points, reference = short_problem
+    cfg = planned_cfg
+    ctrl = make("offline", "offline", Params(warm_start=warm_start), cfg, resources)
+    run = simulate(ctrl, points, reference, cfg)
+    assert len(ctrl.candidates) == (2 if warm_start else 1) and ctrl.result in ctrl.candidates and not ctrl.skipped
+    assert {p.start for p in ctrl.candidates} == ({"ecg_track planned", "ecg_track greedy"} if warm_start else {"optimistic"})
+    for plan in ctrl.candidates:
+        check_plan(cfg, plan, points)
+        if not plan.start.endswith("greedy"):  # compression removed intervals of the grown schedule
+            assert plan.u.shape[1] < plan.grown and plan.rounds["compress"] > 0
+    assert len(run.machined["j"]) == len(points)
+    check_on_fine_grid(cfg, run, points)
+    assert run.steps["violations"].sum() == 0 and run.steps["clipped"].sum() == 0
+    assert run.machined["t"][-1] == pytest.approx(ctrl.result.ticks[-1] * cfg.timing.Tf, abs=1e-12)
+    assert ctrl.result.ticks[-1] == min(p.ticks[-1] for p in ctrl.candidates)
+    problem = Problem(points=points, reference=reference, x0=initial_state(reference))
+    for mode in ctrl.params.starts if warm_start else ():
+        warm = ctrl.warm_run(problem, warm_start[0], mode)
+        assert run.machined["t"][-1] <= warm.machined["t"][-1] + 1e-9
