@@ -268,7 +268,7 @@ def test_the_command_follows_the_filtered_path_on_the_Ts_grid(cfg, resources):
 def test_the_zero_phase_filter_is_the_butterworth_forwards_and_backwards():
     """The default low-pass is scipy's Butterworth of the given order and cut-off run forwards and backwards, from
     the shortest pattern that filter takes (more points than its padding, 9 for one second-order section) on; a
-    shorter one is filtered causally instead (no error)."""
+    pattern of at most 3 (2 n_sections + 1) points is filtered causally instead (no error)."""
     from scipy import signal
 
     from dualstage.controllers.freqsplit import filtered_path
@@ -280,10 +280,11 @@ def test_the_zero_phase_filter_is_the_butterworth_forwards_and_backwards():
         _, low = filtered_path(points, rate, Params(cutoff_hz=cutoff, order=order))
         want = signal.sosfiltfilt(signal.butter(order, cutoff, fs=rate, output="sos"), points, axis=0)
         np.testing.assert_allclose(low, want, rtol=0, atol=1e-12)
-    short = 0.1 + 1e-3 * rng.standard_normal((9, 2))
-    _, low = filtered_path(short, rate, Params(cutoff_hz=40.0))
-    _, causal = filtered_path(short, rate, Params(cutoff_hz=40.0, zero_phase=False))
-    np.testing.assert_array_equal(low, causal)
+    for J, order in ((9, 2), (15, 3)):  # 3 (2 n_sections + 1) points or fewer (order 3: two sections)
+        short = 0.1 + 1e-3 * rng.standard_normal((J, 2))
+        _, low = filtered_path(short, rate, Params(cutoff_hz=40.0, order=order))
+        _, causal = filtered_path(short, rate, Params(cutoff_hz=40.0, order=order, zero_phase=False))
+        np.testing.assert_array_equal(low, causal)
 
 
 def test_a_cut_off_above_nyquist_passes_the_pattern():
