@@ -388,6 +388,26 @@ def test_a_short_pattern_is_planned_within_the_limits_and_no_slower_than_its_sta
     assert run.machined["t"][-1] == pytest.approx(ctrl.result.ticks[-1] * cfg.timing.Tf, abs=1e-12)
     assert ctrl.result.ticks[-1] == min(p.ticks[-1] for p in ctrl.candidates)
     problem = Problem(points=points, reference=reference, x0=initial_state(reference))
+    from dualstage.controllers import Observation
+
+    first = ctrl.step(Observation(k=0, t=0.0, x=problem.x0, j=0))  # predicted: the plan's positions at t_0, t_1
+    np.testing.assert_array_equal(first.predicted, ctrl.result.x[:, :2, 0])
+    np.testing.assert_allclose(first.predicted[:, 0], problem.x0[:, 0], rtol=0, atol=1e-12)
     for mode in ctrl.params.starts if warm_start else ():
         warm = ctrl.warm_run(problem, warm_start[0], mode)
         assert run.machined["t"][-1] <= warm.machined["t"][-1] + 1e-9
+        if mode == "greedy":  # its last point moved earlier by the tail's trim (a fraction of an interval here)
+            (plan,) = [p for p in ctrl.candidates if p.start.endswith("greedy")]
+            assert plan.ticks[-1] * cfg.timing.Tf < warm.machined["t"][-1] - cfg.timing.Tf / 2
+
+
+def test_two_intervals_merge_only_if_they_hold_at_most_M_points_in_one_box():
+    """Intervals k and k + 1 can become one if together they hold at most M points (one a tick) that fit one
+    stroke box (their spread on each axis at most span); an empty pair always can."""
+    from dualstage.controllers.offline import mergeable
+
+    pts = np.column_stack([np.full(6, 0.1), 0.1 + 1e-3 * np.arange(6)])
+    J = np.array([0, 3, 6, 6, 6])
+    assert mergeable(pts, J, 0, 6, 6e-3) and mergeable(pts, J, 2, 1, 0.0)
+    assert not mergeable(pts, J, 0, 5, 6e-3)  # six points, five ticks
+    assert not mergeable(pts, J, 0, 6, 4e-3)  # 5 mm apart on y: wider than the box
