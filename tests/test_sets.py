@@ -651,3 +651,21 @@ def test_chord_bound_is_the_worst_excursion_under_asymmetric_limits(cfg, acceler
     excursions = [np.abs(0.5 * a * t * (t - Tp)).max() for a in acceleration]  # y(0) = y(T_p) = 0: the chord is 0
     assert sets.chord_bound(c, 1) >= max(excursions) * (1 - 1e-12)
     assert sets.chord_bound(c, 1) == pytest.approx(max(excursions), rel=1e-9)
+
+
+# -- found by the full mutation run of issue 12 (each checked to fail with its mutant applied, pass without) ----------
+
+
+def test_support_answers_bounded_lps_with_its_own_model(monkeypatch):
+    """_Support: max c.theta over {H theta <= h} for many c, the maxima of a box cut by a diagonal (known by hand), from
+    its one warm-started HiGHS model: the second method is for a model that fails, not for every LP (which would
+    make the admitted-states margins one fresh LP each)."""
+
+    def second_method(*args):
+        raise AssertionError("the second method was needed")
+
+    monkeypatch.setattr(sets, "_maximise", second_method)
+    H = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0], [1.0, 1.0]])
+    h = np.array([1.0, 2.0, 1.0, 3.0, 1.5])  # -2 <= x <= 1, -3 <= y <= 1, x + y <= 1.5
+    c = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, -1.0], [1.0, 1.0], [1.0, -1.0], [-1.0, -1.0]])
+    np.testing.assert_allclose(sets._Support(H, h).maximum(c), [1.0, 2.0, 3.0, 1.5, 4.0, 5.0], atol=1e-9)
