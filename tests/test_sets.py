@@ -669,3 +669,18 @@ def test_support_answers_bounded_lps_with_its_own_model(monkeypatch):
     h = np.array([1.0, 2.0, 1.0, 3.0, 1.5])  # -2 <= x <= 1, -3 <= y <= 1, x + y <= 1.5
     c = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, -1.0], [1.0, 1.0], [1.0, -1.0], [-1.0, -1.0]])
     np.testing.assert_allclose(sets._Support(H, h).maximum(c), [1.0, 2.0, 3.0, 1.5, 4.0, 5.0], atol=1e-9)
+
+
+def test_every_row_kept_is_irredundant_under_asymmetric_limits():
+    """remove_redundant's contract: every row it keeps is needed (without it some point of the rest exceeds its
+    bound), here on a small set whose Y is not symmetric about its centre (so that the ray origins off the
+    Chebyshev centre are not mirror images of each other's hits)."""
+    cfg = load_config(
+        overrides={"governor.nbar": 2, "timing.N": 2, "sets.intersample": "paper", "limits.velocity": [-0.1, 0.3], "limits.acceleration": [-3.0, 12.0]}
+    )
+    aset = sets.admissible_set(cfg)
+    assert aset.rows_after < aset.rows_before  # some rows were redundant
+    for i in range(aset.rows_after):
+        others = np.delete(np.arange(aset.rows_after), i)
+        best = scipy.optimize.linprog(-aset.H[i], A_ub=aset.H[others], b_ub=aset.h[others], bounds=(None, None), method="highs")
+        assert best.status == 3 or -best.fun > aset.h[i] + 1e-9, f"row {i} is implied by the others"
