@@ -684,3 +684,24 @@ def test_every_row_kept_is_irredundant_under_asymmetric_limits():
         others = np.delete(np.arange(aset.rows_after), i)
         best = scipy.optimize.linprog(-aset.H[i], A_ub=aset.H[others], b_ub=aset.h[others], bounds=(None, None), method="highs")
         assert best.status == 3 or -best.fun > aset.h[i] + 1e-9, f"row {i} is implied by the others"
+
+
+def test_the_default_axis_is_x(resonant_cfg):
+    """Every function of one axis defaults to axis 0, x: on the resonant example its 4th-order model, where y's is
+    second order (and uses the hull), so a default that took y would give other maps, margins and sets."""
+    cfg = resonant_cfg
+    assert sets.axis_stage(cfg).nstates == 4 and sets.prediction_model(cfg).n == 4 and sets.admissible_set(cfg).n == 4
+    assert not sets.uses_hull(cfg) and sets.uses_hull(cfg, 1)
+    for default, x in [
+        (sets.offset_maps(cfg), sets.offset_maps(cfg, 0)),
+        (sets.box_maps(cfg), sets.box_maps(cfg, 0)),
+        ((sets.vertex_maps(cfg),), (sets.vertex_maps(cfg, 0),)),
+        ((sets.tolerance_margins(cfg),), (sets.tolerance_margins(cfg, 0),)),
+        (sets.local_margins(cfg), sets.local_margins(cfg, 0)),
+        ((sets.admissible_vertices(cfg),), (sets.admissible_vertices(cfg, None, 0),)),
+        (sets.intersample_margins(cfg), sets.intersample_margins(cfg, 0)),
+        (sets.bounds_at_instants(cfg), sets.bounds_at_instants(cfg, 0)),
+    ]:
+        for a, b in zip(default, x, strict=True):
+            np.testing.assert_array_equal(a, b)
+    assert sets.set_params(cfg, 4) == sets.set_params(cfg, 4, 0) != sets.set_params(cfg, 4, 1)
