@@ -705,3 +705,14 @@ def test_the_default_axis_is_x(resonant_cfg):
         for a, b in zip(default, x, strict=True):
             np.testing.assert_array_equal(a, b)
     assert sets.set_params(cfg, 4) == sets.set_params(cfg, 4, 0) != sets.set_params(cfg, 4, 1)
+
+
+def test_a_path_that_cannot_be_read_as_a_set_is_one_clear_error(tmp_path):
+    """A set file that exists but cannot be read (here a folder, an OSError) or is not an .npz (a ValueError): the
+    one-line InputError naming the file, not numpy's traceback."""
+    with pytest.raises(sets.InputError, match="not a set artifact"):
+        sets.load(tmp_path)
+    junk = tmp_path / "junk.npz"
+    junk.write_text("not a set")
+    with pytest.raises(sets.InputError, match="junk.npz: not a set artifact"):
+        sets.load(junk)
