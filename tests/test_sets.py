@@ -716,3 +716,35 @@ def test_a_path_that_cannot_be_read_as_a_set_is_one_clear_error(tmp_path):
     junk.write_text("not a set")
     with pytest.raises(sets.InputError, match="junk.npz: not a set artifact"):
         sets.load(junk)
+
+
+def test_admitted_margins_cover_both_sides_under_asymmetric_limits():
+    """The admitted-states margins bound the excess over the chord from below and from above, each on its own side:
+    with asymmetric velocity limits the two differ, and each covers the LP maximum (scipy, a second solver) of that
+    side's excess over the unshrunk set's states at the first sub-interval, the excess computed here by the
+    matrix exponential on the points the bound's grid uses."""
+    cfg = load_config(RESONANT, overrides={"governor.nbar": 2, "limits.velocity": [-0.08, 0.12]})
+    lo_m, hi_m = sets.admitted_margins(cfg, 0)
+    base = sets.unshrunk_set(cfg, 0, 2)
+    sys = slow_stage(cfg.plant.slow)
+    A, B, C, D = (np.asarray(getattr(sys, k), dtype=float) for k in "ABCD")
+    n = A.shape[0]
+    T = cfg.timing.Tp / cfg.sets.intersample_points
+
+    def z_map(tau):  # z(tau) = M (x, v), from expm of the augmented system
+        F = scipy.linalg.expm(tau * np.block([[A, B], [np.zeros((1, n + 1))]]))
+        return C @ F[:n] + np.hstack([np.zeros((3, n)), D])
+
+    start = np.zeros((n + 1, base.dim))  # theta -> (x, v): the state, and the first block's command x-bar_1 + rho
+    start[:n, :n] = np.eye(n)
+    start[n, n] = start[n, -1] = 1.0
+    worst = np.zeros((2, 3))
+    for tau in np.linspace(0.0, T, sets.INTERSAMPLE_GRID + 1)[1:-1]:
+        excess = (z_map(tau) - (1 - tau / T) * z_map(0.0) - (tau / T) * z_map(T)) @ start
+        for side, sign in enumerate((-1.0, 1.0)):
+            for p in range(3):
+                best = scipy.optimize.linprog(-sign * excess[p], A_ub=base.H, b_ub=base.h, bounds=(None, None), method="highs")
+                assert best.status == 0
+                worst[side, p] = max(worst[side, p], -best.fun)
+    assert np.all(lo_m >= worst[0]) and np.all(hi_m >= worst[1])
+    assert not np.allclose(lo_m, hi_m)  # the sides differ here: each must be its own
