@@ -748,3 +748,34 @@ def test_admitted_margins_cover_both_sides_under_asymmetric_limits():
                 worst[side, p] = max(worst[side, p], -best.fun)
     assert np.all(lo_m >= worst[0]) and np.all(hi_m >= worst[1])
     assert not np.allclose(lo_m, hi_m)  # the sides differ here: each must be its own
+
+
+def test_a_slice_is_the_polygon_of_the_cut_counter_clockwise():
+    """slice_polygon (the slice figure's): the cut of a cube-with-a-corner-off {|theta_i| <= 1, theta_0 + theta_1 <= 1.5}
+    through (0, 0, 0.5) along its first two coordinates is the square with that corner cut, vertices counter-clockwise;
+    a plane that misses the set is refused."""
+    import types
+
+    H = np.vstack([np.eye(3), -np.eye(3), [[1.0, 1.0, 0.0]]])
+    h = np.r_[np.ones(6), 1.5]
+    cube = types.SimpleNamespace(H=H, h=h)
+    axes = np.eye(3)[:, :2]
+    poly = sets.slice_polygon(cube, np.array([0.0, 0.0, 0.5]), axes)
+    want = [(1.0, -1.0), (1.0, 0.5), (0.5, 1.0), (-1.0, 1.0), (-1.0, -1.0)]
+    assert len(poly) == len(want)
+    start = int(np.argmin(np.linalg.norm(poly - want[0], axis=1)))
+    np.testing.assert_allclose(np.roll(poly, -start, axis=0), want, atol=1e-9)  # this order is counter-clockwise
+    with pytest.raises((ValueError, RuntimeError), match="empty"):  # (a plane past a face: that row alone is empty)
+        sets.slice_polygon(cube, np.array([0.0, 0.0, 2.0]), axes)
+
+
+def test_quiet_stdout_silences_file_descriptor_1_for_the_moment_only(capfd):
+    """What HiGHS prints from C++ on fd 1 while it is made is dropped; fd 1 and fd 2 work as before afterwards."""
+    import os
+
+    with sets._quiet_stdout():
+        os.write(1, b"banner\n")
+    os.write(1, b"out\n")
+    os.write(2, b"err\n")
+    out, err = capfd.readouterr()
+    assert out == "out\n" and err == "err\n"
