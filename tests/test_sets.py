@@ -779,3 +779,25 @@ def test_quiet_stdout_silences_file_descriptor_1_for_the_moment_only(capfd):
     os.write(2, b"err\n")
     out, err = capfd.readouterr()
     assert out == "out\n" and err == "err\n"
+
+
+def test_inner_positions_are_the_positions_between_the_instants(cfg):
+    """inner_positions (where the stroke boxes hold besides the T_p instants): with ``tightened`` and 3 points per
+    T_p, the position at T_p / 3 and 2 T_p / 3 of the first interval, from state x under the first block's command,
+    by the matrix exponential of the servo."""
+    c = dataclasses.replace(cfg, sets=dataclasses.replace(cfg.sets, intersample="tightened", intersample_points=3))
+    sys = slow_stage(c.plant.slow)
+    A, B, C = (np.asarray(getattr(sys, k), dtype=float) for k in "ABC")
+    n, nbar = A.shape[0], 2
+    dim = n + nbar + 1
+    X = np.hstack([np.eye(n), np.zeros((n, nbar + 1))])
+    E = np.zeros((1, dim))
+    E[0, n] = E[0, -1] = 1.0  # x-bar_1 + rho
+    rows = sets.inner_positions(X, E, sets.box_maps(c))
+    assert len(rows) == 2
+    theta = np.random.default_rng(14).normal(size=(6, dim)) * 0.05
+    v = theta[:, n] + theta[:, -1]
+    for s, row in enumerate(rows, start=1):
+        F = scipy.linalg.expm(s * c.timing.Tp / 3 * np.block([[A, B], [np.zeros((1, n + 1))]]))
+        want = (theta[:, :n] @ F[:n, :n].T + v[:, None] * F[:n, n]) @ C[0]
+        np.testing.assert_allclose(theta @ row, want, rtol=1e-10, atol=1e-14)
