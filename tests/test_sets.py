@@ -801,3 +801,15 @@ def test_inner_positions_are_the_positions_between_the_instants(cfg):
         F = scipy.linalg.expm(s * c.timing.Tp / 3 * np.block([[A, B], [np.zeros((1, n + 1))]]))
         want = (theta[:, :n] @ F[:n, :n].T + v[:, None] * F[:n, n]) @ C[0]
         np.testing.assert_allclose(theta @ row, want, rtol=1e-10, atol=1e-14)
+
+
+def test_hull_refuses_a_path_straight_within_the_relative_tolerance():
+    """hull_maps needs each output's path to curve: det(C A; C A^2) is compared with HULL_TOL times the rows' norms (a
+    relative test, whatever the model's time scale). Poles at -100 and -200 and an output all but along one mode
+    (relative curvature 2e-10): refused, though its raw determinant is far above HULL_TOL."""
+    import control
+
+    A = np.diag([-100.0, -200.0])
+    sys = control.ss(A, [[100.0], [200.0]], [[1.0, 1e-10]], [[0.0]])
+    with pytest.raises(ValueError, match="no curvature"):
+        sets.hull_maps(sys, 1e-3, 1)
