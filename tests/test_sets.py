@@ -813,3 +813,16 @@ def test_hull_refuses_a_path_straight_within_the_relative_tolerance():
     sys = control.ss(A, [[100.0], [200.0]], [[1.0, 1e-10]], [[0.0]])
     with pytest.raises(ValueError, match="no curvature"):
         sets.hull_maps(sys, 1e-3, 1)
+
+
+def test_box_points_and_the_hull_position_rows(cfg):
+    """The stroke boxes hold at the set's q points per T_p with ``tightened`` and at HULL_BOX_POINTS with ``hull``
+    (q = 3 here, so the two differ); with the hull the position is imposed at the T_p instant only: its inner
+    vertices are copies of the instant's map."""
+    tight = dataclasses.replace(cfg, sets=dataclasses.replace(cfg.sets, intersample="tightened", intersample_points=3))
+    hull = hull_cfg(cfg, 3)
+    assert sets.box_points(tight) == 3 and sets.box_points(hull) == sets.HULL_BOX_POINTS != 3
+    Gx, Gv = sets.offset_maps(hull)
+    for s in range(1, len(Gx) - 1):
+        np.testing.assert_array_equal(Gx[s][0], Gx[0][0])
+        assert Gv[s][0] == Gv[0][0]
