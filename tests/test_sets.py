@@ -651,3 +651,178 @@ def test_chord_bound_is_the_worst_excursion_under_asymmetric_limits(cfg, acceler
     excursions = [np.abs(0.5 * a * t * (t - Tp)).max() for a in acceleration]  # y(0) = y(T_p) = 0: the chord is 0
     assert sets.chord_bound(c, 1) >= max(excursions) * (1 - 1e-12)
     assert sets.chord_bound(c, 1) == pytest.approx(max(excursions), rel=1e-9)
+
+
+# -- found by the full mutation run of issue 12 (each checked to fail with its mutant applied, pass without) ----------
+
+
+def test_support_answers_bounded_lps_with_its_own_model(monkeypatch):
+    """_Support: max c.theta over {H theta <= h} for many c, the maxima of a box cut by a diagonal (known by hand), from
+    its one warm-started HiGHS model: the second method is for a model that fails, not for every LP (which would
+    make the admitted-states margins one fresh LP each)."""
+
+    def second_method(*args):
+        raise AssertionError("the second method was needed")
+
+    monkeypatch.setattr(sets, "_maximise", second_method)
+    H = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0], [1.0, 1.0]])
+    h = np.array([1.0, 2.0, 1.0, 3.0, 1.5])  # -2 <= x <= 1, -3 <= y <= 1, x + y <= 1.5
+    c = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, -1.0], [1.0, 1.0], [1.0, -1.0], [-1.0, -1.0]])
+    np.testing.assert_allclose(sets._Support(H, h).maximum(c), [1.0, 2.0, 3.0, 1.5, 4.0, 5.0], atol=1e-9)
+
+
+def test_every_row_kept_is_irredundant_under_asymmetric_limits():
+    """remove_redundant's contract: every row it keeps is needed (without it some point of the rest exceeds its
+    bound), here on a small set whose Y is not symmetric about its centre (so that the ray origins off the
+    Chebyshev centre are not mirror images of each other's hits)."""
+    cfg = load_config(
+        overrides={"governor.nbar": 2, "timing.N": 2, "sets.intersample": "paper", "limits.velocity": [-0.1, 0.3], "limits.acceleration": [-3.0, 12.0]}
+    )
+    aset = sets.admissible_set(cfg)
+    assert aset.rows_after < aset.rows_before  # some rows were redundant
+    for i in range(aset.rows_after):
+        others = np.delete(np.arange(aset.rows_after), i)
+        best = scipy.optimize.linprog(-aset.H[i], A_ub=aset.H[others], b_ub=aset.h[others], bounds=(None, None), method="highs")
+        assert best.status == 3 or -best.fun > aset.h[i] + 1e-9, f"row {i} is implied by the others"
+
+
+def test_the_default_axis_is_x(resonant_cfg):
+    """Every function of one axis defaults to axis 0, x: on the resonant example its 4th-order model, where y's is
+    second order (and uses the hull), so a default that took y would give other maps, margins and sets."""
+    cfg = resonant_cfg
+    assert sets.axis_stage(cfg).nstates == 4 and sets.prediction_model(cfg).n == 4 and sets.admissible_set(cfg).n == 4
+    assert not sets.uses_hull(cfg) and sets.uses_hull(cfg, 1)
+    for default, x in [
+        (sets.offset_maps(cfg), sets.offset_maps(cfg, 0)),
+        (sets.box_maps(cfg), sets.box_maps(cfg, 0)),
+        ((sets.vertex_maps(cfg),), (sets.vertex_maps(cfg, 0),)),
+        ((sets.tolerance_margins(cfg),), (sets.tolerance_margins(cfg, 0),)),
+        (sets.local_margins(cfg), sets.local_margins(cfg, 0)),
+        ((sets.admissible_vertices(cfg),), (sets.admissible_vertices(cfg, None, 0),)),
+        (sets.intersample_margins(cfg), sets.intersample_margins(cfg, 0)),
+        (sets.bounds_at_instants(cfg), sets.bounds_at_instants(cfg, 0)),
+    ]:
+        for a, b in zip(default, x, strict=True):
+            np.testing.assert_array_equal(a, b)
+    assert sets.set_params(cfg, 4) == sets.set_params(cfg, 4, 0) != sets.set_params(cfg, 4, 1)
+
+
+def test_a_path_that_cannot_be_read_as_a_set_is_one_clear_error(tmp_path):
+    """A set file that exists but cannot be read (here a folder, an OSError) or is not an .npz (a ValueError): the
+    one-line InputError naming the file, not numpy's traceback."""
+    with pytest.raises(sets.InputError, match="not a set artifact"):
+        sets.load(tmp_path)
+    junk = tmp_path / "junk.npz"
+    junk.write_text("not a set")
+    with pytest.raises(sets.InputError, match="junk.npz: not a set artifact"):
+        sets.load(junk)
+
+
+def test_admitted_margins_cover_both_sides_under_asymmetric_limits():
+    """The admitted-states margins bound the excess over the chord from below and from above, each on its own side:
+    with asymmetric velocity limits the two differ, and each covers the LP maximum (scipy, a second solver) of that
+    side's excess over the unshrunk set's states at the first sub-interval, the excess computed here by the
+    matrix exponential on the points the bound's grid uses."""
+    cfg = load_config(RESONANT, overrides={"governor.nbar": 2, "limits.velocity": [-0.08, 0.12]})
+    lo_m, hi_m = sets.admitted_margins(cfg, 0)
+    base = sets.unshrunk_set(cfg, 0, 2)
+    sys = slow_stage(cfg.plant.slow)
+    A, B, C, D = (np.asarray(getattr(sys, k), dtype=float) for k in "ABCD")
+    n = A.shape[0]
+    T = cfg.timing.Tp / cfg.sets.intersample_points
+
+    def z_map(tau):  # z(tau) = M (x, v), from expm of the augmented system
+        F = scipy.linalg.expm(tau * np.block([[A, B], [np.zeros((1, n + 1))]]))
+        return C @ F[:n] + np.hstack([np.zeros((3, n)), D])
+
+    start = np.zeros((n + 1, base.dim))  # theta -> (x, v): the state, and the first block's command x-bar_1 + rho
+    start[:n, :n] = np.eye(n)
+    start[n, n] = start[n, -1] = 1.0
+    worst = np.zeros((2, 3))
+    for tau in np.linspace(0.0, T, sets.INTERSAMPLE_GRID + 1)[1:-1]:
+        excess = (z_map(tau) - (1 - tau / T) * z_map(0.0) - (tau / T) * z_map(T)) @ start
+        for side, sign in enumerate((-1.0, 1.0)):
+            for p in range(3):
+                best = scipy.optimize.linprog(-sign * excess[p], A_ub=base.H, b_ub=base.h, bounds=(None, None), method="highs")
+                assert best.status == 0
+                worst[side, p] = max(worst[side, p], -best.fun)
+    assert np.all(lo_m >= worst[0]) and np.all(hi_m >= worst[1])
+    assert not np.allclose(lo_m, hi_m)  # the sides differ here: each must be its own
+
+
+def test_a_slice_is_the_polygon_of_the_cut_counter_clockwise():
+    """slice_polygon (the slice figure's): the cut of a cube-with-a-corner-off {|theta_i| <= 1, theta_0 + theta_1 <= 1.5}
+    through (0, 0, 0.5) along its first two coordinates is the square with that corner cut, vertices counter-clockwise;
+    a plane that misses the set is refused."""
+    import types
+
+    H = np.vstack([np.eye(3), -np.eye(3), [[1.0, 1.0, 0.0]]])
+    h = np.r_[np.ones(6), 1.5]
+    cube = types.SimpleNamespace(H=H, h=h)
+    axes = np.eye(3)[:, :2]
+    poly = sets.slice_polygon(cube, np.array([0.0, 0.0, 0.5]), axes)
+    want = [(1.0, -1.0), (1.0, 0.5), (0.5, 1.0), (-1.0, 1.0), (-1.0, -1.0)]
+    assert len(poly) == len(want)
+    start = int(np.argmin(np.linalg.norm(poly - want[0], axis=1)))
+    np.testing.assert_allclose(np.roll(poly, -start, axis=0), want, atol=1e-9)  # this order is counter-clockwise
+    with pytest.raises((ValueError, RuntimeError), match="empty"):  # (a plane past a face: that row alone is empty)
+        sets.slice_polygon(cube, np.array([0.0, 0.0, 2.0]), axes)
+
+
+def test_quiet_stdout_silences_file_descriptor_1_for_the_moment_only(capfd):
+    """What HiGHS prints from C++ on fd 1 while it is made is dropped; fd 1 and fd 2 work as before afterwards."""
+    import os
+
+    with sets._quiet_stdout():
+        os.write(1, b"banner\n")
+    os.write(1, b"out\n")
+    os.write(2, b"err\n")
+    out, err = capfd.readouterr()
+    assert out == "out\n" and err == "err\n"
+
+
+def test_inner_positions_are_the_positions_between_the_instants(cfg):
+    """inner_positions (where the stroke boxes hold besides the T_p instants): with ``tightened`` and 3 points per
+    T_p, the position at T_p / 3 and 2 T_p / 3 of the first interval, from state x under the first block's command,
+    by the matrix exponential of the servo."""
+    c = dataclasses.replace(cfg, sets=dataclasses.replace(cfg.sets, intersample="tightened", intersample_points=3))
+    sys = slow_stage(c.plant.slow)
+    A, B, C = (np.asarray(getattr(sys, k), dtype=float) for k in "ABC")
+    n, nbar = A.shape[0], 2
+    dim = n + nbar + 1
+    X = np.hstack([np.eye(n), np.zeros((n, nbar + 1))])
+    E = np.zeros((1, dim))
+    E[0, n] = E[0, -1] = 1.0  # x-bar_1 + rho
+    rows = sets.inner_positions(X, E, sets.box_maps(c))
+    assert len(rows) == 2
+    theta = np.random.default_rng(14).normal(size=(6, dim)) * 0.05
+    v = theta[:, n] + theta[:, -1]
+    for s, row in enumerate(rows, start=1):
+        F = scipy.linalg.expm(s * c.timing.Tp / 3 * np.block([[A, B], [np.zeros((1, n + 1))]]))
+        want = (theta[:, :n] @ F[:n, :n].T + v[:, None] * F[:n, n]) @ C[0]
+        np.testing.assert_allclose(theta @ row, want, rtol=1e-10, atol=1e-14)
+
+
+def test_hull_refuses_a_path_straight_within_the_relative_tolerance():
+    """hull_maps needs each output's path to curve: det(C A; C A^2) is compared with HULL_TOL times the rows' norms (a
+    relative test, whatever the model's time scale). Poles at -100 and -200 and an output all but along one mode
+    (relative curvature 2e-10): refused, though its raw determinant is far above HULL_TOL."""
+    import control
+
+    A = np.diag([-100.0, -200.0])
+    sys = control.ss(A, [[100.0], [200.0]], [[1.0, 1e-10]], [[0.0]])
+    with pytest.raises(ValueError, match="no curvature"):
+        sets.hull_maps(sys, 1e-3, 1)
+
+
+def test_box_points_and_the_hull_position_rows(cfg):
+    """The stroke boxes hold at the set's q points per T_p with ``tightened`` and at HULL_BOX_POINTS with ``hull``
+    (q = 3 here, so the two differ); with the hull the position is imposed at the T_p instant only: its inner
+    vertices are copies of the instant's map."""
+    tight = dataclasses.replace(cfg, sets=dataclasses.replace(cfg.sets, intersample="tightened", intersample_points=3))
+    hull = hull_cfg(cfg, 3)
+    assert sets.box_points(tight) == 3 and sets.box_points(hull) == sets.HULL_BOX_POINTS != 3
+    Gx, Gv = sets.offset_maps(hull)
+    for s in range(1, len(Gx) - 1):
+        np.testing.assert_array_equal(Gx[s][0], Gx[0][0])
+        assert Gv[s][0] == Gv[0][0]
