@@ -101,11 +101,11 @@ MODULES = {
         ["tests/test_mpc.py", "tests/test_ecg_track.py", "tests/test_planning.py"],
     ),
     "controllers/ecg_track": (
-        ["tests/test_ecg_track.py", "tests/test_planning.py", "tests/test_controllers.py"],
+        ["tests/test_ecg_track.py", "tests/test_planning.py", "tests/test_controllers.py", "tests/test_simulate.py"],
         ["tests/test_ecg_track.py", "tests/test_planning.py"],
     ),
     "controllers/planning": (
-        ["tests/test_planning.py", "tests/test_ecg.py", "tests/test_ecg_track.py", "tests/test_mpc.py", "tests/test_controllers.py", "tests/test_governor.py"],
+        ["tests/test_planning.py", "tests/test_ecg.py", "tests/test_ecg_track.py", "tests/test_mpc.py", "tests/test_controllers.py", "tests/test_governor.py", "tests/test_golden.py", "tests/test_simulate.py"],
         ["tests/test_planning.py", "tests/test_ecg_track.py", "tests/test_mpc.py"],
     ),
     "controllers/freqsplit": (["tests/test_freqsplit.py", "tests/test_controllers.py"], ["tests/test_freqsplit.py"]),
