@@ -106,3 +106,32 @@ def test_faster_than_the_paper_ecg_on_the_small_pattern(cfg, resources, small_pa
     assert run.metrics["complete"]
     assert run.metrics["machining_time_s"] < 0.9 * ecg_run.metrics["machining_time_s"]
     assert (run.steps["status"] == "optimal").all()
+
+
+def test_params_accept_their_ranges_edges_included():
+    """The weights q and R are positive, the rate weight q_du may be 0 (no rate term)."""
+    assert Params(rate_weight=0.0).rate_weight == 0.0
+    small = Params(tracking_weight=1e-12, end_weight=1e-12)
+    assert (small.tracking_weight, small.end_weight) == (1e-12, 1e-12)
+    assert Params(eq21="machined_by").eq21 == "machined_by"
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [("tracking_weight", 0.0), ("tracking_weight", -1.0), ("end_weight", 0.0), ("end_weight", -0.01), ("rate_weight", -1e-3), ("eq21", "later")],
+)
+def test_params_refuse_values_outside_them_by_name(field, value):
+    with pytest.raises(ValueError, match=f"^{field}: must be"):
+        Params(**{field: value})
+
+
+def test_the_machined_by_entry_differs_only_in_its_reading(cfg):
+    """config.yaml's ``ecg_track_eq21_machined_by`` is "the same" controller with eq. (21) read as the formula: it sets
+    only ``eq21``, so its weights are the defaults, which must be the shipped ``ecg_track``'s."""
+    import dataclasses
+
+    shipped = cfg.controllers["ecg_track"].params
+    assert Params() == dataclasses.replace(shipped, eq21="interval_end")
+    assert cfg.controllers["ecg_track_eq21_machined_by"].params == dataclasses.replace(shipped, eq21="machined_by")
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        Params().rate_weight = -1.0
