@@ -85,3 +85,17 @@ def test_direct_path_plans_as_the_timed_one(cfg, resources, small_pattern, small
     assert len(runs[0.0].steps["k"]) > 50
     for col in ("vx", "vy", "j"):
         np.testing.assert_array_equal(runs[0.0].steps[col], runs[1e9].steps[col])
+
+
+def test_a_deadline_every_solve_meets_changes_nothing(cfg, resources, small_pattern, small_reference):
+    """A deadline of 10 s (a solve takes well under a millisecond): the timed path measures each solve's own duration,
+    so no answer is late and every step is optimal, with the same commands as without a deadline."""
+    import numpy as np
+
+    from dualstage.controllers import make
+    from dualstage.simulate import simulate
+
+    short = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, time_limit_s=10 * cfg.timing.Ts))
+    runs = {d: simulate(make("ecg", "ecg", Params(deadline_s=d), short, resources), small_pattern, small_reference, short) for d in (0.0, 10.0)}
+    assert set(runs[10.0].steps["status"]) == {"optimal"}
+    np.testing.assert_array_equal(runs[10.0].steps["vx"], runs[0.0].steps["vx"])

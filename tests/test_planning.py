@@ -153,3 +153,134 @@ def test_planned_machining_without_violations(name, cfg, resources, turning_rast
     # the boxes are exact (sets.box_chord_bound is 0 with the hull), so a plan meets them to the tolerance it is
     # verified to; the box margin (1e-4 m) keeps that far inside the stroke
     assert stroke <= cfg.stroke.delta - cfg.tolerances.stroke_box_margin + cfg.tolerances.verify
+
+
+def successors_by_definition(pm, cfg, axis=0):
+    """row_successors' map from its definition, pair by pair: row j is row i's successor if, after applying the plan
+    for T_s (simulated, one T_p at a time), row j over (x, w) is row i scaled by a positive factor, with its bound
+    scaled alike; the stroke boxes' rows move one T_s (stride box instants) earlier."""
+    model = prediction_model(cfg, axis)
+    n, nv = pm.Ax.shape[1], pm.Aw.shape[1]
+    advance = np.zeros((n + nv, n + nv))  # (x, w) -> (x', shift w), column by column
+    for c in range(n + nv):
+        x, w = np.eye(n + nv)[c, :n], np.eye(n + nv)[c, n:]
+        for _ in range(cfg.timing.N):
+            x = model.A @ x + model.B[:, 0] * (pm.command @ w)
+        advance[:, c] = np.r_[x, pm.shift @ w]
+    rows = np.hstack([pm.Ax, pm.Aw])
+    m, B = len(pm.b), len(pm.box_w)
+    stride = B // len(pm.pos_w)
+    successor = np.full(m + B, -1)
+    for j in range(m):
+        image = rows[j] @ advance
+        scale = np.linalg.norm(image)
+        if scale > 1e-9:
+            same = np.all(np.abs(image / scale - rows) <= 1e-7, axis=1) & np.isclose(pm.b[j] / scale, pm.b, rtol=1e-7, atol=1e-12)
+            successor[:m][same] = j
+    successor[m + stride :] = np.arange(m, m + B - stride)
+    return successor
+
+
+def test_successors_are_every_matching_row_pair(cfg, resources):
+    """The map finds every row whose image one T_s later is another row (not only some), and no other pair: the
+    shifted warm start then starts from every active constraint that still exists, in its new place."""
+    spec = cfg.controllers["ecg_track"]
+    pm = make("ecg_track", spec.kind, spec.params, cfg, resources).plan_model
+    got, want = row_successors(pm, cfg), successors_by_definition(pm, cfg)
+    m = len(pm.b)
+    assert got.dtype == np.int64 and len(got) == m + len(pm.box_w)
+    assert 0.5 * m < np.count_nonzero(want[:m] >= 0) < m  # some rows have a successor, not all (P-tilde's tail)
+    np.testing.assert_array_equal(got, want)
+
+
+@pytest.fixture(scope="module")
+def mixed_orders():
+    """A second-order x axis and a third-order y axis (test_golden's servo with an amplifier lag), nbar = 2, N = 2:
+    the axes' plans differ in state dimension and in row count, so the planner pads them to one shape."""
+    from test_golden import THIRD_ORDER
+
+    from dualstage.config import load_config
+    from dualstage.controllers import Resources
+
+    cfg = load_config(overrides={"governor.nbar": 2, "timing.N": 2, "plant.slow_y": THIRD_ORDER})
+    spec = cfg.controllers["ecg_track"]
+    return cfg, make("ecg_track", spec.kind, spec.params, cfg, Resources(cfg))
+
+
+def test_padded_axes_keep_their_own_constraints_and_successors(mixed_orders):
+    """Each axis's padded plan reads, on its state padded with zeros, exactly as its own plan (the extra rows are
+    0 <= 1), and its warm start carries each row to that row's own successor (definition above), in the padded places."""
+    from dualstage.controllers.planning import padded_plans
+
+    cfg, ctrl = mixed_orders
+    plans = [ctrl.plan_for(m) for m in ctrl.models]
+    (n0, m0), (n1, m1) = [(p.Ax.shape[1], len(p.b)) for p in plans]
+    assert n0 < n1 and m0 != m1
+    n, m = max(n0, n1), max(m0, m1)
+    rng = np.random.default_rng(3)
+    for a, (pm, padded) in enumerate(zip(plans, padded_plans(plans))):
+        extra = m - len(pm.b)
+        assert padded.Ax.shape == (m, n) and padded.Aw.shape == (m, pm.Aw.shape[1]) and padded.b.shape == (m,)
+        for _ in range(3):
+            x, w = rng.normal(size=pm.Ax.shape[1]), rng.normal(size=pm.Aw.shape[1])
+            xp = np.r_[x, np.zeros(n - len(x))]
+            np.testing.assert_allclose(padded.Ax @ xp + padded.Aw @ w - padded.b, np.r_[pm.Ax @ x + pm.Aw @ w - pm.b, -np.ones(extra)], atol=1e-12)
+            for k in ("pos", "box"):
+                np.testing.assert_allclose(getattr(padded, f"{k}_x") @ xp, getattr(pm, f"{k}_x") @ x, atol=1e-12)
+            np.testing.assert_allclose(padded.Fx @ xp, pm.Fx @ x, atol=1e-12)
+        for k in ("pos_w", "box_w", "hessian", "Fr", "f_last", "shift", "command", "hold"):
+            np.testing.assert_array_equal(getattr(padded, k), getattr(pm, k))
+        own = successors_by_definition(pm, cfg, a)
+        boxes = own[len(pm.b) :]
+        want = np.r_[own[: len(pm.b)], np.full(extra, -1), np.where(boxes >= 0, boxes + extra, -1)]
+        np.testing.assert_array_equal(ctrl.qps[a].successor, want)
+        np.testing.assert_array_equal(row_successors(pm, cfg, a), own)
+
+
+def test_axes_of_different_order_keep_every_limit(mixed_orders, small_pattern, small_reference):
+    """The padded planner on axes of different order: every point machined as planned, no stroke violation, the clip
+    never engaged, every step optimal, every limit kept on the T_f grid (independent re-simulation, per axis)."""
+    from test_simulate import check_on_fine_grid
+
+    cfg, ctrl = mixed_orders
+    planned = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, machining="planned"))
+    run = simulate(ctrl, small_pattern, small_reference, planned)
+    assert len(run.machined["j"]) == len(small_pattern) and set(run.steps["status"]) == {"optimal"}
+    assert run.steps["violations"].sum() == 0 and run.steps["clipped"].sum() == 0
+    check_on_fine_grid(planned, run, small_pattern)
+
+
+def test_a_successor_is_the_same_direction_and_the_same_bound(cfg):
+    """Of a made-up plan model (a plan that holds w, v = w_1): a row whose image one T_s later is another row's direction
+    with that row's bound is its successor; one with the direction but another bound (a parallel constraint), or
+    with the bound but a direction 0.05 rad off, is not."""
+    from dualstage.controllers.planning import PlanModel
+
+    model = prediction_model(cfg)
+    n, nv, L = model.n, 2, 2
+    shift, command = np.eye(nv), np.array([1.0, 0.0])
+    A_N = np.linalg.matrix_power(model.A, cfg.timing.N)
+    B_N = sum(np.linalg.matrix_power(model.A, i) @ model.B[:, 0] for i in range(cfg.timing.N))
+    advance = np.block([[A_N, np.outer(B_N, command)], [np.zeros((nv, n)), shift]])
+    rng = np.random.default_rng(5)
+    u, v = (d / np.linalg.norm(d) for d in rng.normal(size=(2, n + nv)))
+    tilted = np.cos(0.05) * v + np.sin(0.05) * np.linalg.qr(np.c_[v, rng.normal(size=n + nv)])[0][:, 1]
+
+    def before(target, bound):
+        """The unit row (and its bound) that reads as ``target <= bound`` one T_s later."""
+        row = np.linalg.solve(advance.T, target)
+        scale = np.linalg.norm(row)
+        return row / scale, bound / np.linalg.norm(target) / scale
+
+    rows, b = [u, v], [0.3, 0.2]
+    for target, bound in ((u, 0.3), (u, 0.45), (tilted, 0.2 * np.linalg.norm(tilted))):  # rows 2, 3, 4
+        row, bound = before(target, bound)
+        rows.append(row), b.append(bound)
+    rows, b = np.array(rows), np.array(b)
+    zero = np.zeros((2 * L, n))
+    pm = PlanModel(Ax=rows[:, :n], Aw=rows[:, n:], b=b, pos_x=zero[:L], pos_w=np.zeros((L, nv)), box_x=zero, box_w=np.zeros((2 * L, nv)),
+                   hessian=np.eye(nv), Fx=np.zeros((nv, n)), Fr=np.zeros((nv, L)), f_last=np.zeros(nv), shift=shift, command=command,
+                   hold=np.ones(nv))  # fmt: skip
+    succ = row_successors(pm, cfg)
+    np.testing.assert_array_equal(succ[:5], [2, -1, -1, -1, -1])
+    np.testing.assert_array_equal(succ[5:], [-1, -1, 5, 6])  # the boxes: one T_s is stride = 2 box instants here
