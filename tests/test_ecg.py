@@ -99,3 +99,23 @@ def test_a_deadline_every_solve_meets_changes_nothing(cfg, resources, small_patt
     runs = {d: simulate(make("ecg", "ecg", Params(deadline_s=d), short, resources), small_pattern, small_reference, short) for d in (0.0, 10.0)}
     assert set(runs[10.0].steps["status"]) == {"optimal"}
     np.testing.assert_array_equal(runs[10.0].steps["vx"], runs[0.0].steps["vx"])
+
+
+def test_a_failed_solve_on_the_direct_path_is_a_failure_not_a_timeout(cfg, resources, small_pattern, small_reference):
+    """Without a deadline nothing can be late: a solve that fails on the direct path (``plain``) applies the shifted
+    plan with the status ``fallback`` (a solver failure), never ``fallback_timeout``."""
+    from dualstage.controllers import make
+    from dualstage.simulate import simulate
+
+    short = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, time_limit_s=5 * cfg.timing.Ts))
+    ctrl = make("ecg", "ecg", Params(), short, resources)
+    assert ctrl.plain
+    ctrl.qps[0] = type("Failing", (), {"solve": lambda self, f, lower, upper: None})()  # DAQP's failure: no plan
+    run = simulate(ctrl, small_pattern, small_reference, short)
+    assert len(run.steps["status"]) > 3 and set(run.steps["status"]) == {"fallback"}
+
+
+def test_faults_named_without_a_seed_draw_from_seed_0():
+    """An injected run that names no ``fault_seed`` draws its faults from seed 0, the project's default seed, so it
+    is the same run in every version (the parameter is not in config.yaml's shipped entry)."""
+    assert Params(fault_fraction=0.2) == Params(fault_fraction=0.2, fault_seed=0)
