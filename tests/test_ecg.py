@@ -101,15 +101,16 @@ def test_a_deadline_every_solve_meets_changes_nothing(cfg, resources, small_patt
     np.testing.assert_array_equal(runs[10.0].steps["vx"], runs[0.0].steps["vx"])
 
 
-def test_a_failed_solve_on_the_direct_path_is_a_failure_not_a_timeout(cfg, resources, small_pattern, small_reference):
-    """Without a deadline nothing can be late: a solve that fails on the direct path (``plain``) applies the shifted
-    plan with the status ``fallback`` (a solver failure), never ``fallback_timeout``."""
+@pytest.mark.parametrize("deadline", [0.0, 10.0])
+def test_a_failed_solve_in_time_is_a_failure_not_a_timeout(cfg, resources, small_pattern, small_reference, deadline):
+    """A solve that fails within its deadline (none, on the direct path ``plain``; 10 s, on the timed path) applies the
+    shifted plan with the status ``fallback`` (a solver failure), never ``fallback_timeout``."""
     from dualstage.controllers import make
     from dualstage.simulate import simulate
 
     short = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, time_limit_s=5 * cfg.timing.Ts))
-    ctrl = make("ecg", "ecg", Params(), short, resources)
-    assert ctrl.plain
+    ctrl = make("ecg", "ecg", Params(deadline_s=deadline), short, resources)
+    assert ctrl.plain == (deadline == 0.0)
     ctrl.qps[0] = type("Failing", (), {"solve": lambda self, f, lower, upper: None})()  # DAQP's failure: no plan
     run = simulate(ctrl, small_pattern, small_reference, short)
     assert len(run.steps["status"]) > 3 and set(run.steps["status"]) == {"fallback"}
