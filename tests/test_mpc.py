@@ -266,3 +266,19 @@ def test_axes_with_one_model_share_one_mpc_model(cfg, resources):
     differ = load_config(overrides={"plant.slow_y": {"model": "second_order", "natural_frequency_hz": 2.5, "damping": 1.0}})
     own = make("mpc", "mpc", params, differ, Resources(differ))
     assert own.models[1] is not own.models[0] and not np.array_equal(own.models[1].pos_u, own.models[0].pos_u)
+
+
+def test_params_accept_their_ranges_edges_included():
+    """The horizon is a whole number of T_s steps (0: the ECG's nbar), q positive, q_du may be 0 (no rate term)."""
+    assert Params(horizon=0).horizon == 0 and Params(horizon=1).horizon == 1
+    assert Params(rate_weight=0.0).rate_weight == 0.0
+    assert Params(tracking_weight=1e-12).tracking_weight == 1e-12
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [("horizon", -1), ("horizon", 2.0), ("horizon", "3"), ("tracking_weight", 0.0), ("tracking_weight", -1.0), ("rate_weight", -1e-3)],
+)
+def test_params_refuse_values_outside_them_by_name(field, value):
+    with pytest.raises(ValueError, match=f"^{field}: must be"):
+        Params(**{field: value})
