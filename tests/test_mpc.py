@@ -282,3 +282,20 @@ def test_params_accept_their_ranges_edges_included():
 def test_params_refuse_values_outside_them_by_name(field, value):
     with pytest.raises(ValueError, match=f"^{field}: must be"):
         Params(**{field: value})
+
+
+def test_a_model_named_without_its_axis_is_the_x_axis_s():
+    """``mpc_model``'s axis defaults to x (0), as every model helper's: with axes that differ, a call naming no axis
+    builds the x axis's rows and positions, not the y axis's (a short horizon on a coarse grid keeps it quick)."""
+    from dualstage.config import load_config
+    from dualstage.controllers import Resources
+    from dualstage.controllers.mpc import mpc_model
+
+    slow_y = {"model": "second_order", "natural_frequency_hz": 2.5, "damping": 1.0}
+    differ = load_config(overrides={"governor.nbar": 2, "timing.N": 2, "plant.slow_y": slow_y})
+    resources, params = Resources(differ), Params()
+    unnamed, x = mpc_model(differ, params, resources.admissible_set(0, 0)), mpc_model(differ, params, resources.admissible_set(0, 0), 0)
+    y = mpc_model(differ, params, resources.admissible_set(0, 1), 1)
+    for field in ("Gx", "Gu", "g", "pos_x", "pos_u", "box_x", "box_u"):
+        np.testing.assert_array_equal(getattr(unnamed, field), getattr(x, field))
+    assert not np.allclose(y.pos_u, x.pos_u)
