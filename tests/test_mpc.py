@@ -299,3 +299,23 @@ def test_a_model_named_without_its_axis_is_the_x_axis_s():
     for field in ("Gx", "Gu", "g", "pos_x", "pos_u", "box_x", "box_u"):
         np.testing.assert_array_equal(getattr(unnamed, field), getattr(x, field))
     assert not np.allclose(y.pos_u, x.pos_u)
+
+
+def test_a_longer_horizon_gets_the_margins_of_its_own_ecg_plan():
+    """The margins cover an ECG plan of H - 1 blocks (sets.admitted_margins): with a horizon H = nbar + 1 on the
+    fourth-order stage above, the start's acceleration reaches the bound of the margins of nbar blocks, not of H."""
+    from dualstage.config import load_config
+    from dualstage.controllers import Resources
+    from dualstage.controllers.mpc import mpc_model
+
+    w, w2 = 2 * np.pi * 4.0, 2 * np.pi * 20.0
+    den = np.polymul([1.0, 2 * 0.8 * w, w * w], [1.0, 2 * 0.5 * w2, w2 * w2])
+    stage = {"model": "transfer_function", "num": [w * w * w2 * w2], "den": [float(c) for c in den]}
+    c = load_config(overrides={"governor.nbar": 2, "timing.N": 2, "plant.slow": stage})
+    H = c.governor.nbar + 1
+    m = mpc_model(c, Params(horizon=H), Resources(c).admissible_set(0))
+    start = np.r_[np.asarray(sets.axis_stage(c, 0).C)[2], np.zeros(H)]  # d2y/dt2 at t_k (D = 0)
+    reach = -scipy.optimize.linprog(-start, A_ub=np.hstack([m.Gx, m.Gu]), b_ub=m.g, bounds=(None, None), method="highs").fun
+    own, longer = sets.bounds_at_instants(c, 0, H - 1)[1][2], sets.bounds_at_instants(c, 0, H)[1][2]
+    assert abs(own - longer) > 1e-6 * abs(own)  # the margins depend on the horizon here
+    assert reach == pytest.approx(own, rel=1e-9)
