@@ -319,3 +319,24 @@ def test_a_longer_horizon_gets_the_margins_of_its_own_ecg_plan():
     own, longer = sets.bounds_at_instants(c, 0, H - 1)[1][2], sets.bounds_at_instants(c, 0, H)[1][2]
     assert abs(own - longer) > 1e-6 * abs(own)  # the margins depend on the horizon here
     assert reach == pytest.approx(own, rel=1e-9)
+
+
+def test_predicted_positions_are_the_servo_s_at_each_t_k(cfg, ctrl):
+    """y(t_k+l) = pos_x[l-1] x + pos_u[l-1] u, l = 1..H+1, is the servo's position at t_k + l T_s with u_l held over
+    [t_k+l, t_k+l+1) (u_(H-1) held once more), by the matrix exponential (independent of the model's grids)."""
+    from dualstage.plant import slow_stage
+
+    m = ctrl.models[0]
+    sys = slow_stage(cfg.plant.slow)
+    n = sys.nstates
+    big = np.zeros((n + 1, n + 1))
+    big[:n, :n], big[:n, n:] = sys.A, sys.B
+    E = scipy.linalg.expm(big * cfg.timing.Ts)
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        x0, u = rng.normal(size=n), rng.normal(size=m.horizon)
+        x, want = x0, []
+        for ell in range(m.horizon + 1):
+            x = E[:n, :n] @ x + E[:n, n] * u[min(ell, m.horizon - 1)]
+            want.append(x[0])
+        np.testing.assert_allclose(m.pos_x @ x0 + m.pos_u @ u, want, rtol=1e-9, atol=1e-12)
