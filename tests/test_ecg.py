@@ -85,3 +85,38 @@ def test_direct_path_plans_as_the_timed_one(cfg, resources, small_pattern, small
     assert len(runs[0.0].steps["k"]) > 50
     for col in ("vx", "vy", "j"):
         np.testing.assert_array_equal(runs[0.0].steps[col], runs[1e9].steps[col])
+
+
+def test_a_deadline_every_solve_meets_changes_nothing(cfg, resources, small_pattern, small_reference):
+    """A deadline of 10 s (a solve takes well under a millisecond): the timed path measures each solve's own duration,
+    so no answer is late and every step is optimal, with the same commands as without a deadline."""
+    import numpy as np
+
+    from dualstage.controllers import make
+    from dualstage.simulate import simulate
+
+    short = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, time_limit_s=10 * cfg.timing.Ts))
+    runs = {d: simulate(make("ecg", "ecg", Params(deadline_s=d), short, resources), small_pattern, small_reference, short) for d in (0.0, 10.0)}
+    assert set(runs[10.0].steps["status"]) == {"optimal"}
+    np.testing.assert_array_equal(runs[10.0].steps["vx"], runs[0.0].steps["vx"])
+
+
+@pytest.mark.parametrize("deadline", [0.0, 10.0])
+def test_a_failed_solve_in_time_is_a_failure_not_a_timeout(cfg, resources, small_pattern, small_reference, deadline):
+    """A solve that fails within its deadline (none, on the direct path ``plain``; 10 s, on the timed path) applies the
+    shifted plan with the status ``fallback`` (a solver failure), never ``fallback_timeout``."""
+    from dualstage.controllers import make
+    from dualstage.simulate import simulate
+
+    short = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, time_limit_s=5 * cfg.timing.Ts))
+    ctrl = make("ecg", "ecg", Params(deadline_s=deadline), short, resources)
+    assert ctrl.plain == (deadline == 0.0)
+    ctrl.qps[0] = type("Failing", (), {"solve": lambda self, f, lower, upper: None})()  # DAQP's failure: no plan
+    run = simulate(ctrl, small_pattern, small_reference, short)
+    assert len(run.steps["status"]) > 3 and set(run.steps["status"]) == {"fallback"}
+
+
+def test_faults_named_without_a_seed_draw_from_seed_0():
+    """An injected run that names no ``fault_seed`` draws its faults from seed 0, the project's default seed, so it
+    is the same run in every version (the parameter is not in config.yaml's shipped entry)."""
+    assert Params(fault_fraction=0.2) == Params(fault_fraction=0.2, fault_seed=0)

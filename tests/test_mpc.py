@@ -266,3 +266,77 @@ def test_axes_with_one_model_share_one_mpc_model(cfg, resources):
     differ = load_config(overrides={"plant.slow_y": {"model": "second_order", "natural_frequency_hz": 2.5, "damping": 1.0}})
     own = make("mpc", "mpc", params, differ, Resources(differ))
     assert own.models[1] is not own.models[0] and not np.array_equal(own.models[1].pos_u, own.models[0].pos_u)
+
+
+def test_params_accept_their_ranges_edges_included():
+    """The horizon is a whole number of T_s steps (0: the ECG's nbar), q positive, q_du may be 0 (no rate term)."""
+    assert Params(horizon=0).horizon == 0 and Params(horizon=1).horizon == 1
+    assert Params(rate_weight=0.0).rate_weight == 0.0
+    assert Params(tracking_weight=1e-12).tracking_weight == 1e-12
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [("horizon", -1), ("horizon", 2.0), ("horizon", "3"), ("tracking_weight", 0.0), ("tracking_weight", -1.0), ("rate_weight", -1e-3)],
+)
+def test_params_refuse_values_outside_them_by_name(field, value):
+    with pytest.raises(ValueError, match=f"^{field}: must be"):
+        Params(**{field: value})
+
+
+def test_a_model_named_without_its_axis_is_the_x_axis_s():
+    """``mpc_model``'s axis defaults to x (0), as every model helper's: with axes that differ, a call naming no axis
+    builds the x axis's rows and positions, not the y axis's (a short horizon on a coarse grid keeps it quick)."""
+    from dualstage.config import load_config
+    from dualstage.controllers import Resources
+    from dualstage.controllers.mpc import mpc_model
+
+    slow_y = {"model": "second_order", "natural_frequency_hz": 2.5, "damping": 1.0}
+    differ = load_config(overrides={"governor.nbar": 2, "timing.N": 2, "plant.slow_y": slow_y})
+    resources, params = Resources(differ), Params()
+    unnamed, x = mpc_model(differ, params, resources.admissible_set(0, 0)), mpc_model(differ, params, resources.admissible_set(0, 0), 0)
+    y = mpc_model(differ, params, resources.admissible_set(0, 1), 1)
+    for field in ("Gx", "Gu", "g", "pos_x", "pos_u", "box_x", "box_u"):
+        np.testing.assert_array_equal(getattr(unnamed, field), getattr(x, field))
+    assert not np.allclose(y.pos_u, x.pos_u)
+
+
+def test_a_longer_horizon_gets_the_margins_of_its_own_ecg_plan():
+    """The margins cover an ECG plan of H - 1 blocks (sets.admitted_margins): with a horizon H = nbar + 1 on the
+    fourth-order stage above, the start's acceleration reaches the bound of the margins of nbar blocks, not of H."""
+    from dualstage.config import load_config
+    from dualstage.controllers import Resources
+    from dualstage.controllers.mpc import mpc_model
+
+    w, w2 = 2 * np.pi * 4.0, 2 * np.pi * 20.0
+    den = np.polymul([1.0, 2 * 0.8 * w, w * w], [1.0, 2 * 0.5 * w2, w2 * w2])
+    stage = {"model": "transfer_function", "num": [w * w * w2 * w2], "den": [float(c) for c in den]}
+    c = load_config(overrides={"governor.nbar": 2, "timing.N": 2, "plant.slow": stage})
+    H = c.governor.nbar + 1
+    m = mpc_model(c, Params(horizon=H), Resources(c).admissible_set(0))
+    start = np.r_[np.asarray(sets.axis_stage(c, 0).C)[2], np.zeros(H)]  # d2y/dt2 at t_k (D = 0)
+    reach = -scipy.optimize.linprog(-start, A_ub=np.hstack([m.Gx, m.Gu]), b_ub=m.g, bounds=(None, None), method="highs").fun
+    own, longer = sets.bounds_at_instants(c, 0, H - 1)[1][2], sets.bounds_at_instants(c, 0, H)[1][2]
+    assert abs(own - longer) > 1e-6 * abs(own)  # the margins depend on the horizon here
+    assert reach == pytest.approx(own, rel=1e-9)
+
+
+def test_predicted_positions_are_the_servo_s_at_each_t_k(cfg, ctrl):
+    """y(t_k+l) = pos_x[l-1] x + pos_u[l-1] u, l = 1..H+1, is the servo's position at t_k + l T_s with u_l held over
+    [t_k+l, t_k+l+1) (u_(H-1) held once more), by the matrix exponential (independent of the model's grids)."""
+    from dualstage.plant import slow_stage
+
+    m = ctrl.models[0]
+    sys = slow_stage(cfg.plant.slow)
+    n = sys.nstates
+    big = np.zeros((n + 1, n + 1))
+    big[:n, :n], big[:n, n:] = sys.A, sys.B
+    E = scipy.linalg.expm(big * cfg.timing.Ts)
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        x0, u = rng.normal(size=n), rng.normal(size=m.horizon)
+        x, want = x0, []
+        for ell in range(m.horizon + 1):
+            x = E[:n, :n] @ x + E[:n, n] * u[min(ell, m.horizon - 1)]
+            want.append(x[0])
+        np.testing.assert_allclose(m.pos_x @ x0 + m.pos_u @ u, want, rtol=1e-9, atol=1e-12)
