@@ -718,6 +718,21 @@ def test_a_path_that_cannot_be_read_as_a_set_is_one_clear_error(tmp_path):
         sets.load(junk)
 
 
+def test_an_empty_or_truncated_set_file_is_one_clear_error(tmp_path):
+    """An empty file (numpy's EOFError) or a set file cut short, as by a full disk or an interrupted copy (a zip
+    without its directory, BadZipFile): the one-line InputError naming the file, not numpy's or zipfile's traceback."""
+    empty = tmp_path / "empty.npz"
+    empty.write_bytes(b"")
+    with pytest.raises(sets.InputError, match="empty.npz: not a set artifact"):
+        sets.load(empty)
+    whole = tmp_path / "whole.npz"
+    np.savez(whole, H=np.ones((400, 41)), h=np.ones(400))
+    cut = tmp_path / "cut.npz"
+    cut.write_bytes(whole.read_bytes()[: whole.stat().st_size // 2])
+    with pytest.raises(sets.InputError, match="cut.npz: not a set artifact"):
+        sets.load(cut)
+
+
 def test_admitted_margins_cover_both_sides_under_asymmetric_limits():
     """The admitted-states margins bound the excess over the chord from below and from above, each on its own side:
     with asymmetric velocity limits the two differ, and each covers the LP maximum (scipy, a second solver) of that

@@ -42,6 +42,7 @@ import os
 import sys
 import json
 import time
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -1084,7 +1085,7 @@ def load(path: str | Path, expect: dict[str, Any] | None = None) -> AdmissibleSe
             d = {k: z[k] for k in z.files}
     except FileNotFoundError:
         raise InputError(f"{path}: no such set artifact (build it with `dualstage sets --out {path}`)") from None
-    except (OSError, ValueError) as err:
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:  # unreadable, not an .npz, empty, truncated
         raise InputError(f"{path}: not a set artifact ({err})") from None
     needed = {"H", "h", "Ap", "Bp", "Cp", "Dp", "Tp", "params", "N", "nbar", "kstar"}
     if not needed <= set(d):
