@@ -170,10 +170,10 @@ def pytest(args: list[str]) -> int:
         conn.connect(path)
         conn.sendall((json.dumps({"args": args, "cwd": str(ROOT), "output": str(output)}) + "\n").encode())
         reply = conn.makefile().readline()
+    if not reply:  # the server died: its child may not have made the output file
+        raise SystemExit(f"mutation.py: the fork server at {path} stopped without an answer")
     sys.stdout.write(output.read_text(errors="replace"))
     output.unlink()
-    if not reply:
-        raise SystemExit(f"mutation.py: the fork server at {path} stopped without an answer")
     return int(reply)
 
 
