@@ -19,12 +19,23 @@ def model(cfg, resources):
     return g.governor_model(resources.admissible_set(cfg.governor.nbar), cfg)
 
 
-def brute_force_indexes(points, j0, Y, M, reach, stride=1):
+def brute_force_indexes(points, j0, Y, M, reach, stride=1, half=np.inf, hold=0.0, last=None):
+    """predict_indexes's contract by enumeration (``half``: the half box, none by default): interval l takes the
+    next points while each is within ``reach`` of every box instant of the interval and the points sharing its first instant
+    (interval l-1's and its own) spread at most 2 half on each axis; a point the last step's plan (``last``, its J
+    at t_k-1..) was to machine by the interval's end, t_k+l+1 = t_(k-1)+(l+2), fits within ``reach + hold``."""
     J = [j0]
     for ell in range((Y.shape[1] - 1) // stride):
         j = J[-1]
+        start = J[-2] if ell else j0
         instants = range(ell * stride, (ell + 1) * stride + 1)
-        while j < len(points) and j - J[-1] < M and all(abs(points[j, a] - Y[a, i]) <= reach for a in range(2) for i in instants):
+        kept = j0 if last is None else last[min(ell + 2, len(last) - 1)]
+        while j < len(points) and j - J[-1] < M:
+            fits = reach + hold if j < kept else reach
+            near = all(abs(points[j, a] - Y[a, i]) <= fits for a in range(2) for i in instants)
+            group = points[start : j + 1]
+            if not (near and np.all(np.ptp(group, axis=0) <= 2 * half)):
+                break
             j += 1
         J.append(j)
     return np.array(J)
@@ -283,28 +294,6 @@ def test_a_point_at_exactly_the_reach_fits():
     np.testing.assert_array_equal(J, [0, 4])  # the last, just beyond, does not
 
 
-def brute_force_indexes_within_half(points, j0, Y, M, reach, stride, half, hold=0.0, last=None):
-    """predict_indexes's contract with a finite half box, by enumeration: interval l takes the next points while
-    each is within ``reach`` of every box instant of the interval and the points sharing its first instant
-    (interval l-1's and its own) spread at most 2 half on each axis; a point the last step's plan (``last``, its J
-    at t_k-1..) was to machine by the interval's end, t_k+l+1 = t_(k-1)+(l+2), fits within ``reach + hold``."""
-    J = [j0]
-    for ell in range((Y.shape[1] - 1) // stride):
-        j = J[-1]
-        start = J[-2] if ell else j0
-        instants = range(ell * stride, (ell + 1) * stride + 1)
-        kept = j0 if last is None else last[min(ell + 2, len(last) - 1)]
-        while j < len(points) and j - J[-1] < M:
-            fits = reach + hold if j < kept else reach
-            near = all(abs(points[j, a] - Y[a, i]) <= fits for a in range(2) for i in instants)
-            group = points[start : j + 1]
-            if not (near and np.all(np.ptp(group, axis=0) <= 2 * half)):
-                break
-            j += 1
-        J.append(j)
-    return np.array(J)
-
-
 def test_predict_indexes_keeps_each_stroke_box_nonempty():
     """With a finite half box, no interval takes a point that would spread the points sharing a box instant
     beyond 2 half on either axis (an empty box); the axes sit at different offsets, so each axis's spread is
@@ -319,7 +308,7 @@ def test_predict_indexes_keeps_each_stroke_box_nonempty():
         for stride in (1, 3):
             for half in (0.004, 0.008):
                 J = g.predict_indexes(pts, j0, Y, 50, 0.02, stride, half)
-                np.testing.assert_array_equal(J, brute_force_indexes_within_half(pts, j0, Y, 50, 0.02, stride, half))
+                np.testing.assert_array_equal(J, brute_force_indexes(pts, j0, Y, 50, 0.02, stride, half))
                 spread_limited += not np.array_equal(J, g.predict_indexes(pts, j0, Y, 50, 0.02, stride))
     assert spread_limited > 20  # the half box limited many predictions
 
@@ -339,7 +328,7 @@ def test_predict_indexes_holds_the_points_the_last_plan_was_for():
             last = np.r_[max(j0 - 3, 0), np.sort(rng.integers(j0, j0 + 60, L))]  # the last step's J, one T_s earlier
             for half in (0.008, np.inf):
                 J = g.predict_indexes(pts, j0, Y, 50, 0.015, stride, half, 0.01, last)
-                want = brute_force_indexes_within_half(pts, j0, Y, 50, 0.015, stride, half, 0.01, last)
+                want = brute_force_indexes(pts, j0, Y, 50, 0.015, stride, half, 0.01, last)
                 np.testing.assert_array_equal(J, want)
                 held += not np.array_equal(J, g.predict_indexes(pts, j0, Y, 50, 0.015, stride, half))
     assert held > 20  # the hold let many predictions take more points
