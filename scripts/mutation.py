@@ -8,6 +8,8 @@ requirements-mutation.lock if missing). Run it with ``nice -n 19``: one mutant a
     .venv/bin/python scripts/mutation.py --sample 40 --seed 1 sets   # a seeded uniform sample of 40 mutants
     .venv/bin/python scripts/mutation.py --report governor   # the scores so far of a stopped session, no run
     .venv/bin/python scripts/mutation.py --retest sets       # run a session's survivors again (after new tests)
+    .venv/bin/python scripts/mutation.py --shard 1/2 governor   # half of the mutants; the other copy runs --shard 2/2
+    .venv/bin/python scripts/mutation.py --report --merge ../copy2/results/mutation/governor.sqlite governor
 
 ``--sample K --seed S`` runs the first K of a seeded permutation of the module's
 mutants (after the operator filter; ordered by place and operator first, so the
@@ -15,6 +17,10 @@ same source and seed give the same permutation): a uniform sample of K, which
 a later call with a larger K and the same seed extends (a smaller K shrinks
 it). The others are marked skipped in the session database. Its score is a
 sample's: reported with K and a 95 % Wilson interval, never as a full run.
+``--shard I/N --seed S`` runs the I-th of N consecutive parts of that
+permutation: N copies of the project (each with its own ``.venv``), one per
+core, run a module together, and ``--report --merge DB`` in one of them takes
+the others' verdicts (only from the same mutants of the same source).
 
 Each mutant's test command is ``scripts/mutation.py --test MODULE``: the
 module's test files without their slow tests first (``-x``: most mutants fail
@@ -361,11 +367,14 @@ def select(module: str) -> dict[str, list[str] | None] | None:
     return out
 
 
-def sample(db: Path, size: int, seed: int) -> None:
-    """Keep the first ``size`` of a seeded permutation of the session's mutants; mark the rest skipped.
+def sample(db: Path, seed: int, size: int | None = None, shard: tuple[int, int] | None = None) -> None:
+    """Keep a part of a seeded permutation of the session's mutants; mark the rest skipped.
 
-    A permutation's prefix is a uniform sample, and a larger ``size`` with the same seed extends it
-    (a smaller one shrinks it: the results outside it are dropped), so a session can grow with the time at hand.
+    ``size``: its first ``size``. A permutation's prefix is a uniform sample, and a larger ``size`` with
+    the same seed extends it (a smaller one shrinks it: the results outside it are dropped), so a
+    session can grow with the time at hand. ``shard`` (i, n): its i-th of n consecutive parts, disjoint
+    and together every mutant, so that n copies of the project run one module side by side (``merge``
+    joins them).
     """
     import sqlite3
 
@@ -378,12 +387,45 @@ def sample(db: Path, size: int, seed: int) -> None:
         # a stable order (the job ids are random): place, then operator
         items = sorted((w for w in work_db.work_items if w.job_id not in filtered), key=lambda w: place(w.mutations[0]))
         order = random.Random(seed).sample(range(len(items)), len(items))
-        keep = {items[i].job_id for i in order[:size]}
+        if shard is None:
+            part, how = order[:size], f"--sample {size} --seed {seed}"
+        else:
+            (i, n), m = shard, len(items)
+            part, how = order[(i - 1) * m // n : i * m // n], f"--shard {i}/{n} --seed {seed}"
+        keep = {items[i].job_id for i in part}
         out = [w.job_id for w in items if w.job_id not in keep]
-        work_db.set_multiple_results(out, WorkResult(worker_outcome=WorkerOutcome.SKIPPED, output=f"{NOT_SAMPLED} (--sample {size} --seed {seed})"))
+        work_db.set_multiple_results(out, WorkResult(worker_outcome=WorkerOutcome.SKIPPED, output=f"{NOT_SAMPLED} ({how})"))
     back = [j for j in keep if j in results and (results[j].output or "").startswith(NOT_SAMPLED)]
     with sqlite3.connect(db) as con:  # in the sample again: pending, so that the next exec runs them
         con.executemany("DELETE FROM work_results WHERE job_id = ?", [(j,) for j in back])
+
+
+def merge(db: Path, module: str, others: list[Path]) -> int:
+    """Take into this session the verdicts of other sessions of the module (its other shards); returns how many.
+
+    They must hold the same mutants (places and operators) of the same source: every verdict's diff
+    must remove the line this tree's file has there, or nothing is merged.
+    """
+    from cosmic_ray.work_db import WorkDB, use_db
+
+    lines = (ROOT / "src" / "dualstage" / f"{module}.py").read_text().splitlines()
+    taken = {}
+    with use_db(str(db), WorkDB.Mode.open) as work_db:
+        mine = {place(w.mutations[0]): w.job_id for w in work_db.work_items}
+        for other in others:
+            with use_db(str(other), WorkDB.Mode.open) as theirs:
+                if {place(w.mutations[0]) for w in theirs.work_items} != set(mine):
+                    raise SystemExit(f"mutation.py: --merge {other}: not the same mutants as {db} (another source or operators)")
+                for item, result in theirs.completed_work_items:
+                    if result.worker_outcome.value == "skipped" and (result.output or "").startswith(NOT_SAMPLED):
+                        continue
+                    mutation = item.mutations[0]
+                    if result.diff and original_line(result.diff) != lines[mutation.start_pos[0] - 1].strip():
+                        raise SystemExit(f"mutation.py: --merge {other}: line {mutation.start_pos[0]} of {module}.py differs from the one it mutated")
+                    taken[mine[place(mutation)]] = result
+        for job_id, result in taken.items():
+            work_db.set_result(job_id, result)
+    return len(taken)
 
 
 def place(mutation) -> tuple:
@@ -432,7 +474,9 @@ def forget_survivors(db: Path) -> int:
         return con.execute("DELETE FROM work_results WHERE test_outcome = 'SURVIVED'").rowcount
 
 
-def run(module: str, execute: bool = True, size: int | None = None, seed: int = 0, retest: bool = False) -> dict:
+def run(
+    module: str, execute: bool = True, size: int | None = None, seed: int = 0, retest: bool = False, shard: tuple[int, int] | None = None, others: list[Path] = ()
+) -> dict:
     cfg = config(module)
     db = OUT / f"{module.replace('/', '.')}.sqlite"
     if not db.exists() and not execute:
@@ -445,8 +489,10 @@ def run(module: str, execute: bool = True, size: int | None = None, seed: int = 
         subprocess.run([BIN / "cr-filter-pragma", db], check=True, cwd=ROOT)
     if execute:
         line_map(module)
-    if size is not None and execute:
-        sample(db, size, seed)
+    if (size is not None or shard is not None) and execute:
+        sample(db, seed, size, shard)
+    if others:
+        print(f"{module}: {merge(db, module, others)} verdicts merged", flush=True)
     if retest:
         print(f"{module}: {forget_survivors(db)} survivors to run again", flush=True)
     # this tree's src first, so that a copy of the project (one per parallel session) tests its own mutants
@@ -492,7 +538,9 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--report", action="store_true", help="print the scores of the sessions so far, run nothing")
     parser.add_argument("--sample", type=int, metavar="K", help="run the first K of a seeded permutation of the mutants (a uniform sample; the rest skipped)")
     parser.add_argument("--retest", action="store_true", help="run the surviving mutants of the sessions again (new tests)")
-    parser.add_argument("--seed", type=int, default=0, help="the sample's seed (default 0)")
+    parser.add_argument("--shard", metavar="I/N", help="run the I-th of N disjoint parts of a seeded permutation of the mutants (N copies of the project side by side)")
+    parser.add_argument("--merge", type=Path, action="append", default=[], metavar="DB", help="take the verdicts of another session of the module (a shard's .sqlite); with --report")
+    parser.add_argument("--seed", type=int, default=0, help="the sample's or shard's seed (default 0)")
     parser.add_argument("--test", metavar="MODULE", help=argparse.SUPPRESS)  # one mutant's test command (cosmic-ray calls it)
     parser.add_argument("--full", action="store_true", help=argparse.SUPPRESS)  # with --test: every test, no selection (to check it)
     args = parser.parse_args(argv)
@@ -500,6 +548,19 @@ def main(argv: list[str]) -> int:
         return test(args.test, args.full)
     if args.sample is not None and args.sample < 1:
         parser.error(f"--sample: must be >= 1 (got {args.sample})")
+    shard = None
+    if args.shard is not None:
+        i, _, n = args.shard.partition("/")
+        if not (i.isdigit() and n.isdigit() and 1 <= int(i) <= int(n)):
+            parser.error(f"--shard: must be I/N with 1 <= I <= N (got {args.shard!r})")
+        shard = (int(i), int(n))
+    if shard and args.sample is not None:
+        parser.error("--shard and --sample: one or the other")
+    if args.merge and len(args.modules) != 1:
+        parser.error("--merge: name the one module its sessions are of")
+    missing = [db for db in args.merge if not db.is_file()]
+    if missing:
+        parser.error(f"--merge: {missing[0]}: no such session database")
     unknown = sorted(set(args.modules) - set(MODULES))
     if unknown:
         parser.error(f"unknown module {unknown[0]!r} (known: {', '.join(MODULES)})")
@@ -513,7 +574,7 @@ def main(argv: list[str]) -> int:
         "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|",
     ]
     for module in args.modules or list(MODULES):
-        c = run(module, not args.report, args.sample, args.seed, args.retest)
+        c = run(module, not args.report, args.sample, args.seed, args.retest, shard, args.merge)
         lo, hi = c["interval"]
         what = f"{c['mutants']} (sample)" if c["not_sampled"] else str(c["mutants"])
         rows.append(
