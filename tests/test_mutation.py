@@ -1,0 +1,123 @@
+"""scripts/mutation.py's shards and merge: N shards are disjoint and cover every mutant, and a merge takes
+another shard's verdicts only from the same mutants of the same source (the scores in the README rest on it)."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("cosmic_ray", reason="cosmic-ray is installed by scripts/mutation.py (requirements-mutation.lock)")
+
+from cosmic_ray.work_db import WorkDB, use_db  # noqa: E402
+from cosmic_ray import work_item  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "scripts"))
+import mutation  # noqa: E402
+
+MODULE = "controllers/base"  # the smallest module: about 30 mutants after the operator filter
+
+
+def init(out: Path, name: str) -> Path:
+    """A new session database of MODULE in ``out`` (with its own random job ids, as every init)."""
+    cfg = out / "base.toml"
+    if not cfg.exists():
+        saved, mutation.OUT = mutation.OUT, out
+        try:
+            mutation.config(MODULE)
+        finally:
+            mutation.OUT = saved
+        (out / f"{mutation.stem(MODULE)}.toml").rename(cfg)
+    db = out / f"{name}.sqlite"
+    subprocess.run([mutation.BIN / "cosmic-ray", "init", cfg, db], check=True, cwd=ROOT, capture_output=True)
+    subprocess.run([mutation.BIN / "cr-filter-operators", db, cfg], check=True, cwd=ROOT, capture_output=True)
+    return db
+
+
+@pytest.fixture(scope="module")
+def templates(tmp_path_factory):
+    """Two sessions of MODULE, made once (an init takes seconds): the same mutants under other job ids."""
+    out = tmp_path_factory.mktemp("mutation")
+    return init(out, "one"), init(out, "two")
+
+
+@pytest.fixture
+def session(templates, tmp_path):
+    """A function that copies a template session (0 or 1) to a fresh database."""
+
+    def make(name: str, template: int = 0) -> Path:
+        db = tmp_path / f"{name}.sqlite"
+        shutil.copyfile(templates[template], db)
+        return db
+
+    return make
+
+
+def pending(db: Path) -> dict[tuple, str]:
+    with use_db(str(db), WorkDB.Mode.open) as work_db:
+        return {mutation.place(w.mutations[0]): w.job_id for w in work_db.pending_work_items}
+
+
+def kill_pending(db: Path, line: str | None = None) -> int:
+    """Record every pending mutant of ``db`` killed, with a diff that removes its source line (or ``line``)."""
+    source = (ROOT / "src" / "dualstage" / f"{MODULE}.py").read_text().splitlines()
+    with use_db(str(db), WorkDB.Mode.open) as work_db:
+        items = list(work_db.pending_work_items)
+        for w in items:
+            removed = line if line is not None else source[w.mutations[0].start_pos[0] - 1].strip()
+            diff = f"--- a\n+++ b\n-{removed}\n+mutated"
+            work_db.set_result(w.job_id, work_item.WorkResult(worker_outcome=work_item.WorkerOutcome.NORMAL, test_outcome=work_item.TestOutcome.KILLED, output="", diff=diff))
+    return len(items)
+
+
+def test_shards_are_disjoint_and_cover_every_mutant(session):
+    every = set(pending(session("whole")))
+    parts = []
+    for i in (1, 2, 3):
+        db = session(f"shard{i}")
+        mutation.sample(db, seed=4, shard=(i, 3))
+        parts.append(set(pending(db)))
+    assert len(every) > 20
+    assert set().union(*parts) == every
+    assert sum(map(len, parts)) == len(every)  # disjoint
+    assert max(map(len, parts)) - min(map(len, parts)) <= 1
+
+
+def test_a_merge_takes_the_other_shards_verdicts(session):
+    first, second = session("first"), session("second", 1)
+    mutation.sample(first, seed=0, shard=(1, 2))
+    mutation.sample(second, seed=0, shard=(2, 2))
+    assert kill_pending(first) > 0 and kill_pending(second) > 0
+    taken = mutation.merge(first, MODULE, [second])
+    assert pending(first) == {}
+    with use_db(str(first), WorkDB.Mode.open) as work_db:
+        killed = sum(r.test_outcome == work_item.TestOutcome.KILLED for _, r in work_db.completed_work_items)
+    assert killed == len(pending(session("whole"))) and taken >= killed // 2
+
+
+def test_a_merge_refuses_verdicts_of_another_source(session):
+    first, second = session("first"), session("second", 1)
+    mutation.sample(first, seed=0, shard=(1, 2))
+    mutation.sample(second, seed=0, shard=(2, 2))
+    kill_pending(second, line="x = 1  # a line base.py does not have there")
+    with pytest.raises(SystemExit, match="differs from the one it mutated"):
+        mutation.merge(first, MODULE, [second])
+    assert len(pending(first)) > 0  # nothing merged
+
+
+def test_a_merge_refuses_a_session_with_other_mutants(session):
+    """A session of another source or operator set: here one mutant fewer."""
+    import sqlite3
+
+    first, other = session("first"), session("other", 1)
+    with sqlite3.connect(other) as con:
+        job = con.execute("SELECT job_id FROM mutation_specs LIMIT 1").fetchone()[0]
+        con.execute("DELETE FROM work_results WHERE job_id = ?", (job,))
+        con.execute("DELETE FROM mutation_specs WHERE job_id = ?", (job,))
+        con.execute("DELETE FROM work_items WHERE job_id = ?", (job,))
+    with pytest.raises(SystemExit, match="not the same mutants"):
+        mutation.merge(first, MODULE, [other])
