@@ -411,3 +411,40 @@ def test_two_intervals_merge_only_if_they_hold_at_most_M_points_in_one_box():
     assert mergeable(pts, J, 0, 6, 6e-3) and mergeable(pts, J, 2, 1, 0.0)
     assert not mergeable(pts, J, 0, 5, 6e-3)  # six points, five ticks
     assert not mergeable(pts, J, 0, 6, 4e-3)  # 5 mm apart on y: wider than the box
+
+
+def test_compression_passes_scan_every_interval_from_the_first(planned_cfg, resources, short_problem):
+    """plan_ticks' passes (its docstring): each starts at interval 0; a removal is tried again at the same c, a
+    failure moves on to c + 1, up to the plan's last interval; a pass that removed something is followed by
+    another, and the last pass removes nothing (the window LPs are recorded as the planner makes them)."""
+    points, reference = short_problem
+    ctrl = make("offline", "offline", Params(warm_start=("ecg",)), planned_cfg, resources)
+    problem, u, ticks = greedy_start(ctrl, points, reference, "ecg")  # the paper ECG's run lags: intervals to remove
+    planner = Planner(planned_cfg, [resources.admissible_set(0, a) for a in range(2)], Params())
+    calls, remove = [], planner._remove
+
+    def recorded(pts, plan, c, w):
+        K = plan.u.shape[1]
+        removed = remove(pts, plan, c, w)
+        calls.append((c, K, removed))
+        return removed
+
+    planner._remove = recorded
+    plan = planner.plan_ticks(points, problem.x0, u, ticks)
+    assert plan.rounds["compress"] < planner.params.max_rounds
+    assert any(r for _, _, r in calls) and not all(r for _, _, r in calls)
+    passes, current = [], []
+    for c, K, removed in calls:
+        if c == 0 and current and not current[-1][2]:  # the previous pass ended at its last interval
+            passes.append(current)
+            current = []
+        current.append((c, K, removed))
+    passes.append(current)
+    assert len(passes) >= 2
+    for n, calls_of_pass in enumerate(passes):
+        assert calls_of_pass[0][0] == 0
+        for (c, _, removed), (c_next, _, _) in zip(calls_of_pass, calls_of_pass[1:]):
+            assert c_next == (c if removed else c + 1)
+        c, K, removed = calls_of_pass[-1]
+        assert not removed and c == K - 1  # the pass went to the last interval
+        assert any(r for _, _, r in calls_of_pass) == (n < len(passes) - 1)  # only the last pass removed nothing
