@@ -496,16 +496,12 @@ def test_normalise_keeps_the_tighter_of_two_repeats():
     assert sorted(zip(map(tuple, H), h)) == [((0.0, 1.0), 1.5), ((1.0, 0.0), 0.5)]
 
 
-def test_robust_margin_is_the_largest_deviation_of_a_true_plant_and_a_measurement_error():
-    """The robust margin (Sec. IV-A.3 extension) against trajectories: from each vertex of the local polytope, every
-    corner and middle of the mismatch box, the measurement error of the worst sign, the true output minus the
-    nominal prediction from the measured state over (0, T_s], by the matrix exponential. The margin is the
-    largest such deviation: none exceeds it, and one reaches it."""
+def robust_deviation(cfg, taus) -> np.ndarray:
+    """The largest deviation of each output, over ``taus``, of a true plant from the nominal prediction from the
+    measured state: from each vertex of the local polytope, every corner and middle of the mismatch box, the
+    measurement error of the worst sign, by the matrix exponential (tau = 0: the right limit, the command held)."""
     from dualstage.plant import perturbed, state_noise
 
-    samples = 12
-    cfg = load_config(overrides={"robust.natural_frequency": 0.1, "robust.damping": 0.1, "robust.noise_position": 2e-5, "robust.noise_velocity": 1e-3})
-    margin = sets.robust_margins(cfg, samples=samples)
     params, rb = cfg.plant.slow, cfg.robust
     vertices = sets.admissible_vertices(cfg)  # (x, v) rows
     noise = state_noise(params, rb.noise_position, rb.noise_velocity, "robust.noise_velocity")
@@ -520,20 +516,40 @@ def test_robust_margin_is_the_largest_deviation_of_a_true_plant_and_a_measuremen
 
     nominal = slow_stage(params)
     n = nominal.nstates
+    trues = [slow_stage(perturbed(params, fw, fz)) for fw in (-rb.natural_frequency, 0.0, rb.natural_frequency)
+             for fz in (-rb.damping, 0.0, rb.damping) if (fw, fz) != (0.0, 0.0)]  # fmt: skip
     worst = np.zeros(3)
-    for tau in np.linspace(0.0, cfg.timing.Ts, samples + 1)[1:]:
-        x, v = vertices[:, :n], vertices[:, n]
+    x, v = vertices[:, :n], vertices[:, n]
+    for tau in taus:
         Gx = np.asarray(nominal.C) @ scipy.linalg.expm(tau * np.asarray(nominal.A))  # how a state error moves z(tau)
-        for fw in (-rb.natural_frequency, 0.0, rb.natural_frequency):
-            for fz in (-rb.damping, 0.0, rb.damping):
-                if (fw, fz) == (0.0, 0.0):
-                    continue
-                err = outputs(slow_stage(perturbed(params, fw, fz)), tau, x, v) - outputs(nominal, tau, x, v)
-                for p in range(3):  # the measurement error that adds to the model error of output p
-                    e = -np.sign(err[:, p])[:, None] * np.sign(Gx[p])[None, :] * noise
-                    deviation = outputs(slow_stage(perturbed(params, fw, fz)), tau, x, v)[:, p] - outputs(nominal, tau, x + e, v)[:, p]
-                    worst[p] = max(worst[p], np.abs(deviation).max())
-    np.testing.assert_allclose(worst, margin, rtol=1e-9)
+        for true in trues:
+            z_true = outputs(true, tau, x, v)
+            err = z_true - outputs(nominal, tau, x, v)
+            for p in range(3):  # the measurement error that adds to the model error of output p
+                e = -np.sign(err[:, p])[:, None] * np.sign(Gx[p])[None, :] * noise
+                worst[p] = max(worst[p], np.abs(z_true[:, p] - outputs(nominal, tau, x + e, v)[:, p]).max())
+    return worst
+
+
+def test_robust_margin_is_the_largest_deviation_of_a_true_plant_and_a_measurement_error():
+    """The robust margin (Sec. IV-A.3 extension) against trajectories (robust_deviation) at its own instants, the
+    step's start (the right limit) and samples of (0, T_s]: none exceeds it, and one reaches it."""
+    samples = 12
+    cfg = load_config(overrides={"robust.natural_frequency": 0.1, "robust.damping": 0.1, "robust.noise_position": 2e-5, "robust.noise_velocity": 1e-3})
+    margin = sets.robust_margins(cfg, samples=samples)
+    np.testing.assert_allclose(robust_deviation(cfg, np.linspace(0.0, cfg.timing.Ts, samples + 1)), margin, rtol=1e-9)
+
+
+def test_robust_margin_covers_every_instant_of_the_step():
+    """At the default resolution the margin is not below the deviation on a grid ten times as dense, the step's start
+    included. There, for the second-order servo, the acceleration's error is largest: a new command acts on it at
+    once, by (w_true^2 - w^2)(v - y) - 2 (zeta_true w_true - zeta w) dy/dt. The study's bound (20 %, 20 %, 60 um)."""
+    cfg = load_config(overrides={"robust.natural_frequency": 0.2, "robust.damping": 0.2, "robust.noise_position": 6e-5})
+    margin = sets.robust_margins(cfg)
+    dense = robust_deviation(cfg, np.linspace(0.0, cfg.timing.Ts, 10 * sets.ROBUST_SAMPLES + 1))
+    assert np.all(margin >= dense * (1 - 1e-6)), (margin, dense)
+    start = robust_deviation(cfg, [0.0])
+    assert start[2] == pytest.approx(dense[2], rel=1e-12) and start[2] > robust_deviation(cfg, [cfg.timing.Ts / sets.ROBUST_SAMPLES])[2]
 
 
 def test_the_fallback_lp_returns_the_maximiser_or_nothing():

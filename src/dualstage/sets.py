@@ -588,9 +588,10 @@ def robust_margins(cfg: Config, samples: int = ROBUST_SAMPLES, axis: int = 0, nb
     margins leave Y non-empty (second-order models), otherwise the states the
     admissible set built without margins admits, with the first block's
     command (LPs; ``nbar``: a horizon longer than governor.nbar to cover).
-    (b) by the triangle inequality, both over tau in (0, T_s]. Recursive
-    feasibility is not guaranteed with mismatch: a step whose QP is
-    infeasible falls back to the shifted plan.
+    (b) by the triangle inequality, both over tau in [0, T_s] (tau = 0 as
+    the right limit, the new command held). Recursive feasibility is not
+    guaranteed with mismatch: a step whose QP is infeasible falls back to
+    the shifted plan.
     """
     key = _robust_key(cfg, samples, axis, nbar)
     if key not in _ROBUST:
@@ -633,7 +634,9 @@ def _robust_margins(cfg: Config, samples: int, axis: int, nbar: int | None) -> n
     rb = cfg.robust
     params = cfg.plant.slow_axis(axis)
     nominal = slow_stage(params)
-    taus = np.linspace(0.0, cfg.timing.Ts, samples + 1)[1:]
+    # tau = 0 too, the right limit under the new command: there a command acts on the acceleration at once, and the
+    # model error of a second-order servo's acceleration is largest
+    taus = np.linspace(0.0, cfg.timing.Ts, samples + 1)
     trues = [
         slow_stage(perturbed(params, fw, fz))
         for fw in (-rb.natural_frequency, 0.0, rb.natural_frequency)
