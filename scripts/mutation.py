@@ -62,6 +62,12 @@ operators. Mutants judged equivalent (same behaviour) are listed with a reason
 in ``scripts/mutation_equivalent.txt`` (by module, operator and the source line
 they change, so the list survives edits elsewhere) and left out of the score.
 
+Each run and report writes the session's verdicts to
+``scripts/mutation_verdicts/{module}.json`` (committed, with the sha256 of the
+module's source: a session database stays on its machine), and a new session of
+the same source adopts them, so a module's mutants can be run over several
+sessions and machines; a session of another source adopts nothing.
+
 Writes ``results/mutation/{module}.sqlite`` (resumable sessions),
 ``results/mutation/{module}.survivors.txt`` and ``results/mutation/summary.md``.
 """
@@ -131,6 +137,8 @@ KEEP_COMPARISON = {
 DROP = ("core/VariableInserter", "core/VariableReplacer", "core/RemoveDecorator")  # name swaps, and @njit removal (equivalent)
 TIMEOUT_S = 600  # several times the slowest test command (slow tests included) on a loaded machine; a mutant that hangs is killed
 NOT_SAMPLED = "mutation.py: not in the sample"  # the output of a work item --sample skipped
+ADOPTED = "mutation.py: the verdict of an earlier session"  # the output of a verdict taken from VERDICTS
+VERDICTS = ROOT / "scripts" / "mutation_verdicts"  # each module's verdicts so far, committed (export, adopt)
 SERVER = "MUTATION_SERVER"  # the socket of the fork server run() starts (scripts/mutation_server.py), for --test
 SERVER_START_S = 900  # one run of the module's fast tests (to learn what they import), on a loaded machine
 
@@ -474,6 +482,75 @@ def forget_survivors(db: Path) -> int:
         return con.execute("DELETE FROM work_results WHERE test_outcome = 'SURVIVED'").rowcount
 
 
+def verdicts_file(module: str) -> Path:
+    return VERDICTS / f"{stem(module)}.json"
+
+
+def source_sha(module: str) -> str:
+    return hashlib.sha256((ROOT / "src" / "dualstage" / f"{module}.py").read_bytes()).hexdigest()
+
+
+def stamp(db: Path) -> Path:
+    """The file beside a session database with the sha256 of the source it was made from."""
+    return db.with_suffix(".source")
+
+
+def export(db: Path, module: str) -> int:
+    """Write the session's verdicts to ``scripts/mutation_verdicts/{module}.json`` (committed: a session database
+    is not, and a new machine starts without it); returns how many. With the module's source, so that only
+    a session of the same source adopts them (:func:`adopt`), and the test files' hash they were reached with."""
+    from cosmic_ray.work_db import WorkDB, use_db
+
+    if not stamp(db).exists() or stamp(db).read_text() != source_sha(module):
+        print(f"mutation.py: {db.name} was made from another source of {module} (or before sessions were stamped): verdicts not exported", flush=True)
+        return 0
+    rows = []
+    with use_db(str(db), WorkDB.Mode.open) as work_db:
+        for item, result in work_db.completed_work_items:
+            if result.worker_outcome.value == "skipped":
+                continue
+            m = item.mutations[0]
+            outcome = "incompetent" if result.worker_outcome.value == "abnormal" else result.test_outcome.value
+            rows.append([*place(m), outcome, original_line(result.diff or ""), mutated_line(result.diff or "")])
+    rows.sort()
+    record = {"module": module, "source_sha256": source_sha(module), "tests_sha256": tests_hash(module),
+              "columns": ["start", "end", "operator", "occurrence", "outcome", "line", "mutated"], "verdicts": rows}  # fmt: skip
+    VERDICTS.mkdir(exist_ok=True)
+    verdicts_file(module).write_text(json.dumps(record, indent=0) + "\n")
+    return len(rows)
+
+
+def adopt(db: Path, module: str) -> int:
+    """Take the committed verdicts of ``module`` (:func:`export`) for the mutants of this session that have none (or
+    only a sample's skip), if they are of this very source; returns how many. A test file changed since can only
+    have added kills (tests are appended, not weakened): survivors stay survivors until ``--retest``."""
+    from cosmic_ray.work_db import WorkDB, use_db
+    from cosmic_ray.work_item import TestOutcome, WorkerOutcome, WorkResult
+
+    path = verdicts_file(module)
+    if not path.exists():
+        return 0
+    record = json.loads(path.read_text())
+    if record["source_sha256"] != source_sha(module):
+        print(f"mutation.py: {path.name}: verdicts of another source of {module}, not adopted", flush=True)
+        return 0
+    known = {(tuple(start), tuple(end), op, occ): (outcome, line, mutated) for start, end, op, occ, outcome, line, mutated in record["verdicts"]}
+    taken = 0
+    with use_db(str(db), WorkDB.Mode.open) as work_db:
+        results = {item.job_id: result for item, result in work_db.completed_work_items}
+        for w in work_db.work_items:
+            r = results.get(w.job_id)
+            if (r is not None and not (r.output or "").startswith(NOT_SAMPLED)) or place(w.mutations[0]) not in known:
+                continue
+            outcome, line, mutated = known[place(w.mutations[0])]
+            worker = WorkerOutcome.ABNORMAL if outcome == "incompetent" else WorkerOutcome.NORMAL
+            test_outcome = TestOutcome.INCOMPETENT if outcome == "incompetent" else TestOutcome(outcome)
+            diff = f"--- a\n+++ b\n-{line}\n+{mutated}"
+            work_db.set_result(w.job_id, WorkResult(worker_outcome=worker, test_outcome=test_outcome, output=f"{ADOPTED} ({path.name})", diff=diff))
+            taken += 1
+    return taken
+
+
 def run(
     module: str, execute: bool = True, size: int | None = None, seed: int = 0, retest: bool = False, shard: tuple[int, int] | None = None, others: list[Path] = ()
 ) -> dict:
@@ -487,10 +564,13 @@ def run(
         subprocess.run([BIN / "cosmic-ray", "init", cfg, db], check=True, cwd=ROOT)
         subprocess.run([BIN / "cr-filter-operators", db, cfg], check=True, cwd=ROOT)
         subprocess.run([BIN / "cr-filter-pragma", db], check=True, cwd=ROOT)
+        stamp(db).write_text(source_sha(module))
     if execute:
         line_map(module)
     if (size is not None or shard is not None) and execute:
         sample(db, seed, size, shard)
+    if execute:
+        print(f"{module}: {adopt(db, module)} verdicts adopted from {verdicts_file(module).relative_to(ROOT)}", flush=True)
     if others:
         print(f"{module}: {merge(db, module, others)} verdicts merged", flush=True)
     if retest:
@@ -500,6 +580,7 @@ def run(
     if execute:
         with server(module, env) as served:
             subprocess.run([BIN / "cosmic-ray", "exec", cfg, db], check=True, cwd=ROOT, env=served)
+    export(db, module)
     dump = subprocess.run([BIN / "cosmic-ray", "dump", db], capture_output=True, text=True, check=True, cwd=ROOT).stdout
     eq = equivalent()
     counts = {"mutants": 0, "killed": 0, "survived": 0, "equivalent": 0, "incompetent": 0, "not_run": 0, "not_sampled": 0}

@@ -3,6 +3,7 @@ another shard's verdicts only from the same mutants of the same source (the scor
 
 from __future__ import annotations
 
+import json
 import shutil
 import subprocess
 import sys
@@ -121,3 +122,48 @@ def test_a_merge_refuses_a_session_with_other_mutants(session):
         con.execute("DELETE FROM work_items WHERE job_id = ?", (job,))
     with pytest.raises(SystemExit, match="not the same mutants"):
         mutation.merge(first, MODULE, [other])
+
+
+@pytest.fixture
+def verdicts(tmp_path, monkeypatch):
+    """scripts/mutation_verdicts in tmp_path (the committed verdicts are the project's)."""
+    monkeypatch.setattr(mutation, "VERDICTS", tmp_path / "verdicts")
+    return tmp_path / "verdicts"
+
+
+def outcomes(db: Path) -> dict[tuple, str]:
+    with use_db(str(db), WorkDB.Mode.open) as work_db:
+        return {mutation.place(w.mutations[0]): r.test_outcome.value for w, r in work_db.completed_work_items if r.worker_outcome.value != "skipped"}
+
+
+def test_verdicts_are_exported_and_a_new_session_adopts_them(session, verdicts):
+    """A session's verdicts, written to the committed file, fill a new session (other job ids) of the same source,
+    also where its shard skipped them: killed and survived as they were, and what was never run still to run."""
+    first = session("first")
+    mutation.stamp(first).write_text(mutation.source_sha(MODULE))
+    mutation.sample(first, seed=0, shard=(1, 2))
+    kill_pending(first)
+    with use_db(str(first), WorkDB.Mode.open) as work_db:  # one survivor among them
+        item, result = next((w, r) for w, r in work_db.completed_work_items if r.worker_outcome.value != "skipped")
+        work_db.set_result(item.job_id, work_item.WorkResult(worker_outcome=result.worker_outcome, test_outcome=work_item.TestOutcome.SURVIVED, output="", diff=result.diff))
+    before = outcomes(first)
+    assert mutation.export(first, MODULE) == len(before) > 0 and (verdicts / "controllers.base.json").exists()
+    second = session("second", 1)
+    mutation.sample(second, seed=0, shard=(2, 2))  # the other shard: the first's mutants skipped, not in its sample
+    assert mutation.adopt(second, MODULE) == len(before)
+    assert outcomes(second) == before and list(before.values()).count("survived") == 1
+    assert len(pending(second)) == len(pending(session("whole"))) - len(before)  # shard 2: still to run
+
+
+def test_verdicts_of_another_source_are_neither_exported_nor_adopted(session, verdicts):
+    first = session("first")
+    mutation.sample(first, seed=0, shard=(1, 2))
+    kill_pending(first)
+    mutation.stamp(first).write_text("0" * 64)  # made from another source of the module
+    assert mutation.export(first, MODULE) == 0 and not verdicts.exists()
+    mutation.stamp(first).write_text(mutation.source_sha(MODULE))
+    assert mutation.export(first, MODULE) > 0
+    path = verdicts / "controllers.base.json"
+    record = json.loads(path.read_text())
+    path.write_text(json.dumps({**record, "source_sha256": "0" * 64}))
+    assert mutation.adopt(session("second", 1), MODULE) == 0
