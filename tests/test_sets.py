@@ -857,3 +857,30 @@ def test_box_points_and_the_hull_position_rows(cfg):
     for s in range(1, len(Gx) - 1):
         np.testing.assert_array_equal(Gx[s][0], Gx[0][0])
         assert Gv[s][0] == Gv[0][0]
+
+
+@pytest.mark.parametrize("overrides", [{}, {"plant.slow.natural_frequency_hz": 8.0, "plant.slow.damping": 0.3}], ids=["default", "8 Hz, zeta 0.3"])
+def test_local_margins_bound_the_excess_between_their_samples(overrides):
+    """local_margins (`tightened`) is an upper bound, not a sample: at least the excess over the chord on a grid of
+    T / 20000 at every vertex of the local polytope (an independent evaluation), and loose by at most 2 % (the
+    default servo: 0.03 %; 8 Hz, zeta 0.3: 1.3 %)."""
+    cfg = load_config(overrides={"sets.intersample": "tightened", **overrides})
+    lo, hi = sets.local_margins(cfg)
+    sys = slow_stage(cfg.plant.slow)
+    T = cfg.timing.Tp / sets.constraint_points(cfg)[0]
+    A, B, C, D = (np.asarray(getattr(sys, k), dtype=float) for k in "ABCD")
+    n = A.shape[0]
+    vertices = sets.admissible_vertices(cfg, T)
+    x, v = vertices[:, :n], vertices[:, n]
+
+    def z(tau):  # every output at tau from each vertex, the command held (augmented matrix exponential)
+        F = scipy.linalg.expm(tau * np.block([[A, B], [np.zeros((1, n + 1))]]))
+        return (x @ F[:n, :n].T + v[:, None] * F[:n, n]) @ C.T + v[:, None] * D[:, 0]
+
+    z0, zT = z(0.0), z(T)
+    dense_hi = dense_lo = np.zeros(3)
+    for tau in np.linspace(0.0, T, 20001)[1:-1]:
+        e = z(tau) - (1 - tau / T) * z0 - (tau / T) * zT
+        dense_hi, dense_lo = np.maximum(dense_hi, e.max(axis=0)), np.maximum(dense_lo, (-e).max(axis=0))
+    assert np.all(hi >= dense_hi) and np.all(lo >= dense_lo)
+    assert np.all(hi <= dense_hi * 1.02 + 1e-15) and np.all(lo <= dense_lo * 1.02 + 1e-15)

@@ -340,7 +340,13 @@ def local_margins(cfg: Config, axis: int = 0, samples: int = 400) -> tuple[np.nd
     The largest excess of z_i(t + s T) over the chord (1 - s) z_i(t) + s z_i(t + T)
     over that polytope (a superset of what the governor admits) is a linear
     program; its optimum is at a vertex, so all vertices are enumerated once
-    and every s of a fine grid is evaluated on them.
+    and every s of a fine grid is evaluated on them. Between two grid points
+    (d = T / samples apart) the excess e lies below the chord of its grid
+    values plus max|e''| d^2 / 8, and e'' = z_i'' = C_i A e^(A sigma) w with
+    w = A x + B v (the chord is linear), so |e''| <= |C_i A| max(1,
+    e^(mu T)) |w| (mu: the logarithmic 2-norm of A, which bounds
+    |e^(A sigma)| for sigma in [0, T]), |w| largest at a vertex: added to
+    both margins, that makes them upper bounds, not samples.
 
     Raises
     ------
@@ -360,7 +366,11 @@ def local_margins(cfg: Config, axis: int = 0, samples: int = 400) -> tuple[np.nd
         excess = (output_map(sys, tau) - (1 - s) * G0 - s * G1) @ vertices.T  # (p, n_vertices)
         hi_margin = np.maximum(hi_margin, excess.max(axis=1))
         lo_margin = np.maximum(lo_margin, (-excess).max(axis=1))
-    return lo_margin, hi_margin
+    A, B, C = (np.asarray(getattr(sys, k), dtype=float) for k in "ABC")
+    mu = np.linalg.eigvalsh((A + A.T) / 2).max()
+    w = np.linalg.norm(vertices @ np.hstack([A, B]).T, axis=1).max()
+    remainder = np.linalg.norm(C @ A, axis=1) * max(1.0, np.exp(mu * Tp)) * w * (Tp / samples) ** 2 / 8
+    return lo_margin + remainder, hi_margin + remainder
 
 
 def admitted_margins(cfg: Config, axis: int = 0, nbar: int | None = None, grid: int = INTERSAMPLE_GRID) -> tuple[np.ndarray, np.ndarray]:
