@@ -507,8 +507,8 @@ def export(db: Path, module: str) -> int:
     rows = []
     with use_db(str(db), WorkDB.Mode.open) as work_db:
         for item, result in work_db.completed_work_items:
-            if result.worker_outcome.value == "skipped":
-                continue
+            if result.worker_outcome.value == "skipped" or (result.test_outcome is None and result.worker_outcome.value != "abnormal"):
+                continue  # not run (filtered, sampled out), or no verdict: run it again next time
             m = item.mutations[0]
             outcome = "incompetent" if result.worker_outcome.value == "abnormal" else result.test_outcome.value
             rows.append([*place(m), outcome, original_line(result.diff or ""), mutated_line(result.diff or "")])
