@@ -340,3 +340,22 @@ def test_predicted_positions_are_the_servo_s_at_each_t_k(cfg, ctrl):
             x = E[:n, :n] @ x + E[:n, n] * u[min(ell, m.horizon - 1)]
             want.append(x[0])
         np.testing.assert_allclose(m.pos_x @ x0 + m.pos_u @ u, want, rtol=1e-9, atol=1e-12)
+
+
+def test_the_horizons_it_names_are_the_sets_it_reads():
+    """``horizons`` names the admissible sets the workflow builds files for: the MPC reads only the terminal set, the
+    reference governor's (nbar = 0), and that is all it names (a short horizon on a coarse grid keeps it quick)."""
+    from dualstage.config import load_config
+    from dualstage.controllers import REGISTRY, Resources
+
+    c = load_config(overrides={"governor.nbar": 2, "timing.N": 2})
+    asked = set()
+
+    class Recording(Resources):
+        def admissible_set(self, nbar, axis=0):
+            asked.add(nbar)
+            return super().admissible_set(nbar, axis)
+
+    make("mpc", "mpc", Params(), c, Recording(c))
+    assert asked == {0}
+    assert REGISTRY["mpc"].horizons(c, Params()) == (0,)
