@@ -359,3 +359,32 @@ def test_the_horizons_it_names_are_the_sets_it_reads():
     make("mpc", "mpc", Params(), c, Recording(c))
     assert asked == {0}
     assert REGISTRY["mpc"].horizons(c, Params()) == (0,)
+
+
+def test_after_the_horizon_only_the_terminal_set_constrains():
+    """Y is imposed at the points of the H steps of the horizon; the hold of u_(H-1) after it is the terminal set's
+    (its own margins, of nbar blocks). With H = nbar + 2 on the fourth-order stage above the MPC's margins (of H - 1
+    blocks) are wider than the terminal set's, and the velocity inside step H reaches the terminal set's bound."""
+    from dualstage.config import load_config
+    from dualstage.controllers import Resources
+    from dualstage.controllers.mpc import mpc_model
+
+    w, w2 = 2 * np.pi * 4.0, 2 * np.pi * 20.0
+    den = np.polymul([1.0, 2 * 0.8 * w, w * w], [1.0, 2 * 0.5 * w2, w2 * w2])
+    stage = {"model": "transfer_function", "num": [w * w * w2 * w2], "den": [float(c) for c in den]}
+    c = load_config(overrides={"governor.nbar": 2, "timing.N": 2, "plant.slow": stage})
+    H = c.governor.nbar + 2
+    m = mpc_model(c, Params(horizon=H), Resources(c).admissible_set(0))
+    model, servo = sets.prediction_model(c), sets.axis_stage(c, 0)
+    n, N = model.n, c.timing.N
+    X, last = np.hstack([np.eye(n), np.zeros((n, H))]), np.zeros((1, n + H))
+    last[0, -1] = 1.0
+    for k in range(H * N + 1):  # to t_k + H T_s + T_p: inside step H, u_(H-1) held
+        e = np.zeros((1, n + H))
+        e[0, n + min(k // N, H - 1)] = 1.0
+        X = model.A @ X + model.B @ e
+    velocity = np.asarray(servo.C)[1] @ X + np.asarray(servo.D)[1] @ last
+    reach = -scipy.optimize.linprog(-velocity, A_ub=np.hstack([m.Gx, m.Gu]), b_ub=m.g, bounds=(None, None), method="highs").fun
+    terminal, own = sets.bounds_at_instants(c, 0, 0)[1][1], sets.bounds_at_instants(c, 0, H - 1)[1][1]
+    assert terminal - own > 1e-7 * terminal  # the MPC's bound is the tighter here
+    assert reach == pytest.approx(terminal, rel=1e-9)
