@@ -362,9 +362,10 @@ def test_the_horizons_it_names_are_the_sets_it_reads():
 
 
 def test_after_the_horizon_only_the_terminal_set_constrains():
-    """Y is imposed at the points of the H steps of the horizon; the hold of u_(H-1) after it is the terminal set's
-    (its own margins, of nbar blocks). With H = nbar + 2 on the fourth-order stage above the MPC's margins (of H - 1
-    blocks) are wider than the terminal set's, and the velocity inside step H reaches the terminal set's bound."""
+    """Y is imposed at the points of the H steps of the horizon, with the margins of an ECG plan of H - 1 blocks; the
+    hold of u_(H-1) after it is the terminal set's (its own margins, of nbar blocks). With H = nbar + 2 on the
+    fourth-order stage above the MPC's margins are wider than the terminal set's (and than those of H - 2 blocks):
+    the start's acceleration reaches the bound of H - 1 blocks, the velocity inside step H the terminal set's."""
     from dualstage.config import load_config
     from dualstage.controllers import Resources
     from dualstage.controllers.mpc import mpc_model
@@ -388,3 +389,8 @@ def test_after_the_horizon_only_the_terminal_set_constrains():
     terminal, own = sets.bounds_at_instants(c, 0, 0)[1][1], sets.bounds_at_instants(c, 0, H - 1)[1][1]
     assert terminal - own > 1e-7 * terminal  # the MPC's bound is the tighter here
     assert reach == pytest.approx(terminal, rel=1e-9)
+    start = np.r_[np.asarray(servo.C)[2], np.zeros(H)]  # d2y/dt2 at t_k (D = 0)
+    start_reach = -scipy.optimize.linprog(-start, A_ub=np.hstack([m.Gx, m.Gu]), b_ub=m.g, bounds=(None, None), method="highs").fun
+    own, shorter = sets.bounds_at_instants(c, 0, H - 1)[1][2], sets.bounds_at_instants(c, 0, H - 2)[1][2]
+    assert abs(own - shorter) > 1e-6 * abs(own)
+    assert start_reach == pytest.approx(own, rel=1e-9)
