@@ -340,3 +340,57 @@ def test_predicted_positions_are_the_servo_s_at_each_t_k(cfg, ctrl):
             x = E[:n, :n] @ x + E[:n, n] * u[min(ell, m.horizon - 1)]
             want.append(x[0])
         np.testing.assert_allclose(m.pos_x @ x0 + m.pos_u @ u, want, rtol=1e-9, atol=1e-12)
+
+
+def test_the_horizons_it_names_are_the_sets_it_reads():
+    """``horizons`` names the admissible sets the workflow builds files for: the MPC reads only the terminal set, the
+    reference governor's (nbar = 0), and that is all it names (a short horizon on a coarse grid keeps it quick)."""
+    from dualstage.config import load_config
+    from dualstage.controllers import REGISTRY, Resources
+
+    c = load_config(overrides={"governor.nbar": 2, "timing.N": 2})
+    asked = set()
+
+    class Recording(Resources):
+        def admissible_set(self, nbar, axis=0):
+            asked.add(nbar)
+            return super().admissible_set(nbar, axis)
+
+    make("mpc", "mpc", Params(), c, Recording(c))
+    assert asked == {0}
+    assert REGISTRY["mpc"].horizons(c, Params()) == (0,)
+
+
+def test_after_the_horizon_only_the_terminal_set_constrains():
+    """Y is imposed at the points of the H steps of the horizon, with the margins of an ECG plan of H - 1 blocks; the
+    hold of u_(H-1) after it is the terminal set's (its own margins, of nbar blocks). With H = nbar + 2 on the
+    fourth-order stage above the MPC's margins are wider than the terminal set's (and than those of H - 2 blocks):
+    the start's acceleration reaches the bound of H - 1 blocks, the velocity inside step H the terminal set's."""
+    from dualstage.config import load_config
+    from dualstage.controllers import Resources
+    from dualstage.controllers.mpc import mpc_model
+
+    w, w2 = 2 * np.pi * 4.0, 2 * np.pi * 20.0
+    den = np.polymul([1.0, 2 * 0.8 * w, w * w], [1.0, 2 * 0.5 * w2, w2 * w2])
+    stage = {"model": "transfer_function", "num": [w * w * w2 * w2], "den": [float(c) for c in den]}
+    c = load_config(overrides={"governor.nbar": 2, "timing.N": 2, "plant.slow": stage})
+    H = c.governor.nbar + 2
+    m = mpc_model(c, Params(horizon=H), Resources(c).admissible_set(0))
+    model, servo = sets.prediction_model(c), sets.axis_stage(c, 0)
+    n, N = model.n, c.timing.N
+    X, last = np.hstack([np.eye(n), np.zeros((n, H))]), np.zeros((1, n + H))
+    last[0, -1] = 1.0
+    for k in range(H * N + 1):  # to t_k + H T_s + T_p: inside step H, u_(H-1) held
+        e = np.zeros((1, n + H))
+        e[0, n + min(k // N, H - 1)] = 1.0
+        X = model.A @ X + model.B @ e
+    velocity = np.asarray(servo.C)[1] @ X + np.asarray(servo.D)[1] @ last
+    reach = -scipy.optimize.linprog(-velocity, A_ub=np.hstack([m.Gx, m.Gu]), b_ub=m.g, bounds=(None, None), method="highs").fun
+    terminal, own = sets.bounds_at_instants(c, 0, 0)[1][1], sets.bounds_at_instants(c, 0, H - 1)[1][1]
+    assert terminal - own > 1e-7 * terminal  # the MPC's bound is the tighter here
+    assert reach == pytest.approx(terminal, rel=1e-9)
+    start = np.r_[np.asarray(servo.C)[2], np.zeros(H)]  # d2y/dt2 at t_k (D = 0)
+    start_reach = -scipy.optimize.linprog(-start, A_ub=np.hstack([m.Gx, m.Gu]), b_ub=m.g, bounds=(None, None), method="highs").fun
+    own, shorter = sets.bounds_at_instants(c, 0, H - 1)[1][2], sets.bounds_at_instants(c, 0, H - 2)[1][2]
+    assert abs(own - shorter) > 1e-6 * abs(own)
+    assert start_reach == pytest.approx(own, rel=1e-9)
