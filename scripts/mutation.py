@@ -514,9 +514,10 @@ def export(db: Path, module: str) -> int:
             rows.append([*place(m), outcome, original_line(result.diff or ""), mutated_line(result.diff or "")])
     rows.sort()
     record = {"module": module, "source_sha256": source_sha(module), "tests_sha256": tests_hash(module),
-              "columns": ["start", "end", "operator", "occurrence", "outcome", "line", "mutated"], "verdicts": rows}  # fmt: skip
+              "columns": ["start", "end", "operator", "occurrence", "outcome", "line", "mutated"]}  # fmt: skip
     VERDICTS.mkdir(exist_ok=True)
-    verdicts_file(module).write_text(json.dumps(record, indent=0) + "\n")
+    rows_text = ",\n".join(json.dumps(r, ensure_ascii=False) for r in rows)  # one mutant a line: a readable diff
+    verdicts_file(module).write_text(f'{json.dumps(record, ensure_ascii=False)[:-1]}, "verdicts": [\n{rows_text}\n]}}\n')
     return len(rows)
 
 
