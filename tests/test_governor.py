@@ -419,3 +419,23 @@ def test_reference_path_verifies_its_answer_to_the_tolerance(cfg, model, monkeyp
     for found, answered in ((tol, True), (np.nextafter(tol, 1.0), False)):
         monkeypatch.setattr(g, "violation", lambda *args, found=found: found)
         assert (qp.solve(x, r, -no_box, no_box) is not None) == answered
+
+
+def test_carried_active_set_restarts_daqp_at_the_optimum():
+    """The shifted warm start in DAQP's own terms (its sense flags: active 1, at the lower bound + 2): the last
+    optimum's active set carried on with every row its own successor is the same QP's optimal active set, so
+    solving it again takes one iteration (a row carried as inactive, or as immutable, costs more)."""
+    f = np.array([-4.0, 4.0, -1.0, 0.0])  # unconstrained optimum (2, -2, 0.5, 0): row 0 at its upper bound, row 1 at its lower
+    lower, upper = -np.ones(4), np.ones(4)
+    qp = g.DenseQP(2.0 * np.eye(4), np.eye(4), 1e-12, 1e-9, successor=np.arange(4))
+    daqp_solve, iterations = qp.qp.solve, []
+
+    def counted():
+        out = daqp_solve()
+        iterations.append(out[3]["iterations"])
+        return out
+
+    qp.qp = type("Counted", (), {"solve": staticmethod(counted), "update": qp.qp.update})()
+    for _ in range(2):
+        np.testing.assert_allclose(qp.solve(f, lower, upper), [1.0, -1.0, 0.5, 0.0], atol=1e-12)
+    assert iterations[0] > 1 and iterations[1:] == [1]
