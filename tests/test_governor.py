@@ -439,3 +439,71 @@ def test_carried_active_set_restarts_daqp_at_the_optimum():
     for _ in range(2):
         np.testing.assert_allclose(qp.solve(f, lower, upper), [1.0, -1.0, 0.5, 0.0], atol=1e-12)
     assert iterations[0] > 1 and iterations[1:] == [1]
+
+
+def test_points_spreading_exactly_the_box_width_fit():
+    """Points that spread exactly 2 half on an axis leave a stroke box of one point (max c - half = min c + half),
+    not an empty one: the index prediction takes them, on either axis (the bound is closed, as the reach is), and
+    stops at a point just beyond."""
+    half = 0.125  # 2 half = 0.25 exactly
+    for a in range(2):
+        points = np.zeros((3, 2))
+        points[1, a], points[2, a] = 2 * half, 2 * half + 1e-12
+        J = g.predict_indexes(points, 0, np.zeros((2, 2)), 10, 1.0, 1, half)
+        np.testing.assert_array_equal(J, [0, 2])
+        lo, hi = g.stroke_boxes(points, J, half, g.UNBOUNDED, 1)
+        assert lo[a, 0] == hi[a, 0] == half
+
+
+def brute_force_boxes(points, J, half, stride):
+    """stroke_boxes's contract by enumeration: box instant i (at t_k + (i + 1) / stride T_s) bounds every interval
+    l whose span [t_k+l, t_k+l+1] contains it, by that interval's points' max c - half and min c + half."""
+    L = len(J) - 1
+    lo, hi = np.full((2, L * stride), -g.UNBOUNDED), np.full((2, L * stride), g.UNBOUNDED)
+    for i in range(L * stride):
+        for ell in range(L):
+            group = points[J[ell] : J[ell + 1]]
+            if len(group) and ell * stride <= i + 1 <= (ell + 1) * stride:
+                lo[:, i] = np.maximum(lo[:, i], group.max(axis=0) - half)
+                hi[:, i] = np.minimum(hi[:, i], group.min(axis=0) + half)
+    return lo, hi
+
+
+def test_stroke_boxes_match_brute_force():
+    """Every box instant's bounds, exactly, and nothing else: the last instant carries only the last interval's box."""
+    rng = np.random.default_rng(7)
+    pts = rng.uniform(0.1, 0.14, (60, 2))
+    for J in (np.array([0, 5, 5, 12, 30]), np.array([3, 9, 20, 20, 21])):
+        for stride in (1, 3):
+            lo, hi = g.stroke_boxes(pts, J, 0.025, g.UNBOUNDED, stride)
+            want_lo, want_hi = brute_force_boxes(pts, J, 0.025, stride)
+            assert lo.shape == hi.shape == (2, 4 * stride)
+            np.testing.assert_array_equal(lo, want_lo)
+            np.testing.assert_array_equal(hi, want_hi)
+
+
+def test_carry_active_reads_the_sign_of_every_multiplier():
+    """A multiplier's sign alone says which bound is active, however small or large it is."""
+    lam = np.array([0.5, -0.5, 2.0, -2.0, 1e-9, -1e-9])
+    sense = np.zeros(6, dtype=np.int32)
+    g.carry_active(lam, np.array([1, 2, 3, 0, 5, 4]), sense)
+    up, down = g.DAQP_ACTIVE_UPPER, g.DAQP_ACTIVE_LOWER
+    np.testing.assert_array_equal(sense, [down, up, down, up, down, up])
+
+
+def test_choose_calls_a_fallback_failed_unless_told_late():
+    """Without ``late``, a verified fallback is the failed solve's (STATUS_FALLBACK), not a late one's."""
+    shifted = np.array([3.0, 4.0])
+    got, why = g.choose(None, shifted, lambda w: 0.0, 1e-9)
+    assert got is shifted and why == g.STATUS_FALLBACK
+
+
+def test_hold_defaults_to_none():
+    """Given the last step's J but no hold (predict_indexes, or a StrokeRule without one), a point the last plan was
+    for fits within the reach, as every other point: no hysteresis unless asked for."""
+    points = np.array([[0.05, 0.0], [0.5, 0.0]])  # within the reach of the slow stage at 0, and far beyond it
+    Y, last = np.zeros((2, 2)), np.array([0, 2])  # the last plan was to machine both by this interval's end
+    np.testing.assert_array_equal(g.predict_indexes(points, 0, Y, 10, 0.1, 1, np.inf, last=last), [0, 1])
+    rule = g.StrokeRule(reach=0.1, half_box=1.0, M=10, stride=1)
+    np.testing.assert_array_equal(g.targets(points, points, 0, Y, rule, last=last).J, [0, 1])
+    np.testing.assert_array_equal(g.predict_indexes(points, 0, Y, 10, 0.1, 1, np.inf, 1.0, last), [0, 2])  # with a hold
