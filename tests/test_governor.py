@@ -507,3 +507,21 @@ def test_hold_defaults_to_none():
     rule = g.StrokeRule(reach=0.1, half_box=1.0, M=10, stride=1)
     np.testing.assert_array_equal(g.targets(points, points, 0, Y, rule, last=last).J, [0, 1])
     np.testing.assert_array_equal(g.predict_indexes(points, 0, Y, 10, 0.1, 1, np.inf, 1.0, last), [0, 2])  # with a hold
+
+
+def test_a_governor_model_named_without_its_axis_is_the_x_axis_s():
+    """``governor_model``'s axis defaults to x (0), as every model helper's: with axes that differ, a call naming no
+    axis gets the x axis's box and position maps, not the y axis's (one axis's prediction model stands in for the set,
+    whose rows these maps do not use)."""
+    from types import SimpleNamespace
+
+    from dualstage import sets
+    from dualstage.config import load_config
+
+    differ = load_config(overrides={"plant.slow_y": {"model": "second_order", "natural_frequency_hz": 2.5, "damping": 1.0}})
+    model, nbar = sets.prediction_model(differ, 0), 3
+    aset = SimpleNamespace(n=model.n, nbar=nbar, N=differ.timing.N, model=model, H=np.zeros((1, model.n + nbar + 1)), h=np.zeros(1))
+    unnamed, x, y = (g.governor_model(aset, differ, *axis) for axis in ((), (0,), (1,)))
+    for field in ("pos_x", "pos_w", "box_x", "box_w"):
+        np.testing.assert_array_equal(getattr(unnamed, field), getattr(x, field))
+    assert not np.allclose(y.box_w, x.box_w)
