@@ -525,3 +525,15 @@ def test_a_governor_model_named_without_its_axis_is_the_x_axis_s():
     for field in ("pos_x", "pos_w", "box_x", "box_w"):
         np.testing.assert_array_equal(getattr(unnamed, field), getattr(x, field))
     assert not np.allclose(y.box_w, x.box_w)
+
+
+def test_step_buffers_are_what_prepare_writes():
+    """One buffer per output of the step, of the documented shape for both axes (L = B / stride intervals), zero but
+    for the admissibility rows' lower bounds, -INFINITE once for all steps."""
+    m, B, nv, stride = 7, 12, 5, 3
+    buffers = g.step_buffers(m, B, nv, stride)
+    shapes = [(2, nv), (2, B + 1), (2, B // stride), (2, B), (2, B), (2, m + B), (2, m + B), (2, nv)]
+    assert [b.shape for b in buffers] == shapes
+    lower = buffers[5]
+    assert np.all(lower[:, :m] == -g.INFINITE) and np.all(lower[:, m:] == 0.0)
+    assert all(np.all(b == 0.0) for i, b in enumerate(buffers) if i != 5)
