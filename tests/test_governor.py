@@ -537,3 +537,42 @@ def test_step_buffers_are_what_prepare_writes():
     lower = buffers[5]
     assert np.all(lower[:, :m] == -g.INFINITE) and np.all(lower[:, m:] == 0.0)
     assert all(np.all(b == 0.0) for i, b in enumerate(buffers) if i != 5)
+
+
+def test_prepare_matches_numpy_on_random_data():
+    """The compiled step's outputs, both axes, against their definitions on random data: the shift as a selection
+    (entries taken from entry 0 and none), the positions from it, governor.targets' indexes, eq. (21) and boxes (the
+    points run out within the horizon: r stops at the last point), f = F_x x + F_r r + f_last v_(k-1), the bounds."""
+    rng = np.random.default_rng(8)
+    n, nv, m, stride, L = 3, 4, 5, 2, 3
+    B = L * stride
+    Ax, b = rng.normal(size=(2, m, n)), rng.normal(size=(2, m))
+    box_x, box_w = 0.1 * rng.normal(size=(2, B, n)), 0.1 * rng.normal(size=(2, B, nv))
+    Fx, Fr, f_last = rng.normal(size=(2, nv, n)), rng.normal(size=(2, nv, L)), rng.normal(size=(2, nv))
+    source = np.array([1, 0, -1, 3])
+    arrays = (Ax.transpose(0, 2, 1).copy(), b, box_x, box_x.transpose(0, 2, 1).copy(), box_w, Fx, Fr, f_last, source)
+    points = 0.1 + np.cumsum(rng.uniform(0.0, 0.004, (10, 2)), axis=0)
+    c_hat = points + 0.001 * rng.normal(size=points.shape)
+    reach, half, M, hold = 1.0, 0.02, 4, 0.0
+    rule = g.StrokeRule(reach, half, M, stride, hold)
+    for first in (True, False):
+        for after in (False, True):
+            plan, x, last = rng.normal(size=(2, nv)), rng.normal(size=(2, n)), rng.normal(size=2)
+            buffers = g.step_buffers(m, B, nv, stride)
+            J = g.prepare(first, plan, x, last, arrays, points, c_hat, 2, reach, half, M, stride, after, buffers, hold, np.zeros(L + 1, dtype=np.int64))
+            shifted, Y, r, box_lo, box_hi, lower, upper, f = buffers
+            want_shifted = plan if first else np.where(source >= 0, plan[:, source], 0.0)
+            np.testing.assert_array_equal(shifted, want_shifted)
+            want_Y = np.array([np.r_[x[a, 0], box_x[a] @ x[a] + box_w[a] @ shifted[a]] for a in range(2)])
+            np.testing.assert_allclose(Y, want_Y, rtol=1e-12, atol=1e-14)
+            want = g.targets(points, c_hat, 2, Y, rule, after)
+            np.testing.assert_array_equal(J, want.J)
+            assert J[-1] == len(points)  # the points ran out: eq. (21) is clipped to the last one
+            np.testing.assert_array_equal(r, want.r)
+            np.testing.assert_array_equal(box_lo, want.box_lo)
+            np.testing.assert_array_equal(box_hi, want.box_hi)
+            for a in range(2):
+                np.testing.assert_allclose(f[a], Fx[a] @ x[a] + Fr[a] @ r[a] + f_last[a] * last[a], rtol=1e-12, atol=1e-12)
+                offset = box_x[a] @ x[a]
+                np.testing.assert_allclose(upper[a], np.r_[b[a] - Ax[a] @ x[a], box_hi[a] - offset], rtol=1e-12, atol=1e-12)
+                np.testing.assert_allclose(lower[a], np.r_[np.full(m, -g.INFINITE), box_lo[a] - offset], rtol=1e-12, atol=1e-12)
