@@ -576,3 +576,19 @@ def test_prepare_matches_numpy_on_random_data():
                 offset = box_x[a] @ x[a]
                 np.testing.assert_allclose(upper[a], np.r_[b[a] - Ax[a] @ x[a], box_hi[a] - offset], rtol=1e-12, atol=1e-12)
                 np.testing.assert_allclose(lower[a], np.r_[np.full(m, -g.INFINITE), box_lo[a] - offset], rtol=1e-12, atol=1e-12)
+
+
+def test_predict_indexes_matches_brute_force_on_either_side_of_zero():
+    """The contract holds wherever the axes sit: the same paths mirrored onto negative positions, axis by axis
+    (the spans and spreads start from no point at all, not from 0)."""
+    rng = np.random.default_rng(9)
+    for _ in range(10):
+        pts = np.cumsum(rng.normal(0, 0.004, (300, 2)), axis=0) + 0.1
+        along = np.sort(rng.integers(0, 300, 13))
+        Y = pts[along].T + rng.normal(0, 0.003, (2, 13))
+        j0 = int(rng.integers(0, along[0] + 1))
+        for sign in ([1.0, 1.0], [-1.0, 1.0], [1.0, -1.0], [-1.0, -1.0]):
+            p, y = pts * sign, Y * np.array(sign)[:, None]
+            for stride in (1, 3):
+                J = g.predict_indexes(p, j0, y, 50, 0.02, stride, 0.006)
+                np.testing.assert_array_equal(J, brute_force_indexes(p, j0, y, 50, 0.02, stride, 0.006))
