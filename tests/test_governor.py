@@ -592,3 +592,20 @@ def test_predict_indexes_matches_brute_force_on_either_side_of_zero():
             for stride in (1, 3):
                 J = g.predict_indexes(p, j0, y, 50, 0.02, stride, 0.006)
                 np.testing.assert_array_equal(J, brute_force_indexes(p, j0, y, 50, 0.02, stride, 0.006))
+
+
+def test_finish_matches_numpy_on_random_data():
+    """The applied plan's predicted positions y(t_k..t_k+L) (2, L + 1) and commands (2,), both axes, against their
+    definitions (y(t_k) is the measured position, x's first entry); the kernel run as Python (``py_func``, every index
+    bounds-checked, which the compiled code is not) gives the same: it reads and writes only its arrays."""
+    rng = np.random.default_rng(10)
+    n, nv, L = 3, 5, 4
+    x, plan = rng.normal(size=(2, n)), rng.normal(size=(2, nv))
+    pos_x, pos_w, command = rng.normal(size=(2, L, n)), rng.normal(size=(2, L, nv)), rng.normal(size=nv)
+    Y, v = g.finish(x, plan, pos_x, pos_w, command)
+    assert Y.shape == (2, L + 1) and v.shape == (2,)
+    np.testing.assert_allclose(Y, [np.r_[x[a, 0], pos_x[a] @ x[a] + pos_w[a] @ plan[a]] for a in range(2)], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(v, plan @ command, rtol=1e-12, atol=1e-12)
+    Y_py, v_py = g.finish.py_func(x, plan, pos_x, pos_w, command)
+    np.testing.assert_allclose(Y_py, Y, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(v_py, v, rtol=1e-12, atol=1e-12)
