@@ -609,3 +609,50 @@ def test_finish_matches_numpy_on_random_data():
     Y_py, v_py = g.finish.py_func(x, plan, pos_x, pos_w, command)
     np.testing.assert_allclose(Y_py, Y, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(v_py, v, rtol=1e-12, atol=1e-12)
+
+
+def test_kernels_run_as_python_give_the_compiled_results():
+    """Compiled code does not check its indexes: a kernel reading or writing past its arrays can still pass every
+    test of its results. Run as Python (``py_func``: every index bounds-checked), each kernel gives the compiled
+    results on the same data, so it stays within its arrays (the index prediction with half box and hold, the boxes,
+    the step, the check and the warm start's carry)."""
+    rng = np.random.default_rng(11)
+    pts = np.cumsum(rng.normal(0, 0.004, (300, 2)), axis=0) + [0.12, -0.07]
+    along = np.sort(rng.integers(0, 300, 13))
+    Y = pts[along].T + rng.normal(0, 0.01, (2, 13))
+    for stride in (1, 3):
+        last = np.r_[0, np.sort(rng.integers(0, 60, 12 // stride))]
+        args = (pts, 0, Y, 50, 0.015, stride, 0.008, 0.01, last)
+        J = g.predict_indexes(*args)
+        np.testing.assert_array_equal(g.predict_indexes.py_func(*args), J)
+        lo, hi = g.stroke_boxes(pts, J, 0.025, g.UNBOUNDED, stride)
+        lo_py, hi_py = np.empty_like(lo), np.empty_like(hi)
+        g.fill_stroke_boxes.py_func(pts, J, 0.025, g.UNBOUNDED, stride, lo_py, hi_py)
+        np.testing.assert_array_equal(lo_py, lo)
+        np.testing.assert_array_equal(hi_py, hi)
+    # the step, on random QP data (as in test_prepare_matches_numpy_on_random_data)
+    n, nv, m, stride, L = 3, 4, 5, 2, 3
+    B = L * stride
+    Ax, b = rng.normal(size=(2, m, n)), rng.normal(size=(2, m))
+    box_x, box_w = 0.1 * rng.normal(size=(2, B, n)), 0.1 * rng.normal(size=(2, B, nv))
+    arrays = (Ax.transpose(0, 2, 1).copy(), b, box_x, box_x.transpose(0, 2, 1).copy(), box_w, rng.normal(size=(2, nv, n)), rng.normal(size=(2, nv, L)), rng.normal(size=(2, nv)), np.array([1, 0, -1, 3]))
+    points = 0.1 + np.cumsum(rng.uniform(0.0, 0.004, (10, 2)), axis=0)
+    plan, x, last_v = rng.normal(size=(2, nv)), rng.normal(size=(2, n)), rng.normal(size=2)
+    for first in (True, False):
+        for after in (False, True):
+            outs = []
+            for prepare in (g.prepare, g.prepare.py_func):
+                buffers = g.step_buffers(m, B, nv, stride)
+                J = prepare(first, plan, x, last_v, arrays, points, points, 2, 1.0, 0.02, 4, stride, after, buffers, 0.0, np.zeros(L + 1, dtype=np.int64))
+                outs.append((J, buffers))
+            np.testing.assert_array_equal(outs[1][0], outs[0][0])
+            for mine, compiled in zip(outs[1][1], outs[0][1]):
+                np.testing.assert_allclose(mine, compiled, rtol=1e-12, atol=1e-12)
+    A, w = rng.normal(size=(30, 6)), rng.normal(size=6)
+    lower, upper = A @ w - rng.uniform(-0.1, 1.0, 30), A @ w + rng.uniform(-0.1, 1.0, 30)
+    assert g.excess.py_func(A, w, lower, upper) == pytest.approx(g.excess(A, w, lower, upper), rel=1e-12)
+    lam, successor = np.array([0.0, 2.0, -1.0, 0.5, 0.0, -3.0]), np.array([1, 0, 4, -1, 5, 2])
+    sense, sense_py = np.zeros(6, dtype=np.int32), np.zeros(6, dtype=np.int32)
+    g.carry_active(lam, successor, sense)
+    g.carry_active.py_func(lam, successor, sense_py)
+    np.testing.assert_array_equal(sense_py, sense)
