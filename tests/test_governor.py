@@ -419,3 +419,240 @@ def test_reference_path_verifies_its_answer_to_the_tolerance(cfg, model, monkeyp
     for found, answered in ((tol, True), (np.nextafter(tol, 1.0), False)):
         monkeypatch.setattr(g, "violation", lambda *args, found=found: found)
         assert (qp.solve(x, r, -no_box, no_box) is not None) == answered
+
+
+def test_carried_active_set_restarts_daqp_at_the_optimum():
+    """The shifted warm start in DAQP's own terms (its sense flags: active 1, at the lower bound + 2): the last
+    optimum's active set carried on with every row its own successor is the same QP's optimal active set, so
+    solving it again takes one iteration (a row carried as inactive, or as immutable, costs more)."""
+    f = np.array([-4.0, 4.0, -1.0, 0.0])  # unconstrained optimum (2, -2, 0.5, 0): row 0 at its upper bound, row 1 at its lower
+    lower, upper = -np.ones(4), np.ones(4)
+    qp = g.DenseQP(2.0 * np.eye(4), np.eye(4), 1e-12, 1e-9, successor=np.arange(4))
+    daqp_solve, iterations = qp.qp.solve, []
+
+    def counted():
+        out = daqp_solve()
+        iterations.append(out[3]["iterations"])
+        return out
+
+    qp.qp = type("Counted", (), {"solve": staticmethod(counted), "update": qp.qp.update})()
+    for _ in range(2):
+        np.testing.assert_allclose(qp.solve(f, lower, upper), [1.0, -1.0, 0.5, 0.0], atol=1e-12)
+    assert iterations[0] > 1 and iterations[1:] == [1]
+
+
+def test_points_spreading_exactly_the_box_width_fit():
+    """Points that spread exactly 2 half on an axis leave a stroke box of one point (max c - half = min c + half),
+    not an empty one: the index prediction takes them, on either axis (the bound is closed, as the reach is), and
+    stops at a point just beyond."""
+    half = 0.125  # 2 half = 0.25 exactly
+    for a in range(2):
+        points = np.zeros((3, 2))
+        points[1, a], points[2, a] = 2 * half, 2 * half + 1e-12
+        J = g.predict_indexes(points, 0, np.zeros((2, 2)), 10, 1.0, 1, half)
+        np.testing.assert_array_equal(J, [0, 2])
+        lo, hi = g.stroke_boxes(points, J, half, g.UNBOUNDED, 1)
+        assert lo[a, 0] == hi[a, 0] == half
+
+
+def brute_force_boxes(points, J, half, stride):
+    """stroke_boxes's contract by enumeration: box instant i (at t_k + (i + 1) / stride T_s) bounds every interval
+    l whose span [t_k+l, t_k+l+1] contains it, by that interval's points' max c - half and min c + half."""
+    L = len(J) - 1
+    lo, hi = np.full((2, L * stride), -g.UNBOUNDED), np.full((2, L * stride), g.UNBOUNDED)
+    for i in range(L * stride):
+        for ell in range(L):
+            group = points[J[ell] : J[ell + 1]]
+            if len(group) and ell * stride <= i + 1 <= (ell + 1) * stride:
+                lo[:, i] = np.maximum(lo[:, i], group.max(axis=0) - half)
+                hi[:, i] = np.minimum(hi[:, i], group.min(axis=0) + half)
+    return lo, hi
+
+
+def test_stroke_boxes_match_brute_force():
+    """Every box instant's bounds, exactly, and nothing else: the last instant carries only the last interval's box."""
+    rng = np.random.default_rng(7)
+    pts = rng.uniform(0.1, 0.14, (60, 2))
+    for J in (np.array([0, 5, 5, 12, 30]), np.array([3, 9, 20, 20, 21])):
+        for stride in (1, 3):
+            lo, hi = g.stroke_boxes(pts, J, 0.025, g.UNBOUNDED, stride)
+            want_lo, want_hi = brute_force_boxes(pts, J, 0.025, stride)
+            assert lo.shape == hi.shape == (2, 4 * stride)
+            np.testing.assert_array_equal(lo, want_lo)
+            np.testing.assert_array_equal(hi, want_hi)
+
+
+def test_carry_active_reads_the_sign_of_every_multiplier():
+    """A multiplier's sign alone says which bound is active, however small or large it is."""
+    lam = np.array([0.5, -0.5, 2.0, -2.0, 1e-9, -1e-9])
+    sense = np.zeros(6, dtype=np.int32)
+    g.carry_active(lam, np.array([1, 2, 3, 0, 5, 4]), sense)
+    up, down = g.DAQP_ACTIVE_UPPER, g.DAQP_ACTIVE_LOWER
+    np.testing.assert_array_equal(sense, [down, up, down, up, down, up])
+
+
+def test_choose_calls_a_fallback_failed_unless_told_late():
+    """Without ``late``, a verified fallback is the failed solve's (STATUS_FALLBACK), not a late one's."""
+    shifted = np.array([3.0, 4.0])
+    got, why = g.choose(None, shifted, lambda w: 0.0, 1e-9)
+    assert got is shifted and why == g.STATUS_FALLBACK
+
+
+def test_hold_defaults_to_none():
+    """Given the last step's J but no hold (predict_indexes, or a StrokeRule without one), a point the last plan was
+    for fits within the reach, as every other point: no hysteresis unless asked for."""
+    points = np.array([[0.05, 0.0], [0.5, 0.0]])  # within the reach of the slow stage at 0, and far beyond it
+    Y, last = np.zeros((2, 2)), np.array([0, 2])  # the last plan was to machine both by this interval's end
+    np.testing.assert_array_equal(g.predict_indexes(points, 0, Y, 10, 0.1, 1, np.inf, last=last), [0, 1])
+    rule = g.StrokeRule(reach=0.1, half_box=1.0, M=10, stride=1)
+    np.testing.assert_array_equal(g.targets(points, points, 0, Y, rule, last=last).J, [0, 1])
+    np.testing.assert_array_equal(g.predict_indexes(points, 0, Y, 10, 0.1, 1, np.inf, 1.0, last), [0, 2])  # with a hold
+
+
+def test_a_governor_model_named_without_its_axis_is_the_x_axis_s():
+    """``governor_model``'s axis defaults to x (0), as every model helper's: with axes that differ, a call naming no
+    axis gets the x axis's box and position maps, not the y axis's (one axis's prediction model stands in for the set,
+    whose rows these maps do not use)."""
+    from types import SimpleNamespace
+
+    from dualstage import sets
+    from dualstage.config import load_config
+
+    differ = load_config(overrides={"plant.slow_y": {"model": "second_order", "natural_frequency_hz": 2.5, "damping": 1.0}})
+    model, nbar = sets.prediction_model(differ, 0), 3
+    aset = SimpleNamespace(n=model.n, nbar=nbar, N=differ.timing.N, model=model, H=np.zeros((1, model.n + nbar + 1)), h=np.zeros(1))
+    unnamed, x, y = (g.governor_model(aset, differ, *axis) for axis in ((), (0,), (1,)))
+    for field in ("pos_x", "pos_w", "box_x", "box_w"):
+        np.testing.assert_array_equal(getattr(unnamed, field), getattr(x, field))
+    assert not np.allclose(y.box_w, x.box_w)
+
+
+def test_step_buffers_are_what_prepare_writes():
+    """One buffer per output of the step, of the documented shape for both axes (L = B / stride intervals), zero but
+    for the admissibility rows' lower bounds, -INFINITE once for all steps."""
+    m, B, nv, stride = 7, 12, 5, 3
+    buffers = g.step_buffers(m, B, nv, stride)
+    shapes = [(2, nv), (2, B + 1), (2, B // stride), (2, B), (2, B), (2, m + B), (2, m + B), (2, nv)]
+    assert [b.shape for b in buffers] == shapes
+    lower = buffers[5]
+    assert np.all(lower[:, :m] == -g.INFINITE) and np.all(lower[:, m:] == 0.0)
+    assert all(np.all(b == 0.0) for i, b in enumerate(buffers) if i != 5)
+
+
+def test_prepare_matches_numpy_on_random_data():
+    """The compiled step's outputs, both axes, against their definitions on random data: the shift as a selection
+    (entries taken from entry 0 and none), the positions from it, governor.targets' indexes, eq. (21) and boxes (the
+    points run out within the horizon: r stops at the last point), f = F_x x + F_r r + f_last v_(k-1), the bounds."""
+    rng = np.random.default_rng(8)
+    n, nv, m, stride, L = 3, 4, 5, 2, 3
+    B = L * stride
+    Ax, b = rng.normal(size=(2, m, n)), rng.normal(size=(2, m))
+    box_x, box_w = 0.1 * rng.normal(size=(2, B, n)), 0.1 * rng.normal(size=(2, B, nv))
+    Fx, Fr, f_last = rng.normal(size=(2, nv, n)), rng.normal(size=(2, nv, L)), rng.normal(size=(2, nv))
+    source = np.array([1, 0, -1, 3])
+    arrays = (Ax.transpose(0, 2, 1).copy(), b, box_x, box_x.transpose(0, 2, 1).copy(), box_w, Fx, Fr, f_last, source)
+    points = 0.1 + np.cumsum(rng.uniform(0.0, 0.004, (10, 2)), axis=0)
+    c_hat = points + 0.001 * rng.normal(size=points.shape)
+    reach, half, M, hold = 1.0, 0.02, 4, 0.0
+    rule = g.StrokeRule(reach, half, M, stride, hold)
+    for first in (True, False):
+        for after in (False, True):
+            plan, x, last = rng.normal(size=(2, nv)), rng.normal(size=(2, n)), rng.normal(size=2)
+            buffers = g.step_buffers(m, B, nv, stride)
+            J = g.prepare(first, plan, x, last, arrays, points, c_hat, 2, reach, half, M, stride, after, buffers, hold, np.zeros(L + 1, dtype=np.int64))
+            shifted, Y, r, box_lo, box_hi, lower, upper, f = buffers
+            want_shifted = plan if first else np.where(source >= 0, plan[:, source], 0.0)
+            np.testing.assert_array_equal(shifted, want_shifted)
+            want_Y = np.array([np.r_[x[a, 0], box_x[a] @ x[a] + box_w[a] @ shifted[a]] for a in range(2)])
+            np.testing.assert_allclose(Y, want_Y, rtol=1e-12, atol=1e-14)
+            want = g.targets(points, c_hat, 2, Y, rule, after)
+            np.testing.assert_array_equal(J, want.J)
+            assert J[-1] == len(points)  # the points ran out: eq. (21) is clipped to the last one
+            np.testing.assert_array_equal(r, want.r)
+            np.testing.assert_array_equal(box_lo, want.box_lo)
+            np.testing.assert_array_equal(box_hi, want.box_hi)
+            for a in range(2):
+                np.testing.assert_allclose(f[a], Fx[a] @ x[a] + Fr[a] @ r[a] + f_last[a] * last[a], rtol=1e-12, atol=1e-12)
+                offset = box_x[a] @ x[a]
+                np.testing.assert_allclose(upper[a], np.r_[b[a] - Ax[a] @ x[a], box_hi[a] - offset], rtol=1e-12, atol=1e-12)
+                np.testing.assert_allclose(lower[a], np.r_[np.full(m, -g.INFINITE), box_lo[a] - offset], rtol=1e-12, atol=1e-12)
+
+
+def test_predict_indexes_matches_brute_force_on_either_side_of_zero():
+    """The contract holds wherever the axes sit: the same paths mirrored onto negative positions, axis by axis
+    (the spans and spreads start from no point at all, not from 0)."""
+    rng = np.random.default_rng(9)
+    for _ in range(10):
+        pts = np.cumsum(rng.normal(0, 0.004, (300, 2)), axis=0) + 0.1
+        along = np.sort(rng.integers(0, 300, 13))
+        Y = pts[along].T + rng.normal(0, 0.003, (2, 13))
+        j0 = int(rng.integers(0, along[0] + 1))
+        for sign in ([1.0, 1.0], [-1.0, 1.0], [1.0, -1.0], [-1.0, -1.0]):
+            p, y = pts * sign, Y * np.array(sign)[:, None]
+            for stride in (1, 3):
+                J = g.predict_indexes(p, j0, y, 50, 0.02, stride, 0.006)
+                np.testing.assert_array_equal(J, brute_force_indexes(p, j0, y, 50, 0.02, stride, 0.006))
+
+
+def test_finish_matches_numpy_on_random_data():
+    """The applied plan's predicted positions y(t_k..t_k+L) (2, L + 1) and commands (2,), both axes, against their
+    definitions (y(t_k) is the measured position, x's first entry); the kernel run as Python (``py_func``, every index
+    bounds-checked, which the compiled code is not) gives the same: it reads and writes only its arrays."""
+    rng = np.random.default_rng(10)
+    n, nv, L = 3, 5, 4
+    x, plan = rng.normal(size=(2, n)), rng.normal(size=(2, nv))
+    pos_x, pos_w, command = rng.normal(size=(2, L, n)), rng.normal(size=(2, L, nv)), rng.normal(size=nv)
+    Y, v = g.finish(x, plan, pos_x, pos_w, command)
+    assert Y.shape == (2, L + 1) and v.shape == (2,)
+    np.testing.assert_allclose(Y, [np.r_[x[a, 0], pos_x[a] @ x[a] + pos_w[a] @ plan[a]] for a in range(2)], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(v, plan @ command, rtol=1e-12, atol=1e-12)
+    Y_py, v_py = g.finish.py_func(x, plan, pos_x, pos_w, command)
+    np.testing.assert_allclose(Y_py, Y, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(v_py, v, rtol=1e-12, atol=1e-12)
+
+
+def test_kernels_run_as_python_give_the_compiled_results():
+    """Compiled code does not check its indexes: a kernel reading or writing past its arrays can still pass every
+    test of its results. Run as Python (``py_func``: every index bounds-checked), each kernel gives the compiled
+    results on the same data, so it stays within its arrays (the index prediction with half box and hold, the boxes,
+    the step, the check and the warm start's carry)."""
+    rng = np.random.default_rng(11)
+    pts = np.cumsum(rng.normal(0, 0.004, (300, 2)), axis=0) + [0.12, -0.07]
+    along = np.sort(rng.integers(0, 300, 13))
+    Y = pts[along].T + rng.normal(0, 0.01, (2, 13))
+    for stride in (1, 3):
+        last = np.r_[0, np.sort(rng.integers(0, 60, 12 // stride))]
+        args = (pts, 0, Y, 50, 0.015, stride, 0.008, 0.01, last)
+        J = g.predict_indexes(*args)
+        np.testing.assert_array_equal(g.predict_indexes.py_func(*args), J)
+        lo, hi = g.stroke_boxes(pts, J, 0.025, g.UNBOUNDED, stride)
+        lo_py, hi_py = np.empty_like(lo), np.empty_like(hi)
+        g.fill_stroke_boxes.py_func(pts, J, 0.025, g.UNBOUNDED, stride, lo_py, hi_py)
+        np.testing.assert_array_equal(lo_py, lo)
+        np.testing.assert_array_equal(hi_py, hi)
+    # the step, on random QP data (as in test_prepare_matches_numpy_on_random_data)
+    n, nv, m, stride, L = 3, 4, 5, 2, 3
+    B = L * stride
+    Ax, b = rng.normal(size=(2, m, n)), rng.normal(size=(2, m))
+    box_x, box_w = 0.1 * rng.normal(size=(2, B, n)), 0.1 * rng.normal(size=(2, B, nv))
+    arrays = (Ax.transpose(0, 2, 1).copy(), b, box_x, box_x.transpose(0, 2, 1).copy(), box_w, rng.normal(size=(2, nv, n)), rng.normal(size=(2, nv, L)), rng.normal(size=(2, nv)), np.array([1, 0, -1, 3]))
+    points = 0.1 + np.cumsum(rng.uniform(0.0, 0.004, (10, 2)), axis=0)
+    plan, x, last_v = rng.normal(size=(2, nv)), rng.normal(size=(2, n)), rng.normal(size=2)
+    for first in (True, False):
+        for after in (False, True):
+            outs = []
+            for prepare in (g.prepare, g.prepare.py_func):
+                buffers = g.step_buffers(m, B, nv, stride)
+                J = prepare(first, plan, x, last_v, arrays, points, points, 2, 1.0, 0.02, 4, stride, after, buffers, 0.0, np.zeros(L + 1, dtype=np.int64))
+                outs.append((J, buffers))
+            np.testing.assert_array_equal(outs[1][0], outs[0][0])
+            for mine, compiled in zip(outs[1][1], outs[0][1]):
+                np.testing.assert_allclose(mine, compiled, rtol=1e-12, atol=1e-12)
+    A, w = rng.normal(size=(30, 6)), rng.normal(size=6)
+    lower, upper = A @ w - rng.uniform(-0.1, 1.0, 30), A @ w + rng.uniform(-0.1, 1.0, 30)
+    assert g.excess.py_func(A, w, lower, upper) == pytest.approx(g.excess(A, w, lower, upper), rel=1e-12)
+    lam, successor = np.array([0.0, 2.0, -1.0, 0.5, 0.0, -3.0]), np.array([1, 0, 4, -1, 5, 2])
+    sense, sense_py = np.zeros(6, dtype=np.int32), np.zeros(6, dtype=np.int32)
+    g.carry_active(lam, successor, sense)
+    g.carry_active.py_func(lam, successor, sense_py)
+    np.testing.assert_array_equal(sense_py, sense)
