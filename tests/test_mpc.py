@@ -303,15 +303,12 @@ def test_a_model_named_without_its_axis_is_the_x_axis_s():
 
 def test_a_longer_horizon_gets_the_margins_of_its_own_ecg_plan():
     """The margins cover an ECG plan of H - 1 blocks (sets.admitted_margins): with a horizon H = nbar + 1 on the
-    fourth-order stage above, the start's acceleration reaches the bound of the margins of nbar blocks, not of H."""
-    from dualstage.config import load_config
+    fourth-order stage (fourth_order_config), the start's acceleration reaches the bound of the margins of nbar
+    blocks, not of H."""
     from dualstage.controllers import Resources
     from dualstage.controllers.mpc import mpc_model
 
-    w, w2 = 2 * np.pi * 4.0, 2 * np.pi * 20.0
-    den = np.polymul([1.0, 2 * 0.8 * w, w * w], [1.0, 2 * 0.5 * w2, w2 * w2])
-    stage = {"model": "transfer_function", "num": [w * w * w2 * w2], "den": [float(c) for c in den]}
-    c = load_config(overrides={"governor.nbar": 2, "timing.N": 2, "plant.slow": stage})
+    c = fourth_order_config()
     H = c.governor.nbar + 1
     m = mpc_model(c, Params(horizon=H), Resources(c).admissible_set(0))
     start = np.r_[np.asarray(sets.axis_stage(c, 0).C)[2], np.zeros(H)]  # d2y/dt2 at t_k (D = 0)
@@ -364,16 +361,13 @@ def test_the_horizons_it_names_are_the_sets_it_reads():
 def test_after_the_horizon_only_the_terminal_set_constrains():
     """Y is imposed at the points of the H steps of the horizon, with the margins of an ECG plan of H - 1 blocks; the
     hold of u_(H-1) after it is the terminal set's (its own margins, of nbar blocks). With H = nbar + 2 on the
-    fourth-order stage above the MPC's margins are wider than the terminal set's (and than those of H - 2 blocks):
-    the start's acceleration reaches the bound of H - 1 blocks, the velocity inside step H the terminal set's."""
-    from dualstage.config import load_config
+    fourth-order stage (fourth_order_config) the MPC's margins are wider than the terminal set's (and than those
+    of H - 2 blocks): the start's acceleration reaches the bound of H - 1 blocks, the velocity inside step H the
+    terminal set's."""
     from dualstage.controllers import Resources
     from dualstage.controllers.mpc import mpc_model
 
-    w, w2 = 2 * np.pi * 4.0, 2 * np.pi * 20.0
-    den = np.polymul([1.0, 2 * 0.8 * w, w * w], [1.0, 2 * 0.5 * w2, w2 * w2])
-    stage = {"model": "transfer_function", "num": [w * w * w2 * w2], "den": [float(c) for c in den]}
-    c = load_config(overrides={"governor.nbar": 2, "timing.N": 2, "plant.slow": stage})
+    c = fourth_order_config()
     H = c.governor.nbar + 2
     m = mpc_model(c, Params(horizon=H), Resources(c).admissible_set(0))
     model, servo = sets.prediction_model(c), sets.axis_stage(c, 0)
@@ -394,3 +388,13 @@ def test_after_the_horizon_only_the_terminal_set_constrains():
     own, shorter = sets.bounds_at_instants(c, 0, H - 1)[1][2], sets.bounds_at_instants(c, 0, H - 2)[1][2]
     assert abs(own - shorter) > 1e-6 * abs(own)
     assert start_reach == pytest.approx(own, rel=1e-9)
+
+
+def fourth_order_config():
+    """The default servo with a 20 Hz, zeta 0.5 mode in series (a fourth-order stage), nbar = 2, N = 2."""
+    from dualstage.config import load_config
+
+    w, w2 = 2 * np.pi * 4.0, 2 * np.pi * 20.0
+    den = np.polymul([1.0, 2 * 0.8 * w, w * w], [1.0, 2 * 0.5 * w2, w2 * w2])
+    stage = {"model": "transfer_function", "num": [w * w * w2 * w2], "den": [float(c) for c in den]}
+    return load_config(overrides={"governor.nbar": 2, "timing.N": 2, "plant.slow": stage})
