@@ -240,6 +240,11 @@ def test(module: str, full: bool = False) -> int:
     return 0
 
 
+def source_path(module: str) -> Path:
+    """The module's file in this tree (the one a run mutates)."""
+    return ROOT / "src" / "dualstage" / f"{module}.py"
+
+
 def stem(module: str) -> str:
     return module.replace("/", ".")
 
@@ -260,7 +265,7 @@ def line_map(module: str) -> dict:
     """
     from coverage import CoverageData
 
-    path, source = OUT / f"{stem(module)}.lines.json", (ROOT / "src" / "dualstage" / f"{module}.py").read_text()
+    path, source = OUT / f"{stem(module)}.lines.json", source_path(module).read_text()
     if path.exists():
         old = json.loads(path.read_text())
         if old["source"] == source and old["tests"] == tests_hash(module):
@@ -275,7 +280,7 @@ def line_map(module: str) -> dict:
             continue
         data_file = OUT / f"{stem(module)}.{part}.coverage"
         data_file.unlink(missing_ok=True)
-        include = ROOT / "src" / "dualstage" / f"{module}.py"
+        include = source_path(module)
         command = [BIN / "python", "-m", "coverage", "run", f"--data-file={data_file}", f"--include={include}", "-m", "pytest"]
         status = subprocess.run([*command, *pytest_options(module), "-p", "mutation_coverage", *options, *files], cwd=ROOT, env=env).returncode
         if status not in (0, 5):
@@ -332,7 +337,7 @@ def reached_lines(source: str, changed: set[int], module: str) -> set[int] | Non
         f for f in ast.walk(tree)
         if isinstance(f, ast.FunctionDef) and any("jit" in ast.unparse(d) for d in f.decorator_list)
     ]  # fmt: skip
-    others = [p.read_text() for p in (ROOT / "src" / "dualstage").rglob("*.py") if p.resolve() != (ROOT / "src" / "dualstage" / f"{module}.py").resolve()]
+    others = [p.read_text() for p in (ROOT / "src" / "dualstage").rglob("*.py") if p.resolve() != source_path(module).resolve()]
     out, todo, seen = set(), sorted(changed), set()
     while todo:
         line = todo.pop()
@@ -364,7 +369,7 @@ def select(module: str) -> dict[str, list[str] | None] | None:
     if made["tests"] != tests_hash(module):
         print(f"mutation.py: {path.name} is of other test files: the whole command", flush=True)
         return None
-    changed = changed_lines(made["source"], (ROOT / "src" / "dualstage" / f"{module}.py").read_text())
+    changed = changed_lines(made["source"], source_path(module).read_text())
     lines = reached_lines(made["source"], changed, module) if changed else None
     if lines is None:
         return None
@@ -416,7 +421,7 @@ def merge(db: Path, module: str, others: list[Path]) -> int:
     """
     from cosmic_ray.work_db import WorkDB, use_db
 
-    lines = (ROOT / "src" / "dualstage" / f"{module}.py").read_text().splitlines()
+    lines = source_path(module).read_text().splitlines()
     taken = {}
     with use_db(str(db), WorkDB.Mode.open) as work_db:
         mine = {place(w.mutations[0]): w.job_id for w in work_db.work_items}
@@ -487,7 +492,7 @@ def verdicts_file(module: str) -> Path:
 
 
 def source_sha(module: str) -> str:
-    return hashlib.sha256((ROOT / "src" / "dualstage" / f"{module}.py").read_bytes()).hexdigest()
+    return hashlib.sha256(source_path(module).read_bytes()).hexdigest()
 
 
 def stamp(db: Path) -> Path:
