@@ -268,6 +268,23 @@ def test_axes_with_one_model_share_one_mpc_model(cfg, resources):
     assert own.models[1] is not own.models[0] and not np.array_equal(own.models[1].pos_u, own.models[0].pos_u)
 
 
+def test_controllers_of_one_resources_build_each_model_once(cfg, request, monkeypatch):
+    """MPCs made with one Resources (the offline planner's warm starts, a study's runs of one machine) share each
+    axis's model, built once; other parameters and other resources build their own."""
+    import dualstage.controllers.mpc as mpc
+    from conftest import cached_resources
+
+    built, build = [], mpc.mpc_model
+    monkeypatch.setattr(mpc, "mpc_model", lambda *a, **k: built.append(a[1]) or build(*a, **k))
+    params, other = Params(horizon=3), Params(horizon=3, rate_weight=0.02)
+    shared = cached_resources(cfg, request)
+    first, second = (make("mpc", "mpc", params, cfg, shared) for _ in range(2))
+    assert built == [params] and second.models[0] is first.models[0]
+    make("mpc", "mpc", other, cfg, shared)
+    make("mpc", "mpc", params, cfg, cached_resources(cfg, request))
+    assert built == [params, other, params]
+
+
 def test_params_accept_their_ranges_edges_included():
     """The horizon is a whole number of T_s steps (0: the ECG's nbar), q positive, q_du may be 0 (no rate term)."""
     assert Params(horizon=0).horizon == 0 and Params(horizon=1).horizon == 1

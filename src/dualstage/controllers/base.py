@@ -20,7 +20,7 @@ from __future__ import annotations
 import abc
 import dataclasses
 from dataclasses import dataclass
-from typing import Any, Callable, ClassVar, Iterable, Mapping
+from typing import Any, Callable, ClassVar, Hashable, Iterable, Mapping
 
 import numpy as np
 
@@ -99,7 +99,8 @@ class Controller(abc.ABC):
 
 
 class Resources:
-    """Shared, cached inputs a controller may ask for: the admissible set of an axis and a horizon nbar.
+    """Shared, cached inputs a controller may ask for: the admissible set of an axis and a horizon nbar, and
+    whatever a controller derives from the configuration alone (:meth:`cached`).
 
     ``set_files`` are artifacts written by ``dualstage sets``; each is checked
     against the configuration (a stale or foreign artifact is refused) and
@@ -112,6 +113,7 @@ class Resources:
 
         self.cfg = cfg
         self._sets: dict[tuple[int, int], Any] = {}
+        self._built: dict[Hashable, Any] = {}
         for path in set_files:
             aset = sets.load(path)
             axes = [a for a in sets.set_axes(cfg) if aset.signature == sets.params_signature(sets.set_params(cfg, aset.nbar, a))]
@@ -128,6 +130,17 @@ class Resources:
         if key not in self._sets:
             self._sets[key] = self.compute(nbar, key[0])
         return self._sets[key]
+
+    def cached(self, key: Hashable, build: Callable[[], Any]) -> Any:
+        """``build()``, made once for every controller of these resources that asks by ``key``.
+
+        For what depends only on the configuration and the controller's parameters (a condensed model,
+        its rows made irredundant): the offline planner's warm-start runs and a study's runs of one
+        machine then share one build instead of repeating it (on the resonant example, tens of seconds).
+        """
+        if key not in self._built:
+            self._built[key] = build()
+        return self._built[key]
 
     def compute(self, nbar: int, axis: int):
         """A set no artifact was given for (a subclass may fetch it from elsewhere, e.g. a cache)."""

@@ -139,6 +139,6 @@ class BoundedTrackingErrorMPC(PlanningController):
         super().__init__(name, params, cfg, resources)
         from ..sets import set_axes
 
-        built = {a: mpc_model(cfg, params, resources.admissible_set(0, a), a) for a in set_axes(cfg)}
+        built = {a: resources.cached((self.kind, params, a), lambda a=a: mpc_model(cfg, params, resources.admissible_set(0, a), a)) for a in set_axes(cfg)}
         self.models = [built.get(a, built[0]) for a in range(2)]  # axes with one model share it, as their sets do: built once
         self.setup([mpc_plan(m, params) for m in self.models])
