@@ -72,6 +72,41 @@ def test_exact_zoh(cfg, sys):
     np.testing.assert_allclose(np.linalg.matrix_power(p.A, cfg.timing.N), d.A, atol=1e-12)
 
 
+@pytest.mark.parametrize("config", ["config/config.yaml", "config/examples/resonant_stage.yaml"])
+def test_run_models_are_python_control_s(config):
+    """The numpy models a run uses (slow_model, fast_model, discretize) are python-control's: the matrices of
+    slow_stage and fast_stage, and control.c2d's zero-order hold to the last bit, at T_p, T_f and an odd step."""
+    import control
+
+    from dualstage.config import load_config
+    from dualstage.plant import fast_model, slow_model
+
+    cfg = load_config(config)
+    pairs = [(slow_model(cfg.plant.slow_axis(a)), slow_stage(cfg.plant.slow_axis(a))) for a in (0, 1)]
+    pairs.append((fast_model(cfg.plant.fast), fast_stage(cfg.plant.fast)))
+    for ours, theirs in pairs:
+        for name in "ABCD":
+            np.testing.assert_array_equal(getattr(ours, name), getattr(theirs, name))
+        assert ours.nstates == theirs.nstates
+        for dt in (cfg.timing.Tp, cfg.timing.Tf, cfg.timing.Ts / 7):
+            d, c = discretize(ours, dt), control.c2d(theirs, dt, method="zoh")
+            for name in "ABCD":
+                np.testing.assert_array_equal(getattr(d, name), getattr(c, name))
+
+
+def test_a_run_does_not_import_python_control():
+    """A run's modules leave python-control (and the scipy.signal and matplotlib it imports) out: about a second
+    of every job of a sweep."""
+    import subprocess
+    import sys as system
+
+    code = ("import sys, dualstage.cli, dualstage.experiment, dualstage.simulate, dualstage.sets, dualstage.rundir, dualstage.recording, "
+            "dualstage.controllers.ecg, dualstage.controllers.ecg_track, dualstage.controllers.mpc, dualstage.controllers.offline; "
+            "print(sorted(m for m in ('control', 'matplotlib', 'scipy.signal') if m in sys.modules))")  # fmt: skip
+    out = subprocess.run([system.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
+
+
 def test_limits_bite(cfg, sys):
     """A command step of 2 stroke lengths from rest breaks the acceleration limit (so the ECG has work)."""
     step = 2 * cfg.stroke.delta

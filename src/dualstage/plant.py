@@ -19,14 +19,17 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, NamedTuple
 
-import control
 import numpy as np
 import scipy.linalg
 
 from . import realization
 from .config import FastStage, SlowModel, SlowStage
 from .errors import InputError
+
+if TYPE_CHECKING:
+    import control
 
 OUTPUTS = ("position", "velocity", "acceleration")
 FAR_ZERO = 1e8  # a computed zero this many times farther out than every pole is one at infinity (rounding)
@@ -48,6 +51,31 @@ class DiscreteModel:
         return self.A.shape[0]
 
 
+class Stage(NamedTuple):
+    """A continuous-time stage as numpy matrices, dx/dt = A x + B u, z = C x + D u.
+
+    What a run needs of a stage. python-control's import (about a second a process, with
+    scipy.signal and matplotlib) is paid only by :func:`slow_stage` and :func:`fast_stage`, the same
+    models as ``control.StateSpace`` objects, not by every job of a sweep.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+
+    @property
+    def nstates(self) -> int:
+        return self.A.shape[0]
+
+
+def slow_model(params: SlowModel) -> Stage:
+    """The slow stage of one axis, outputs z = (y, dy/dt, d2y/dt2): C_z = (C, CA, CA^2), D_z = (0, 0, CAB)."""
+    r = position_model(params)
+    C, D = realization.derivative_outputs(r)
+    return Stage(r.A, r.B, C, D)
+
+
 def slow_stage(params: SlowModel) -> control.StateSpace:
     """Continuous-time slow-stage servo of one axis, outputs (position, velocity, acceleration).
 
@@ -60,14 +88,15 @@ def slow_stage(params: SlowModel) -> control.StateSpace:
     Returns
     -------
     control.StateSpace
-        One input (position command), three outputs z = (y, dy/dt, d2y/dt2):
-        C_z = (C, CA, CA^2), D_z = (0, 0, CAB). The second-order servo has
-        state (y, dy/dt).
+        :func:`slow_model` with its signals named: one input (position command),
+        three outputs z = (y, dy/dt, d2y/dt2). The second-order servo has state
+        (y, dy/dt).
     """
-    r = position_model(params)
-    C, D = realization.derivative_outputs(r)
-    states = ["y", "ydot"] if isinstance(params, SlowStage) else [f"x{i}" for i in range(r.A.shape[0])]
-    return control.ss(r.A, r.B, C, D, inputs=["u"], outputs=list(OUTPUTS), states=states)
+    import control
+
+    m = slow_model(params)
+    states = ["y", "ydot"] if isinstance(params, SlowStage) else [f"x{i}" for i in range(m.nstates)]
+    return control.ss(m.A, m.B, m.C, m.D, inputs=["u"], outputs=list(OUTPUTS), states=states)
 
 
 def position_model(params: SlowModel) -> realization.Realisation:
@@ -161,6 +190,8 @@ def perturbed(params: SlowModel, natural_frequency: float, damping: float) -> Sl
     k = 1.0 + natural_frequency
     nominal_poles = np.linalg.eigvals(r.A)
     poles = np.concatenate([_mode_perturbed(p, k, 1.0 + damping) for p in nominal_poles if p.imag >= 0.0])
+    import control  # only for a model of higher order with a mismatch
+
     zeros = np.asarray(control.ss(r.A, r.B, r.C, r.D).zeros())
     zeros = zeros[np.abs(zeros) < FAR_ZERO * np.abs(nominal_poles).max()] * k  # the solver's zeros at infinity dropped
     num, den = np.atleast_1d(np.poly(zeros)).real, np.poly(poles).real
@@ -195,26 +226,34 @@ def _mode_perturbed(pole: complex, frequency: float, damping: float) -> np.ndarr
     return np.array([w * (-zeta + 1j * root), w * (-zeta - 1j * root)])
 
 
-def fast_stage(params: FastStage) -> control.StateSpace:
-    """Continuous-time fast stage of one axis: first-order lag from r - y_s to y_f."""
+def fast_model(params: FastStage) -> Stage:
+    """The fast stage of one axis: a first-order lag from r - y_s to y_f."""
     tau = params.time_constant_s
-    return control.ss([[-1.0 / tau]], [[1.0 / tau]], [[1.0]], [[0.0]], inputs=["e"], outputs=["y_f"])
+    return Stage(np.array([[-1.0 / tau]]), np.array([[1.0 / tau]]), np.array([[1.0]]), np.array([[0.0]]))
 
 
-def discretize(sys: control.StateSpace, dt: float) -> DiscreteModel:
-    """Exact zero-order-hold discretisation (matrix exponential) at period ``dt``."""
-    d = control.c2d(sys, dt, method="zoh")
-    return DiscreteModel(
-        A=np.asarray(d.A, dtype=float),
-        B=np.asarray(d.B, dtype=float),
-        C=np.asarray(d.C, dtype=float),
-        D=np.asarray(d.D, dtype=float),
-        dt=float(dt),
-    )
+def fast_stage(params: FastStage) -> control.StateSpace:
+    """:func:`fast_model` as a ``control.StateSpace``, input e = r - y_s, output y_f."""
+    import control
+
+    return control.ss(*fast_model(params), inputs=["e"], outputs=["y_f"])
+
+
+def discretize(sys, dt: float) -> DiscreteModel:
+    """Exact zero-order-hold discretisation at period ``dt`` of a :class:`Stage` or a ``control.StateSpace``:
+    exp([[A, B], [0, 0]] dt) = [[A_d, B_d], [0, I]], the matrix exponential python-control's c2d takes too."""
+    A, B = np.asarray(sys.A, dtype=float), np.asarray(sys.B, dtype=float)
+    n, m = B.shape
+    block = np.zeros((n + m, n + m))
+    block[:n, :n], block[:n, n:] = A, B
+    E = scipy.linalg.expm(block * dt)
+    return DiscreteModel(A=E[:n, :n], B=E[:n, n:], C=np.asarray(sys.C, dtype=float), D=np.asarray(sys.D, dtype=float), dt=float(dt))
 
 
 def dc_gain(sys: control.StateSpace) -> np.ndarray:
     """Steady-state output per unit constant input, (C (-A)^-1 B + D)."""
+    import control
+
     return np.asarray(control.dcgain(sys), dtype=float).reshape(-1)
 
 
@@ -228,7 +267,7 @@ def rest_state(position: float, params: SlowModel | None = None) -> np.ndarray:
     return realization.rest_state(position_model(params), position)
 
 
-def as_matrices(sys: control.StateSpace) -> dict[str, list]:
+def as_matrices(sys: Stage | control.StateSpace) -> dict[str, list]:
     """The state-space matrices as nested lists (for run.json and artifacts)."""
     return {k: np.asarray(getattr(sys, k), dtype=float).tolist() for k in ("A", "B", "C", "D")}
 

@@ -115,7 +115,7 @@ def assemble(result, points: np.ndarray, reference: np.ndarray, x0: np.ndarray, 
     """A :class:`Run` from a simulation result: tables, metrics and run.json."""
     from .config import plain
     from .metrics import run_metrics
-    from .plant import as_matrices, axes_differ, perturbed, slow_stage
+    from .plant import as_matrices, axes_differ, perturbed, slow_model
 
     info = {
         "format_version": FORMAT_VERSION,
@@ -129,9 +129,9 @@ def assemble(result, points: np.ndarray, reference: np.ndarray, x0: np.ndarray, 
         "N": cfg.timing.N,
         "delta": cfg.stroke.delta,
         "limits": plain(cfg.limits),
-        "plant": as_matrices(slow_stage(cfg.plant.slow)),  # the x axis's (and the y axis's, without plant_y)
-        "simulated_plant": as_matrices(slow_stage(perturbed(cfg.plant.slow, cfg.simulation.mismatch.natural_frequency, cfg.simulation.mismatch.damping))),
-        **({"plant_y": as_matrices(slow_stage(cfg.plant.slow_axis(1)))} if axes_differ(cfg) else {}),
+        "plant": as_matrices(slow_model(cfg.plant.slow)),  # the x axis's (and the y axis's, without plant_y)
+        "simulated_plant": as_matrices(slow_model(perturbed(cfg.plant.slow, cfg.simulation.mismatch.natural_frequency, cfg.simulation.mismatch.damping))),
+        **({"plant_y": as_matrices(slow_model(cfg.plant.slow_axis(1)))} if axes_differ(cfg) else {}),
         "x0": {"x": x0[0].tolist(), "y": x0[1].tolist()},
         "metrics": run_metrics(result.steps, result.machined, points, x0, cfg, result.machining),
         "config": cfg.to_dict(),

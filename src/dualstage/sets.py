@@ -55,7 +55,7 @@ import scipy.sparse
 from .config import Config
 from .errors import InputError
 from .io import atomic_file
-from .plant import DiscreteModel, axes_differ, discretize, perturbed, slow_stage, state_noise
+from .plant import DiscreteModel, axes_differ, discretize, perturbed, slow_model, state_noise
 
 REDUNDANCY_TOL = 1e-9  # a row is redundant if no point of the rest exceeds it by more (unit rows)
 
@@ -109,7 +109,7 @@ def prediction_model(cfg: Config, axis: int = 0) -> DiscreteModel:
 
 def axis_stage(cfg: Config, axis: int = 0):
     """The continuous-time slow stage of one axis (``plant.slow``, or ``plant.slow_y`` for y)."""
-    return slow_stage(cfg.plant.slow_axis(axis))
+    return slow_model(cfg.plant.slow_axis(axis))
 
 
 def set_axes(cfg: Config) -> tuple[int, ...]:
@@ -643,12 +643,12 @@ def robust_position_margin(cfg: Config) -> float:
 def _robust_margins(cfg: Config, samples: int, axis: int, nbar: int | None) -> np.ndarray:
     rb = cfg.robust
     params = cfg.plant.slow_axis(axis)
-    nominal = slow_stage(params)
+    nominal = slow_model(params)
     # tau = 0 too, the right limit under the new command: there a command acts on the acceleration at once, and the
     # model error of a second-order servo's acceleration is largest
     taus = np.linspace(0.0, cfg.timing.Ts, samples + 1)
     trues = [
-        slow_stage(perturbed(params, fw, fz))
+        slow_model(perturbed(params, fw, fz))
         for fw in (-rb.natural_frequency, 0.0, rb.natural_frequency)
         for fz in (-rb.damping, 0.0, rb.damping)
         if (fw, fz) != (0.0, 0.0)

@@ -22,7 +22,7 @@ import numpy as np
 
 from .config import Config
 from .controllers.base import Controller, Observation, Problem
-from .plant import axis_models, discretize, fast_stage, pad_columns, padded, perturbed, rest_state, slow_stage, state_noise
+from .plant import axis_models, discretize, fast_model, pad_columns, padded, perturbed, rest_state, slow_model, state_noise
 
 
 @dataclass
@@ -78,7 +78,7 @@ class TickModel:
     """
 
     def __init__(self, cfg: Config, plants=None):
-        plants = plants if plants is not None else [slow_stage(m) for m in axis_models(cfg)]
+        plants = plants if plants is not None else [slow_model(m) for m in axis_models(cfg)]
         n = max(p.nstates for p in plants)
         tf, tp = [], []
         for sys in plants:
@@ -191,11 +191,11 @@ def simulate(controller: Controller, points: np.ndarray, reference: np.ndarray, 
     total = len(points)
     mismatch, noise = cfg.simulation.mismatch, cfg.simulation.noise
     models = axis_models(cfg)
-    tick = TickModel(cfg, [slow_stage(perturbed(m, mismatch.natural_frequency, mismatch.damping)) for m in models])
+    tick = TickModel(cfg, [slow_model(perturbed(m, mismatch.natural_frequency, mismatch.damping)) for m in models])
     noise_std = padded([state_noise(m, noise.position, noise.velocity, "simulation.noise.velocity") for m in models])
     noise_rng = np.random.default_rng(noise.seed)
     lag = float(np.exp(-Tf / cfg.plant.fast.time_constant_s))
-    assert fast_stage(cfg.plant.fast).nstates == 1  # the lag above is this model's exact discretisation
+    assert fast_model(cfg.plant.fast).nstates == 1  # the lag above is this model's exact discretisation
     points = np.ascontiguousarray(points, dtype=float)
     X = initial_state(reference, cfg)
     problem = Problem(points=points, reference=reference, x0=X.copy())
