@@ -13,6 +13,8 @@ import pytest
 
 pytest.importorskip("cosmic_ray", reason="cosmic-ray is installed by scripts/mutation.py (requirements-mutation.lock)")
 
+pytestmark = pytest.mark.slow  # cosmic-ray sessions and subprocesses: the mutation tooling, not the quick loop
+
 from cosmic_ray.work_db import WorkDB, use_db  # noqa: E402
 from cosmic_ray import work_item  # noqa: E402
 

@@ -17,6 +17,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "scripts"))
 import mutation  # noqa: E402
 
+pytestmark = pytest.mark.slow  # a fork server and pytest runs in subprocesses: the mutation tooling, not the quick loop
 START_S = 120  # the server's one pytest run of a two-line test, on a loaded machine
 
 
