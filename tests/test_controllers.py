@@ -264,3 +264,21 @@ def test_only_the_controllers_that_check_admissibility_claim_the_constraints():
     assert not Bare.enforces_constraints
     assert not REGISTRY["freqsplit"].enforces_constraints and not REGISTRY["freqsplit_tuned"].enforces_constraints
     assert REGISTRY["ecg"].enforces_constraints and REGISTRY["mpc"].enforces_constraints
+
+
+def test_resources_build_what_they_cache_once_per_key(cfg):
+    """Resources.cached builds once per key and returns that object to every later caller; another key, or
+    another Resources, builds its own."""
+    from dualstage.controllers import Resources
+
+    built = []
+
+    def build(tag):
+        return lambda: built.append(tag) or object()
+
+    shared = Resources(cfg)
+    first = shared.cached(("mpc", 1), build("a"))
+    assert shared.cached(("mpc", 1), build("b")) is first and built == ["a"]
+    other = shared.cached(("mpc", 2), build("c"))
+    assert other is not first and built == ["a", "c"]
+    assert Resources(cfg).cached(("mpc", 1), build("d")) is not first and built == ["a", "c", "d"]
