@@ -656,3 +656,29 @@ def test_kernels_run_as_python_give_the_compiled_results():
     g.carry_active(lam, successor, sense)
     g.carry_active.py_func(lam, successor, sense_py)
     np.testing.assert_array_equal(sense_py, sense)
+
+
+def test_the_block_weight_is_n_times_q():
+    """Q-bar = Q I_(nbar N) weighs each block offset N times, once per sub-step (eq. 17): with Q = 2.5 (the shipped
+    1.0 cannot tell N Q from N / Q) the block weight is N Q, the Hessian 2 diag(N Q, .., N Q, R), and the cost is
+    (17) itself, N Q ||x-bar - Delta r||^2 + R (r(t_k+nbar) - rho)^2, up to the constant."""
+    from types import SimpleNamespace
+
+    from dualstage import sets
+    from dualstage.config import load_config
+
+    weighted = load_config(overrides={"governor.Q": 2.5, "governor.R": 0.04})
+    model, nbar, N = sets.prediction_model(weighted, 0), 3, weighted.timing.N
+    aset = SimpleNamespace(n=model.n, nbar=nbar, N=N, model=model, H=np.zeros((1, model.n + nbar + 1)), h=np.zeros(1))
+    gm = g.governor_model(aset, weighted)
+    assert gm.block_weight == pytest.approx(N * 2.5) and gm.end_weight == pytest.approx(0.04)
+    np.testing.assert_allclose(gm.hessian, 2.0 * np.diag([N * 2.5] * nbar + [0.04]), rtol=1e-15)
+    rng = np.random.default_rng(12)
+    r = rng.normal(size=nbar + 1)
+
+    def eq17(w):
+        return N * 2.5 * np.sum((w[:-1] - (r[:-1] - r[-1])) ** 2) + 0.04 * (r[-1] - w[-1]) ** 2
+
+    for _ in range(3):
+        w = rng.normal(size=nbar + 1)
+        assert g.cost(gm, w, r) - g.cost(gm, np.zeros(nbar + 1), r) == pytest.approx(eq17(w) - eq17(np.zeros(nbar + 1)), rel=1e-12)
