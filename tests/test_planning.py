@@ -284,3 +284,78 @@ def test_a_successor_is_the_same_direction_and_the_same_bound(cfg):
     succ = row_successors(pm, cfg)
     np.testing.assert_array_equal(succ[:5], [2, -1, -1, -1, -1])
     np.testing.assert_array_equal(succ[5:], [-1, -1, 5, 6])  # the boxes: one T_s is stride = 2 box instants here
+
+
+def made_up_plan(cfg, rows, b, L, B):
+    """A made-up plan model over the rows (x part, then w part) and bounds b: a plan that holds w, v = w_1, with L
+    positions and B box instants (zero maps: only their counts matter to the successors)."""
+    from dualstage.controllers.planning import PlanModel
+
+    n = prediction_model(cfg).n
+    nv = rows.shape[1] - n
+    shift, command = np.eye(nv), np.r_[1.0, np.zeros(nv - 1)]
+    return PlanModel(Ax=rows[:, :n], Aw=rows[:, n:], b=np.asarray(b, dtype=float), pos_x=np.zeros((L, n)), pos_w=np.zeros((L, nv)),
+                     box_x=np.zeros((B, n)), box_w=np.zeros((B, nv)), hessian=np.eye(nv), Fx=np.zeros((nv, n)), Fr=np.zeros((nv, L)),
+                     f_last=np.zeros(nv), shift=shift, command=command, hold=np.ones(nv))  # fmt: skip
+
+
+def made_up_advance(cfg, nv):
+    """(x, w) -> (x', w) of made_up_plan's plan one T_s later."""
+    model = prediction_model(cfg)
+    n = model.n
+    A_N = np.linalg.matrix_power(model.A, cfg.timing.N)
+    B_N = sum(np.linalg.matrix_power(model.A, i) @ model.B[:, 0] for i in range(cfg.timing.N))
+    return np.block([[A_N, np.outer(B_N, np.r_[1.0, np.zeros(nv - 1)])], [np.zeros((nv, n)), np.eye(nv)]])
+
+
+def test_the_boxes_move_by_the_box_instants_of_one_step_not_by_the_plan_length(cfg):
+    """The stroke boxes' successors move stride = B / L box instants (one T_s) earlier, L the plan model's positions:
+    here 3 positions, 6 box instants (stride 2) and a plan of 2 entries, so the plan's length (which every shipped
+    plan shares with L) would give another stride."""
+    n, nv, L, B = prediction_model(cfg).n, 2, 3, 6
+    rows = np.eye(n + nv)[:1]
+    pm = made_up_plan(cfg, rows, [0.1], L, B)
+    succ = row_successors(pm, cfg)
+    np.testing.assert_array_equal(succ[1:], [-1, -1, 1, 2, 3, 4])
+
+
+def test_the_same_bound_is_to_1e_9_or_1e_9_relative_above_1(cfg):
+    """row_successors' "same bound": |b_i - b_j / |image j|| <= 1e-9 max(1, |b_i|). Four rows and their predecessors
+    (made so that one T_s later they read as that row with the bound given): a bound 0 matched by 5e-10 (below 1 the
+    tolerance is absolute: a zero bound up to rounding is zero), 0.3 not by 1.5e-9, 500 by 500 (1 + 5e-10) (above 1
+    it is relative) and not by 500 (1 + 1.5e-9)."""
+    n, nv, L = prediction_model(cfg).n, 2, 2
+    advance = made_up_advance(cfg, nv)
+    rng = np.random.default_rng(13)
+    directions = [d / np.linalg.norm(d) for d in rng.normal(size=(4, n + nv))]
+    bounds = [0.0, 0.3, 500.0, 500.0]
+    later = [5e-10, 0.3 + 1.5e-9, 500.0 * (1 + 5e-10), 500.0 * (1 + 1.5e-9)]
+    rows, b = list(directions), list(bounds)
+    for u, bound in zip(directions, later):
+        row = np.linalg.solve(advance.T, u)  # row @ advance = u: the row that reads as u <= bound one T_s later
+        scale = np.linalg.norm(row)
+        rows.append(row / scale), b.append(bound / scale)
+    pm = made_up_plan(cfg, np.array(rows), b, L, 2 * L)
+    succ = row_successors(pm, cfg)
+    np.testing.assert_array_equal(succ[:8], [4, -1, 6, -1, -1, -1, -1, -1])
+
+
+def test_the_plan_model_is_the_x_axis_s_and_successors_default_to_x(mixed_orders):
+    """With axes that differ, the controller's plan_model (what tests and subclasses read as the plan) is the x
+    axis's, padded to the common shape; and row_successors without an axis is the x axis's (as every model helper's)."""
+    from dualstage.controllers.planning import padded_plans
+
+    cfg, ctrl = mixed_orders
+    plans = [ctrl.plan_for(m) for m in ctrl.models]
+    x, y = padded_plans(plans)
+    for k in ("Ax", "Aw", "b", "pos_x", "box_x", "box_w", "Fx"):
+        np.testing.assert_array_equal(getattr(ctrl.plan_model, k), getattr(x, k))
+    assert not np.array_equal(ctrl.plan_model.b, y.b)
+    np.testing.assert_array_equal(row_successors(plans[0], cfg), row_successors(plans[0], cfg, 0))
+
+
+def test_a_plan_model_is_frozen(cfg):
+    """A plan model is shared by the controller's kernels and QPs, set up once: it cannot be changed in place."""
+    pm = made_up_plan(cfg, np.eye(prediction_model(cfg).n + 2)[:1], [0.1], 2, 4)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        pm.b = pm.b + 1.0
