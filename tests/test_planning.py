@@ -359,3 +359,84 @@ def test_a_plan_model_is_frozen(cfg):
     pm = made_up_plan(cfg, np.eye(prediction_model(cfg).n + 2)[:1], [0.1], 2, 4)
     with pytest.raises(dataclasses.FrozenInstanceError):
         pm.b = pm.b + 1.0
+
+
+KERNELS = ("predict_indexes", "fill_stroke_boxes", "positions_into", "prepare", "excess", "carry_active", "finish")  # the step's
+
+
+def short_run(cfg, steps):
+    return dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, time_limit_s=steps * cfg.timing.Ts))
+
+
+def test_the_warm_up_and_the_steps_run_as_python_give_the_compiled_run(mixed_orders, small_pattern, small_reference, monkeypatch):
+    """Compiled kernels do not check their indexes, so a warm-up call (PlanningController._compile) or a step with
+    an array too short (the last step's J of reset, a plan, a state) reads past it unseen. With every kernel of the
+    step run as Python (``py_func``: bounds-checked; the kernels they call too), the warm-up writes the buffers the
+    compiled one does, and a run gives the compiled run's commands and statuses."""
+    from dualstage import governor as g
+
+    cfg, ctrl = mixed_orders
+    short = short_run(cfg, 12)
+    compiled = simulate(ctrl, small_pattern, small_reference, short)
+    ctrl._compile()
+    warm = [b.copy() for b in ctrl.buffers]
+    for name in KERNELS:
+        monkeypatch.setattr(g, name, getattr(g, name).py_func)
+    for b in ctrl.buffers:
+        b[...] = np.nan
+    ctrl.buffers[5][:, : len(ctrl.plan_model.b)] = -g.INFINITE  # step_buffers' once-for-all bounds (only them)
+    ctrl._compile()
+    for mine, theirs in zip(ctrl.buffers, warm):
+        np.testing.assert_allclose(mine, theirs, rtol=1e-12, atol=1e-12)
+    python = simulate(ctrl, small_pattern, small_reference, short)
+    assert list(python.steps["status"]) == list(compiled.steps["status"]) and len(compiled.steps["k"]) == 13
+    for k in ("vx", "vy"):
+        np.testing.assert_allclose(python.steps[k], compiled.steps[k], rtol=0, atol=1e-9)
+
+
+def test_the_warm_up_compiles_the_kernels_for_the_step_s_types(mixed_orders, small_pattern, small_reference, monkeypatch):
+    """PlanningController._compile calls each kernel of the step with the types the step calls it with (numba.typeof
+    of every argument), so the first control step compiles nothing (its solve time is the solver's)."""
+    import numba
+
+    from dualstage import governor as g
+
+    cfg, ctrl = mixed_orders
+    calls, phase = {"warm-up": set(), "step": set()}, ["warm-up"]
+    for name in ("prepare", "excess", "carry_active", "finish"):
+
+        def recording(*args, kernel=getattr(g, name), name=name):
+            calls[phase[0]].add((name, tuple(numba.typeof(a) for a in args)))
+            return kernel(*args)
+
+        monkeypatch.setattr(g, name, recording)
+    ctrl._compile()
+    phase[0] = "step"
+    simulate(ctrl, small_pattern, small_reference, short_run(cfg, 6))
+    assert {name for name, _ in calls["step"]} == {"prepare", "excess", "carry_active", "finish"}
+    assert calls["step"] <= calls["warm-up"], calls["step"] - calls["warm-up"]
+
+
+def test_a_failed_solve_applies_the_last_plan_shifted_one_block_as_a_fallback(mixed_orders, small_pattern, small_reference, monkeypatch):
+    """When both QPs fail at step 1 (no deadline, the base planner's solve), the step applies step 0's plan shifted
+    by one block (not the plan as it was: only step 0 takes the plan unshifted) and says ``fallback``, not late."""
+    cfg, ctrl = mixed_orders
+    failing, plans = [False], []
+    for qp in ctrl.qps:
+        monkeypatch.setattr(qp, "solve", lambda f, lower, upper, solve=qp.solve: None if failing[0] else solve(f, lower, upper))
+    step = ctrl.step
+
+    def stepping(obs):
+        failing[0] = obs.k == 1
+        decision = step(obs)
+        plans.append(ctrl.plan.copy())
+        return decision
+
+    monkeypatch.setattr(ctrl, "step", stepping)
+    run = simulate(ctrl, small_pattern, small_reference, short_run(cfg, 2))
+    pm = ctrl.plan_model
+    assert list(run.steps["status"]) == ["optimal", "fallback", "optimal"]
+    np.testing.assert_allclose(plans[1], plans[0] @ pm.shift.T, rtol=0, atol=0)
+    v0, v1 = plans[0] @ pm.command, plans[0] @ pm.shift.T @ pm.command
+    assert not np.allclose(v0, v1)
+    np.testing.assert_allclose([run.steps["vx"][1], run.steps["vy"][1]], v1, rtol=1e-12)
