@@ -440,3 +440,37 @@ def test_a_failed_solve_applies_the_last_plan_shifted_one_block_as_a_fallback(mi
     v0, v1 = plans[0] @ pm.command, plans[0] @ pm.shift.T @ pm.command
     assert not np.allclose(v0, v1)
     np.testing.assert_allclose([run.steps["vx"][1], run.steps["vy"][1]], v1, rtol=1e-12)
+
+
+def test_the_next_step_holds_the_points_of_the_last_solved_step_only(mixed_orders, small_pattern, small_reference, monkeypatch):
+    """The index predictor's hysteresis (the robust option's hold) gets the last step's J only if that step solved its
+    QPs (a fallback's plan was not made for its J): over steps optimal, fallback, optimal the step's prepare gets reset's
+    nothing held, step 0's J, then nothing held again."""
+    from dualstage import governor as g
+
+    cfg, ctrl = mixed_orders
+    failing, held, planned = [False], [], []
+    for qp in ctrl.qps:
+        monkeypatch.setattr(qp, "solve", lambda f, lower, upper, solve=qp.solve: None if failing[0] else solve(f, lower, upper))
+
+    def recording(*args, prepare=g.prepare):
+        held.append(args[-1].copy())
+        return prepare(*args)
+
+    monkeypatch.setattr(g, "prepare", recording)
+    step = ctrl.step
+
+    def stepping(obs):
+        failing[0] = obs.k == 1
+        decision = step(obs)
+        planned.append(decision.planned.copy())
+        return decision
+
+    monkeypatch.setattr(ctrl, "step", stepping)
+    run = simulate(ctrl, small_pattern, small_reference, short_run(cfg, 2))
+    assert list(run.steps["status"]) == ["optimal", "fallback", "optimal"]
+    nothing = np.zeros(len(ctrl.plan_model.pos_w) + 1, dtype=np.int64)
+    assert planned[0][-1] > 0  # step 0 planned points: its J is not "nothing held"
+    np.testing.assert_array_equal(held[0], nothing)
+    np.testing.assert_array_equal(held[1], planned[0])
+    np.testing.assert_array_equal(held[2], nothing)
