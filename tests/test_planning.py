@@ -284,3 +284,193 @@ def test_a_successor_is_the_same_direction_and_the_same_bound(cfg):
     succ = row_successors(pm, cfg)
     np.testing.assert_array_equal(succ[:5], [2, -1, -1, -1, -1])
     np.testing.assert_array_equal(succ[5:], [-1, -1, 5, 6])  # the boxes: one T_s is stride = 2 box instants here
+
+
+def made_up_plan(cfg, rows, b, L, B):
+    """A made-up plan model over the rows (x part, then w part) and bounds b: a plan that holds w, v = w_1, with L
+    positions and B box instants (zero maps: only their counts matter to the successors)."""
+    from dualstage.controllers.planning import PlanModel
+
+    n = prediction_model(cfg).n
+    nv = rows.shape[1] - n
+    shift, command = np.eye(nv), np.r_[1.0, np.zeros(nv - 1)]
+    return PlanModel(Ax=rows[:, :n], Aw=rows[:, n:], b=np.asarray(b, dtype=float), pos_x=np.zeros((L, n)), pos_w=np.zeros((L, nv)),
+                     box_x=np.zeros((B, n)), box_w=np.zeros((B, nv)), hessian=np.eye(nv), Fx=np.zeros((nv, n)), Fr=np.zeros((nv, L)),
+                     f_last=np.zeros(nv), shift=shift, command=command, hold=np.ones(nv))  # fmt: skip
+
+
+def made_up_advance(cfg, nv):
+    """(x, w) -> (x', w) of made_up_plan's plan one T_s later."""
+    model = prediction_model(cfg)
+    n = model.n
+    A_N = np.linalg.matrix_power(model.A, cfg.timing.N)
+    B_N = sum(np.linalg.matrix_power(model.A, i) @ model.B[:, 0] for i in range(cfg.timing.N))
+    return np.block([[A_N, np.outer(B_N, np.r_[1.0, np.zeros(nv - 1)])], [np.zeros((nv, n)), np.eye(nv)]])
+
+
+def test_the_boxes_move_by_the_box_instants_of_one_step_not_by_the_plan_length(cfg):
+    """The stroke boxes' successors move stride = B / L box instants (one T_s) earlier, L the plan model's positions:
+    here 3 positions, 6 box instants (stride 2) and a plan of 2 entries, so the plan's length (which every shipped
+    plan shares with L) would give another stride."""
+    n, nv, L, B = prediction_model(cfg).n, 2, 3, 6
+    rows = np.eye(n + nv)[:1]
+    pm = made_up_plan(cfg, rows, [0.1], L, B)
+    succ = row_successors(pm, cfg)
+    np.testing.assert_array_equal(succ[1:], [-1, -1, 1, 2, 3, 4])
+
+
+def test_the_same_bound_is_to_1e_9_or_1e_9_relative_above_1(cfg):
+    """row_successors' "same bound": |b_i - b_j / |image j|| <= 1e-9 max(1, |b_i|). Four rows and their predecessors
+    (made so that one T_s later they read as that row with the bound given): a bound 0 matched by 5e-10 (below 1 the
+    tolerance is absolute: a zero bound up to rounding is zero), 0.3 not by 1.5e-9, 500 by 500 (1 + 5e-10) (above 1
+    it is relative) and not by 500 (1 + 1.5e-9)."""
+    n, nv, L = prediction_model(cfg).n, 2, 2
+    advance = made_up_advance(cfg, nv)
+    rng = np.random.default_rng(13)
+    directions = [d / np.linalg.norm(d) for d in rng.normal(size=(4, n + nv))]
+    bounds = [0.0, 0.3, 500.0, 500.0]
+    later = [5e-10, 0.3 + 1.5e-9, 500.0 * (1 + 5e-10), 500.0 * (1 + 1.5e-9)]
+    rows, b = list(directions), list(bounds)
+    for u, bound in zip(directions, later):
+        row = np.linalg.solve(advance.T, u)  # row @ advance = u: the row that reads as u <= bound one T_s later
+        scale = np.linalg.norm(row)
+        rows.append(row / scale), b.append(bound / scale)
+    pm = made_up_plan(cfg, np.array(rows), b, L, 2 * L)
+    succ = row_successors(pm, cfg)
+    np.testing.assert_array_equal(succ[:8], [4, -1, 6, -1, -1, -1, -1, -1])
+
+
+def test_the_plan_model_is_the_x_axis_s_and_successors_default_to_x(mixed_orders):
+    """With axes that differ, the controller's plan_model (what tests and subclasses read as the plan) is the x
+    axis's, padded to the common shape; and row_successors without an axis is the x axis's (as every model helper's)."""
+    from dualstage.controllers.planning import padded_plans
+
+    cfg, ctrl = mixed_orders
+    plans = [ctrl.plan_for(m) for m in ctrl.models]
+    x, y = padded_plans(plans)
+    for k in ("Ax", "Aw", "b", "pos_x", "box_x", "box_w", "Fx"):
+        np.testing.assert_array_equal(getattr(ctrl.plan_model, k), getattr(x, k))
+    assert not np.array_equal(ctrl.plan_model.b, y.b)
+    np.testing.assert_array_equal(row_successors(plans[0], cfg), row_successors(plans[0], cfg, 0))
+
+
+def test_a_plan_model_is_frozen(cfg):
+    """A plan model is shared by the controller's kernels and QPs, set up once: it cannot be changed in place."""
+    pm = made_up_plan(cfg, np.eye(prediction_model(cfg).n + 2)[:1], [0.1], 2, 4)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        pm.b = pm.b + 1.0
+
+
+KERNELS = ("predict_indexes", "fill_stroke_boxes", "positions_into", "prepare", "excess", "carry_active", "finish")  # the step's
+
+
+def short_run(cfg, steps):
+    return dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, time_limit_s=steps * cfg.timing.Ts))
+
+
+def test_the_warm_up_and_the_steps_run_as_python_give_the_compiled_run(mixed_orders, small_pattern, small_reference, monkeypatch):
+    """Compiled kernels do not check their indexes, so a warm-up call (PlanningController._compile) or a step with
+    an array too short (the last step's J of reset, a plan, a state) reads past it unseen. With every kernel of the
+    step run as Python (``py_func``: bounds-checked; the kernels they call too), the warm-up writes the buffers the
+    compiled one does, and a run gives the compiled run's commands and statuses."""
+    from dualstage import governor as g
+
+    cfg, ctrl = mixed_orders
+    short = short_run(cfg, 12)
+    compiled = simulate(ctrl, small_pattern, small_reference, short)
+    ctrl._compile()
+    warm = [b.copy() for b in ctrl.buffers]
+    for name in KERNELS:
+        monkeypatch.setattr(g, name, getattr(g, name).py_func)
+    for b in ctrl.buffers:
+        b[...] = np.nan
+    ctrl.buffers[5][:, : len(ctrl.plan_model.b)] = -g.INFINITE  # step_buffers' once-for-all bounds (only them)
+    ctrl._compile()
+    for mine, theirs in zip(ctrl.buffers, warm):
+        np.testing.assert_allclose(mine, theirs, rtol=1e-12, atol=1e-12)
+    python = simulate(ctrl, small_pattern, small_reference, short)
+    assert list(python.steps["status"]) == list(compiled.steps["status"]) and len(compiled.steps["k"]) == 13
+    for k in ("vx", "vy"):
+        np.testing.assert_allclose(python.steps[k], compiled.steps[k], rtol=0, atol=1e-9)
+
+
+def test_the_warm_up_compiles_the_kernels_for_the_step_s_types(mixed_orders, small_pattern, small_reference, monkeypatch):
+    """PlanningController._compile calls each kernel of the step with the types the step calls it with (numba.typeof
+    of every argument), so the first control step compiles nothing (its solve time is the solver's)."""
+    import numba
+
+    from dualstage import governor as g
+
+    cfg, ctrl = mixed_orders
+    calls, phase = {"warm-up": set(), "step": set()}, ["warm-up"]
+    for name in ("prepare", "excess", "carry_active", "finish"):
+
+        def recording(*args, kernel=getattr(g, name), name=name):
+            calls[phase[0]].add((name, tuple(numba.typeof(a) for a in args)))
+            return kernel(*args)
+
+        monkeypatch.setattr(g, name, recording)
+    ctrl._compile()
+    phase[0] = "step"
+    simulate(ctrl, small_pattern, small_reference, short_run(cfg, 6))
+    assert {name for name, _ in calls["step"]} == {"prepare", "excess", "carry_active", "finish"}
+    assert calls["step"] <= calls["warm-up"], calls["step"] - calls["warm-up"]
+
+
+def test_a_failed_solve_applies_the_last_plan_shifted_one_block_as_a_fallback(mixed_orders, small_pattern, small_reference, monkeypatch):
+    """When both QPs fail at step 1 (no deadline, the base planner's solve), the step applies step 0's plan shifted
+    by one block (not the plan as it was: only step 0 takes the plan unshifted) and says ``fallback``, not late."""
+    cfg, ctrl = mixed_orders
+    failing, plans = [False], []
+    for qp in ctrl.qps:
+        monkeypatch.setattr(qp, "solve", lambda f, lower, upper, solve=qp.solve: None if failing[0] else solve(f, lower, upper))
+    step = ctrl.step
+
+    def stepping(obs):
+        failing[0] = obs.k == 1
+        decision = step(obs)
+        plans.append(ctrl.plan.copy())
+        return decision
+
+    monkeypatch.setattr(ctrl, "step", stepping)
+    run = simulate(ctrl, small_pattern, small_reference, short_run(cfg, 2))
+    pm = ctrl.plan_model
+    assert list(run.steps["status"]) == ["optimal", "fallback", "optimal"]
+    np.testing.assert_allclose(plans[1], plans[0] @ pm.shift.T, rtol=0, atol=0)
+    v0, v1 = plans[0] @ pm.command, plans[0] @ pm.shift.T @ pm.command
+    assert not np.allclose(v0, v1)
+    np.testing.assert_allclose([run.steps["vx"][1], run.steps["vy"][1]], v1, rtol=1e-12)
+
+
+def test_the_next_step_holds_the_points_of_the_last_solved_step_only(mixed_orders, small_pattern, small_reference, monkeypatch):
+    """The index predictor's hysteresis (the robust option's hold) gets the last step's J only if that step solved its
+    QPs (a fallback's plan was not made for its J): over steps optimal, fallback, optimal the step's prepare gets reset's
+    nothing held, step 0's J, then nothing held again."""
+    from dualstage import governor as g
+
+    cfg, ctrl = mixed_orders
+    failing, held, planned = [False], [], []
+    for qp in ctrl.qps:
+        monkeypatch.setattr(qp, "solve", lambda f, lower, upper, solve=qp.solve: None if failing[0] else solve(f, lower, upper))
+
+    def recording(*args, prepare=g.prepare):
+        held.append(args[-1].copy())
+        return prepare(*args)
+
+    monkeypatch.setattr(g, "prepare", recording)
+    step = ctrl.step
+
+    def stepping(obs):
+        failing[0] = obs.k == 1
+        decision = step(obs)
+        planned.append(decision.planned.copy())
+        return decision
+
+    monkeypatch.setattr(ctrl, "step", stepping)
+    run = simulate(ctrl, small_pattern, small_reference, short_run(cfg, 2))
+    assert list(run.steps["status"]) == ["optimal", "fallback", "optimal"]
+    nothing = np.zeros(len(ctrl.plan_model.pos_w) + 1, dtype=np.int64)
+    assert planned[0][-1] > 0  # step 0 planned points: its J is not "nothing held"
+    np.testing.assert_array_equal(held[0], nothing)
+    np.testing.assert_array_equal(held[1], planned[0])
+    np.testing.assert_array_equal(held[2], nothing)
