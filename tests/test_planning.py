@@ -417,11 +417,10 @@ def test_the_warm_up_compiles_the_kernels_for_the_step_s_types(mixed_orders, sma
     assert calls["step"] <= calls["warm-up"], calls["step"] - calls["warm-up"]
 
 
-def test_a_failed_solve_applies_the_last_plan_shifted_one_block_as_a_fallback(mixed_orders, small_pattern, small_reference, monkeypatch):
-    """When both QPs fail at step 1 (no deadline, the base planner's solve), the step applies step 0's plan shifted
-    by one block (not the plan as it was: only step 0 takes the plan unshifted) and says ``fallback``, not late."""
-    cfg, ctrl = mixed_orders
-    failing, plans = [False], []
+def fail_the_second_step(ctrl, monkeypatch, record):
+    """Both QPs of ``ctrl`` fail at step 1 (None: the base planner's failed solve, no deadline); ``record(decision)``
+    after every step."""
+    failing = [False]
     for qp in ctrl.qps:
         monkeypatch.setattr(qp, "solve", lambda f, lower, upper, solve=qp.solve: None if failing[0] else solve(f, lower, upper))
     step = ctrl.step
@@ -429,10 +428,18 @@ def test_a_failed_solve_applies_the_last_plan_shifted_one_block_as_a_fallback(mi
     def stepping(obs):
         failing[0] = obs.k == 1
         decision = step(obs)
-        plans.append(ctrl.plan.copy())
+        record(decision)
         return decision
 
     monkeypatch.setattr(ctrl, "step", stepping)
+
+
+def test_a_failed_solve_applies_the_last_plan_shifted_one_block_as_a_fallback(mixed_orders, small_pattern, small_reference, monkeypatch):
+    """When both QPs fail at step 1 (no deadline, the base planner's solve), the step applies step 0's plan shifted
+    by one block (not the plan as it was: only step 0 takes the plan unshifted) and says ``fallback``, not late."""
+    cfg, ctrl = mixed_orders
+    plans = []
+    fail_the_second_step(ctrl, monkeypatch, lambda decision: plans.append(ctrl.plan.copy()))
     run = simulate(ctrl, small_pattern, small_reference, short_run(cfg, 2))
     pm = ctrl.plan_model
     assert list(run.steps["status"]) == ["optimal", "fallback", "optimal"]
@@ -449,24 +456,14 @@ def test_the_next_step_holds_the_points_of_the_last_solved_step_only(mixed_order
     from dualstage import governor as g
 
     cfg, ctrl = mixed_orders
-    failing, held, planned = [False], [], []
-    for qp in ctrl.qps:
-        monkeypatch.setattr(qp, "solve", lambda f, lower, upper, solve=qp.solve: None if failing[0] else solve(f, lower, upper))
+    held, planned = [], []
 
     def recording(*args, prepare=g.prepare):
         held.append(args[-1].copy())
         return prepare(*args)
 
     monkeypatch.setattr(g, "prepare", recording)
-    step = ctrl.step
-
-    def stepping(obs):
-        failing[0] = obs.k == 1
-        decision = step(obs)
-        planned.append(decision.planned.copy())
-        return decision
-
-    monkeypatch.setattr(ctrl, "step", stepping)
+    fail_the_second_step(ctrl, monkeypatch, lambda decision: planned.append(decision.planned.copy()))
     run = simulate(ctrl, small_pattern, small_reference, short_run(cfg, 2))
     assert list(run.steps["status"]) == ["optimal", "fallback", "optimal"]
     nothing = np.zeros(len(ctrl.plan_model.pos_w) + 1, dtype=np.int64)
