@@ -2,7 +2,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import scipy.linalg
 
 from dualstage.config import SlowStage
 from dualstage.plant import dc_gain, discretize, fast_stage, slow_stage
@@ -57,15 +56,21 @@ def test_outputs_are_derivatives_of_the_position(params):
 
 
 def test_exact_zoh(cfg, sys):
-    """Discretisation equals the matrix exponential, and T_f steps compose to T_s."""
+    """Discretisation is the held-command solution of the ODE (integrated independently, not by a matrix
+    exponential), and T_f steps compose to T_s."""
+    from scipy.integrate import solve_ivp
+
     Ts, M = cfg.timing.Ts, cfg.timing.M
     d = discretize(sys, Ts)
     n = sys.nstates
-    big = np.zeros((n + 1, n + 1))
-    big[:n, :n], big[:n, n:] = sys.A, sys.B
-    E = scipy.linalg.expm(big * Ts)
-    np.testing.assert_allclose(d.A, E[:n, :n], atol=1e-12)
-    np.testing.assert_allclose(d.B, E[:n, n:], atol=1e-12)
+    A, B = np.asarray(sys.A), np.asarray(sys.B)[:, 0]
+
+    def held(x0, u):
+        return solve_ivp(lambda t, x: A @ x + B * u, (0.0, Ts), x0, method="DOP853", rtol=1e-12, atol=1e-14).y[:, -1]
+
+    for i in range(n):
+        np.testing.assert_allclose(d.A[:, i], held(np.eye(n)[i], 0.0), atol=1e-9)
+    np.testing.assert_allclose(d.B[:, 0], held(np.zeros(n), 1.0), atol=1e-9)
     f = discretize(sys, cfg.timing.Tf)
     np.testing.assert_allclose(np.linalg.matrix_power(f.A, M), d.A, atol=1e-9)
     p = discretize(sys, cfg.timing.Tp)
