@@ -687,6 +687,31 @@ def test_support_answers_bounded_lps_with_its_own_model(monkeypatch):
     np.testing.assert_allclose(sets._Support(H, h).maximum(c), [1.0, 2.0, 3.0, 1.5, 4.0, 5.0], atol=1e-9)
 
 
+def test_the_analytic_centre_of_a_box_is_its_middle():
+    """The log barrier of a box is a sum over its axes, each least at its interval's middle, with Hessian
+    sum a a^T / slack^2 = diag(2 / half-width^2): known exactly, from a start well off the middle (and with a
+    redundant row, which moves the analytic centre: it counts in the barrier)."""
+    H = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+    h = np.array([2.0, 1.0, 1.0, 3.0])  # -1 <= x <= 2, -3 <= y <= 1
+    centre, hessian = sets._analytic_centre(H, h, np.array([1.9, 0.9]))
+    np.testing.assert_allclose(centre, [0.5, -1.0], atol=1e-9)
+    np.testing.assert_allclose(hessian, np.diag([2 / 1.5**2, 2 / 2.0**2]), rtol=1e-8)
+    # x <= 5 is redundant, yet the barrier's minimum of x is where 1/(2 - x) + 1/(5 - x) = 1/(x + 1)
+    centre, _ = sets._analytic_centre(np.vstack([H, [1.0, 0.0]]), np.append(h, 5.0), np.zeros(2))
+    x = centre[0]
+    assert 1 / (2 - x) + 1 / (5 - x) == pytest.approx(1 / (x + 1), rel=1e-8) and centre[1] == pytest.approx(-1.0, abs=1e-9)
+
+
+def test_the_chain_takes_each_row_once_nearest_normal_next():
+    """remove_redundant decides its rows in this order: every row once (a row left out would be kept unchecked,
+    one taken twice decided twice), each next the nearest normal among those left, from the first given."""
+    angles = np.radians([0.0, 180.0, 10.0, 170.0, 25.0, 95.0])
+    H = np.column_stack([np.cos(angles), np.sin(angles)])
+    np.testing.assert_array_equal(sets._chain(H, np.arange(6)), [0, 2, 4, 5, 3, 1])
+    np.testing.assert_array_equal(sets._chain(H, np.array([3, 1, 5])), [3, 1, 5])  # 170 -> 180 (10 deg) -> 95
+    assert sets._chain(H, np.array([], dtype=np.intp)).size == 0
+
+
 def test_every_row_kept_is_irredundant_under_asymmetric_limits():
     """remove_redundant's contract: every row it keeps is needed (without it some point of the rest exceeds its
     bound), here on a small set whose Y is not symmetric about its centre (so that the ray origins off the

@@ -58,6 +58,11 @@ from .io import atomic_file
 from .plant import DiscreteModel, axes_differ, discretize, perturbed, slow_model, state_noise
 
 REDUNDANCY_TOL = 1e-9  # a row is redundant if no point of the rest exceeds it by more (unit rows)
+# the analytic centre's Newton method (remove_redundant's ray origin): it converges in under ten steps on the shipped sets
+NEWTON_STEPS = 50
+NEWTON_TOL = 1e-10  # the Newton decrement squared at which the centre is taken (twice the barrier's excess over its minimum)
+NEWTON_INSIDE = 0.99  # a step goes at most this fraction of the way to the nearest row
+NEWTON_ARMIJO = 0.25  # the backtracking's sufficient decrease
 
 
 @dataclass(frozen=True)
@@ -469,9 +474,12 @@ class _Support:
         self.H, self.h, self.dim = H, h, dim
 
     def maximum(self, rows: np.ndarray) -> np.ndarray:
+        """The maxima, the costs taken in a chain of nearest directions (:func:`_chain`): each LP starts near its optimum."""
         cols = np.arange(self.dim, dtype=np.int32)
         out = np.empty(len(rows))
-        for i, c in enumerate(rows):
+        norms = np.linalg.norm(rows, axis=1, keepdims=True)
+        for i in _chain(rows / np.where(norms > 0, norms, 1.0), np.arange(len(rows))):
+            c = rows[i]
             self.highs.changeColsCost(self.dim, cols, c)
             self.highs.run()
             if self.highs.getModelStatus() != highspy.HighsModelStatus.kOptimal:
@@ -901,11 +909,17 @@ def normalise(H: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def remove_redundant(H: np.ndarray, h: np.ndarray, rays: int = 4000, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """Drop the rows of H x <= h (unit rows) that are implied by the others.
 
-    1. An interior point (Chebyshev centre, one LP).
+    1. An interior point: the analytic centre (Newton's method on the log
+       barrier, from the Chebyshev centre, one LP), with the barrier's
+       Hessian there, whose inverse is the shape of the set around it (the
+       Dikin ellipsoid; the sets are long and thin).
     2. Ray shooting: the first row a ray from an interior point crosses is
-       irredundant. Rays go along every row's normal and along random
-       directions shaped like the set (whitened by the spread of the first
-       hits, since the set is long and thin); one matrix product each.
+       irredundant. Rays go along every row's normal, along its normal in the
+       ellipsoid's metric (the ray that would meet it first were the set the
+       ellipsoid) and along random directions shaped like the ellipsoid; one
+       matrix product. On the resonant example's set this decides 674 of the
+       1704 irredundant rows, where rays shaped by the spread of the first
+       hits from the Chebyshev centre decided 91.
     3. Every other row i is decided by LPs (Clarkson's method): maximise
        a_i x with the known irredundant rows at their bounds and the
        undecided ones relaxed by 1. If the maximum does not exceed h_i, row i
@@ -917,7 +931,9 @@ def remove_redundant(H: np.ndarray, h: np.ndarray, rays: int = 4000, seed: int =
     The LPs are solved in dual form, min h.y s.t. H^T y = a_i, y >= 0, in
     one HiGHS model: it has as many rows as x has dimensions, a new a_i only
     changes the right-hand side (the last basis stays dual feasible, so the
-    dual simplex starts warm), and the maximiser x is the LP's row dual.
+    dual simplex starts warm), and the maximiser x is the LP's row dual. The
+    rows go in a chain of nearest normals (:func:`_chain`), so that the
+    next LP starts near its optimum: a third of the simplex iterations.
     An LP that fails is retried with a fresh solver; a row that still cannot
     be decided is kept (keeping a row never makes the set wrong), never dropped.
     """
@@ -925,6 +941,7 @@ def remove_redundant(H: np.ndarray, h: np.ndarray, rays: int = 4000, seed: int =
     centre, radius = _chebyshev_centre(H, h)
     if radius <= 0:
         raise RuntimeError("the constraint set has an empty interior")
+    centre, barrier = _analytic_centre(H, h, centre)
     irredundant = np.zeros(m, dtype=bool)
 
     def first_hit(origin: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -935,14 +952,10 @@ def remove_redundant(H: np.ndarray, h: np.ndarray, rays: int = 4000, seed: int =
         ok = np.isfinite(dist)
         return row[ok], origin + dist[ok, None] * directions[ok]
 
+    shape = np.linalg.inv(barrier)
     rng = np.random.default_rng(seed)
-    rows, hits = first_hit(centre, np.vstack([H, rng.normal(size=(rays, dim))]))
+    rows, _ = first_hit(centre, np.vstack([H, H @ shape, rng.normal(size=(rays, dim)) @ np.linalg.cholesky(shape).T]))
     irredundant[rows] = True
-    shape = np.linalg.cholesky(np.cov((hits - centre).T) + 1e-12 * np.eye(dim))
-    origins = [centre] + [centre + 0.7 * (hits[k] - centre) for k in rng.integers(0, len(hits), 8)]
-    for origin in origins:
-        rows, _ = first_hit(origin, rng.normal(size=(rays // 4, dim)) @ shape.T)
-        irredundant[rows] = True
 
     with _quiet_stdout():  # HiGHS prints a banner from C++ when the first instance is made
         highs = highspy.Highs()
@@ -955,7 +968,7 @@ def remove_redundant(H: np.ndarray, h: np.ndarray, rays: int = 4000, seed: int =
     highs.addRows(dim, H[0], H[0], dim * m, dims * m, np.tile(cols, dim), np.ascontiguousarray(H.T).ravel())
 
     redundant = np.zeros(m, dtype=bool)
-    for i in np.flatnonzero(~irredundant):
+    for i in _chain(H, np.flatnonzero(~irredundant)):
         while not irredundant[i] and not redundant[i]:
             highs.changeRowsBounds(dim, dims, H[i], H[i])
             highs.run()
@@ -1001,6 +1014,52 @@ def _retry_maximise(c: np.ndarray, H: np.ndarray, h: np.ndarray) -> np.ndarray |
         if res.status == 0:
             return res.x
     return None
+
+
+def _analytic_centre(H: np.ndarray, h: np.ndarray, start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The minimiser of -sum log(h - H x) (damped Newton from the interior point ``start``) and the barrier's Hessian there.
+
+    Every step stays strictly inside (a fraction of the way to the nearest row) and decreases the barrier
+    (backtracking); it stops when the Newton decrement is small. A set whose Hessian is singular (unbounded
+    along some direction) raises numpy's LinAlgError, as the Cholesky factor of a degenerate spread did before.
+    """
+    x = start
+    for _ in range(NEWTON_STEPS):
+        slack = h - H @ x
+        gradient = H.T @ (1.0 / slack)
+        hessian = (H / slack[:, None] ** 2).T @ H
+        step = -np.linalg.solve(hessian, gradient)
+        decrement = -gradient @ step  # the Newton decrement squared
+        if decrement < NEWTON_TOL:
+            break
+        rate = H @ step
+        t = min(1.0, NEWTON_INSIDE * np.min(np.where(rate > 0, slack / rate, np.inf)))
+        barrier = -np.log(slack).sum()
+        while not _barrier_below(H, h, x + t * step, barrier - NEWTON_ARMIJO * t * decrement):
+            t /= 2
+        x = x + t * step
+    slack = h - H @ x
+    return x, (H / slack[:, None] ** 2).T @ H
+
+
+def _barrier_below(H: np.ndarray, h: np.ndarray, x: np.ndarray, level: float) -> bool:
+    slack = h - H @ x
+    return bool(np.all(slack > 0) and -np.log(slack).sum() <= level)
+
+
+def _chain(H: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """``rows`` in a greedy chain from the first: each next row the one left whose (unit) normal is nearest the last's."""
+    if rows.size == 0:
+        return rows
+    normals = H[rows]
+    left = np.ones(rows.size, dtype=bool)
+    order = np.empty(rows.size, dtype=np.intp)
+    last = 0
+    for k in range(rows.size):
+        order[k], left[last] = last, False
+        if k + 1 < rows.size:
+            last = int(np.argmax(np.where(left, normals @ normals[last], -np.inf)))
+    return rows[order]
 
 
 def _chebyshev_centre(H: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, float]:
