@@ -16,6 +16,18 @@ def run(*args):
     return subprocess.run([sys.executable, "-m", "dualstage", *args], capture_output=True, text=True)
 
 
+def in_process(capsys, *args):
+    """``dualstage ARGS`` by its entry point in this process (an argparse error's exit included): (status, stderr).
+    The bad-input tests run here, not in a process of their own (a third of a second each); ``run`` keeps the
+    tests of what needs a process: the console entry, the imports an error does not make, output and signals."""
+    capsys.readouterr()
+    try:
+        status = main(list(args))
+    except SystemExit as exit:
+        status = exit.code
+    return status, capsys.readouterr().err
+
+
 SUBCOMMANDS = ["pattern", "reference", "reference-table", "figures", "sets", "set-figure", "run", "run-figures", "compare", "study", "identify", "sweep-point", "sweep-plan", "sweep-table"]
 HEAVY = ("control", "cvxpy", "numba", "matplotlib", "scipy.signal", "daqp", "rerun")
 
@@ -56,9 +68,10 @@ def test_version():
     ],
     ids=["subcommand", "controller", "config-key", "family", "family-parameter", "pattern-name"],
 )
-def test_did_you_mean(tmp_path, args, suggestion):
-    r = subprocess.run([sys.executable, "-m", "dualstage", *args], capture_output=True, text=True, cwd=tmp_path)
-    assert r.returncode == 2 and suggestion in r.stderr and len(r.stderr.strip().splitlines()) <= 3
+def test_did_you_mean(tmp_path, monkeypatch, capsys, args, suggestion):
+    monkeypatch.chdir(tmp_path)
+    status, err = in_process(capsys, *args)
+    assert status == 2 and suggestion in err and len(err.strip().splitlines()) <= 3
     assert not list(tmp_path.iterdir())
 
 
@@ -109,20 +122,20 @@ def test_named_pattern_with_override(tmp_path):
     ["x,y\n0.1,0.1\n0.1,oops\n", "x,y\n0.1,0.1\n0.3,0.1\n", "", "q\n1\n"],
     ids=["not-a-number", "out-of-range", "empty", "no-columns"],
 )
-def test_bad_pattern_exits_2_and_writes_nothing(tmp_path, content):
+def test_bad_pattern_exits_2_and_writes_nothing(tmp_path, capsys, content):
     bad = tmp_path / "bad.csv"
     bad.write_text(content)
     out = tmp_path / "ref.csv"
-    r = run("reference", "--pattern", str(bad), "--out", str(out))
-    assert r.returncode == 2
-    lines = r.stderr.strip().splitlines()
+    status, err = in_process(capsys, "reference", "--pattern", str(bad), "--out", str(out))
+    assert status == 2
+    lines = err.strip().splitlines()
     assert len(lines) == 1 and str(bad) in lines[0]
     assert not out.exists() and list(tmp_path.iterdir()) == [bad]
 
 
-def test_bad_config_value_exits_2(tmp_path):
-    r = run("pattern", "--name", "pcb", "--set", "stroke.delta=-1", "--out", str(tmp_path / "p.csv"))
-    assert r.returncode == 2 and "'stroke.delta'" in r.stderr and not (tmp_path / "p.csv").exists()
+def test_bad_config_value_exits_2(tmp_path, capsys):
+    status, err = in_process(capsys, "pattern", "--name", "pcb", "--set", "stroke.delta=-1", "--out", str(tmp_path / "p.csv"))
+    assert status == 2 and "'stroke.delta'" in err and not (tmp_path / "p.csv").exists()
 
 
 def test_reference_table(tmp_path):
@@ -181,24 +194,24 @@ def test_progress_bar_on_request(tmp_path, small_pattern):
         (["--controller", "ecg", "--set", "governor.nbar=0"], "'governor.nbar'"),
     ],
 )
-def test_run_bad_input(tmp_path, small_pattern, args, match):
+def test_run_bad_input(tmp_path, capsys, small_pattern, args, match):
     pat = tmp_path / "p.csv"
     write_csv(pat, small_pattern[:50])
     out = tmp_path / "out"
-    r = run("run", "--pattern", str(pat), "--out", str(out), *args)
-    assert r.returncode == 2 and match in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    status, err = in_process(capsys, "run", "--pattern", str(pat), "--out", str(out), *args)
+    assert status == 2 and match in err and len(err.strip().splitlines()) == 1
     assert not out.exists()
 
 
-def test_run_unwritable_output(tmp_path, small_pattern):
+def test_run_unwritable_output(tmp_path, capsys, small_pattern):
     """An output folder that cannot be created (its parent is a file) fails before any work."""
     pat = tmp_path / "p.csv"
     write_csv(pat, small_pattern[:50])
     blocker = tmp_path / "blocker"
     blocker.write_text("a file, not a folder")
-    r = run("run", "--pattern", str(pat), "--controller", "ecg", "--out", str(blocker / "sub" / "out"))
-    assert r.returncode == 2 and "cannot create output folder" in r.stderr
-    assert len(r.stderr.strip().splitlines()) == 1
+    status, err = in_process(capsys, "run", "--pattern", str(pat), "--controller", "ecg", "--out", str(blocker / "sub" / "out"))
+    assert status == 2 and "cannot create output folder" in err
+    assert len(err.strip().splitlines()) == 1
 
 
 @pytest.mark.slow

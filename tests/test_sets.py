@@ -506,13 +506,16 @@ def robust_deviation(cfg, taus) -> np.ndarray:
     vertices = sets.admissible_vertices(cfg)  # (x, v) rows
     noise = state_noise(params, rb.noise_position, rb.noise_velocity, "robust.noise_velocity")
 
-    def outputs(sys, tau, x, v):
-        """z(tau) from state x with v held: expm of the augmented system, then C x(tau) + D v."""
+    taus = np.asarray(taus, dtype=float)
+
+    def outputs(sys, x, v):
+        """z(tau) for every tau from state x (per tau, or one for all) with v held: expm of the augmented system, then C x(tau) + D v."""
         A, B, C, D = (np.asarray(getattr(sys, k), dtype=float) for k in "ABCD")
         n = A.shape[0]
-        F = scipy.linalg.expm(tau * np.block([[A, B], [np.zeros((1, n + 1))]]))
-        xt = x @ F[:n, :n].T + v[:, None] * F[:n, n]
-        return xt @ C.T + v[:, None] * D[:, 0]
+        F = scipy.linalg.expm(taus[:, None, None] * np.block([[A, B], [np.zeros((1, n + 1))]]))
+        x = np.broadcast_to(x, (len(taus), *x.shape[-2:]))
+        xt = np.einsum("tvj,tij->tvi", x, F[:, :n, :n]) + v[None, :, None] * F[:, None, :n, n]
+        return xt @ C.T + v[None, :, None] * D[:, 0]  # (tau, vertex, output)
 
     nominal = slow_stage(params)
     n = nominal.nstates
@@ -520,14 +523,13 @@ def robust_deviation(cfg, taus) -> np.ndarray:
              for fz in (-rb.damping, 0.0, rb.damping) if (fw, fz) != (0.0, 0.0)]  # fmt: skip
     worst = np.zeros(3)
     x, v = vertices[:, :n], vertices[:, n]
-    for tau in taus:
-        Gx = np.asarray(nominal.C) @ scipy.linalg.expm(tau * np.asarray(nominal.A))  # how a state error moves z(tau)
-        for true in trues:
-            z_true = outputs(true, tau, x, v)
-            err = z_true - outputs(nominal, tau, x, v)
-            for p in range(3):  # the measurement error that adds to the model error of output p
-                e = -np.sign(err[:, p])[:, None] * np.sign(Gx[p])[None, :] * noise
-                worst[p] = max(worst[p], np.abs(z_true[:, p] - outputs(nominal, tau, x + e, v)[:, p]).max())
+    Gx = np.asarray(nominal.C) @ scipy.linalg.expm(taus[:, None, None] * np.asarray(nominal.A))  # how a state error moves z(tau)
+    for true in trues:
+        z_true = outputs(true, x, v)
+        err = z_true - outputs(nominal, x, v)
+        for p in range(3):  # the measurement error that adds to the model error of output p, at each tau
+            e = -np.sign(err[:, :, p])[:, :, None] * np.sign(Gx[:, p])[:, None, :] * noise
+            worst[p] = max(worst[p], np.abs(z_true[:, :, p] - outputs(nominal, x + e, v)[:, :, p]).max())
     return worst
 
 
@@ -898,14 +900,11 @@ def test_local_margins_bound_the_excess_between_their_samples(overrides):
     vertices = sets.admissible_vertices(cfg, T)
     x, v = vertices[:, :n], vertices[:, n]
 
-    def z(tau):  # every output at tau from each vertex, the command held (augmented matrix exponential)
-        F = scipy.linalg.expm(tau * np.block([[A, B], [np.zeros((1, n + 1))]]))
-        return (x @ F[:n, :n].T + v[:, None] * F[:n, n]) @ C.T + v[:, None] * D[:, 0]
-
-    z0, zT = z(0.0), z(T)
-    dense_hi = dense_lo = np.zeros(3)
-    for tau in np.linspace(0.0, T, 20001)[1:-1]:
-        e = z(tau) - (1 - tau / T) * z0 - (tau / T) * zT
-        dense_hi, dense_lo = np.maximum(dense_hi, e.max(axis=0)), np.maximum(dense_lo, (-e).max(axis=0))
+    tau = np.linspace(0.0, T, 20001)
+    F = scipy.linalg.expm(tau[:, None, None] * np.block([[A, B], [np.zeros((1, n + 1))]]))  # the augmented exponential at each tau
+    state = np.einsum("vj,tij->tvi", x, F[:, :n, :n]) + v[None, :, None] * F[:, None, :n, n]  # (tau, vertex, state), the command held
+    z = state @ C.T + v[None, :, None] * D[:, 0]
+    e = z - (1 - tau / T)[:, None, None] * z[0] - (tau / T)[:, None, None] * z[-1]  # every output's excess over the chord, from each vertex
+    dense_hi, dense_lo = e.max(axis=(0, 1)), (-e).max(axis=(0, 1))
     assert np.all(hi >= dense_hi) and np.all(lo >= dense_lo)
     assert np.all(hi <= dense_hi * 1.02 + 1e-15) and np.all(lo <= dense_lo * 1.02 + 1e-15)
