@@ -233,10 +233,10 @@ def test_more_points_per_interval_shrink_the_margin(small_cfg):
     assert np.all(m2 <= m1) and m2[1] < 0.5 * m1[1]
 
 
-def test_block_end_rows_are_in_the_set(small_cfg):
+def test_block_end_rows_are_in_the_set(small_cfg, aset):
     """The left-limit rows at block ends are constrained: a set built without them contains no point that breaks
     them either (they are implied here), and with them every sampled point keeps them (test above)."""
-    with_rows = sets.admissible_set(small_cfg)
+    with_rows = aset  # the module's set of small_cfg (built with them)
     q = small_cfg.sets.intersample_points
     original = sets.constraint_points
     try:
@@ -339,6 +339,28 @@ RESONANT = "config/examples/resonant_stage.yaml"
 def resonant_cfg():
     """The shipped example (x: 4th order with a 25 Hz, zeta 0.05 mode; y: 6 Hz second order), a short horizon."""
     return load_config(RESONANT, overrides={"governor.nbar": 4})
+
+
+@pytest.mark.parametrize("nbar", [0, 3])
+def test_start_maps_give_the_state_at_every_sub_interval_start(resonant_cfg, nbar):
+    """The admitted-states bound's starts (x, v) from theta: at t = k T_p + s T_p / q, k < N, s < q (q = 4 points
+    per T_p on the 4th-order axis), the servo's state from x with the first command held (x-bar_1 + rho, or rho
+    alone without a register), by an independent matrix exponential of the continuous model."""
+    cfg = resonant_cfg  # _start_maps takes the horizon apart
+    q, N = cfg.sets.intersample_points, cfg.timing.N
+    sys = slow_stage(cfg.plant.slow)
+    n = sys.nstates
+    starts = sets._start_maps(cfg, 0, nbar)
+    assert q == 4 and starts.shape == (N * q, n + 1, n + nbar + 1)
+    big = np.zeros((n + 1, n + 1))
+    big[:n, :n], big[:n, n:] = sys.A, sys.B
+    theta = np.random.default_rng(4).normal(size=n + nbar + 1)
+    v = theta[-1] + (theta[n] if nbar else 0.0)
+    for k in range(N):
+        for s in range(q):
+            F = scipy.linalg.expm(big * (k + s / q) * cfg.timing.Tp)
+            want = np.append(F[:n, :n] @ theta[:n] + F[:n, n] * v, v)
+            np.testing.assert_allclose(starts[k * q + s] @ theta, want, rtol=1e-9, atol=1e-12)
 
 
 def test_local_bound_fails_for_the_resonant_axis_and_the_admitted_bound_is_used(resonant_cfg):
