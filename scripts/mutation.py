@@ -30,11 +30,14 @@ lines on the unmutated source: a map from each line of the module to those
 tests is made once per source and test files (``coverage run`` with a
 context per test and per fixture, ``scripts/mutation_coverage.py``; a
 module- or session-scoped fixture's lines count for every test that uses it)
-and kept in ``results/mutation/{module}.lines.json``. A line run at import or
-collection (a ``def`` and its defaults, a module constant, a class body)
-selects the whole part; a line of a numba-compiled function (which coverage
-cannot see) selects the tests that run its callers; a mutant no test
-executes survives without a run. ``--test MODULE --full`` runs the whole
+and kept in ``results/mutation/{module}.lines.json``. A function's header (a
+``def``, its defaults and decorators) selects the tests that run the
+function's first statement; a module constant, the tests that run the lines
+that read it (the whole part if another module or a test file names it);
+another line run at import or collection (a class body) selects the whole
+part; a line of a numba-compiled function (which coverage cannot see)
+selects the tests that run its callers; a mutant no test executes survives
+without a run. ``--test MODULE --full`` runs the whole
 command (benchmarks/bench_mutation.py compares the two). The admissible sets the tests build are kept in a pytest cache
 of the mutation runs (``results/mutation/pytest_cache``, keyed by the source of
 the modules that compute them, as ``tests/conftest.py`` does), so a mutant of
@@ -321,12 +324,31 @@ def changed_lines(before: str, after: str) -> set[int]:
     return out
 
 
+def first_statement(f: ast.FunctionDef) -> ast.stmt:
+    """A function's first statement after its docstring (coverage never records a docstring as run)."""
+    doc = isinstance(f.body[0], ast.Expr) and isinstance(f.body[0].value, ast.Constant) and isinstance(f.body[0].value.value, str)
+    return f.body[1] if doc and len(f.body) > 1 else f.body[0]
+
+
 def reached_lines(source: str, changed: set[int], module: str) -> set[int] | None:
     """The lines whose execution runs the changed lines: their whole statements (a multi-line one, a compound
     statement's header with its decorators), and for a line in a numba-compiled function, which coverage
     cannot see, the statements that call that function. None if such a function is called from another module.
+
+    Two kinds of line run at import have a narrower reach. A function's header (its decorators, defaults and
+    docstring) acts only when the function is called: its first statement stands for it. A module constant
+    (a top-level assignment to plain names) acts only where the module reads it: the lines that read it stand
+    for it; None if another module of the package or one of the module's test files names it.
     """
     tree = ast.parse(source)
+    functions = [f for f in ast.walk(tree) if isinstance(f, (ast.FunctionDef, ast.AsyncFunctionDef))]
+    constants = {}  # line -> the names a top-level assignment on it binds
+    for node in tree.body:
+        targets = node.targets if isinstance(node, ast.Assign) else [node.target] if isinstance(node, ast.AnnAssign) else []
+        if targets and all(isinstance(t, ast.Name) for t in targets):
+            constants.update(dict.fromkeys(range(node.lineno, node.end_lineno + 1), [t.id for t in targets]))
+    fast, slow = MODULES[module]
+    tests = [(ROOT / f).read_text() for f in sorted({*fast, *slow, "tests/conftest.py"})]
     spans = []
     for node in ast.walk(tree):
         if isinstance(node, ast.stmt):
@@ -349,6 +371,16 @@ def reached_lines(source: str, changed: set[int], module: str) -> set[int] | Non
             if any(re.search(rf"\b{kernel.name}\b", text) for text in others):
                 return None
             todo += [n.lineno for n in ast.walk(tree) if getattr(n, "id", getattr(n, "attr", None)) == kernel.name and not kernel.lineno <= n.lineno <= kernel.end_lineno]
+            continue
+        header = next((f for f in functions if min([f.lineno] + [d.lineno for d in f.decorator_list]) <= line < first_statement(f).lineno), None)
+        if header is not None:
+            todo.append(first_statement(header).lineno)
+            continue
+        names = constants.get(line)
+        if names is not None:
+            if any(re.search(rf"\b{name}\b", text) for name in names for text in others + tests):
+                return None
+            todo += [n.lineno for n in ast.walk(tree) if isinstance(n, ast.Name) and n.id in names and isinstance(n.ctx, ast.Load)]
             continue
         inside = [(b - a, a, b) for a, b in spans if a <= line <= b]
         _, a, b = min(inside, default=(0, line, line))

@@ -169,3 +169,43 @@ def test_verdicts_of_another_source_are_neither_exported_nor_adopted(session, ve
     record = json.loads(path.read_text())
     path.write_text(json.dumps({**record, "source_sha256": "0" * 64}))
     assert mutation.adopt(session("second", 1), MODULE) == 0
+
+
+SOURCE = '''import numba
+
+LIMIT_Q7 = 3
+SHARED_Q7 = LIMIT_Q7 + 1
+
+
+def scale_q7(x, k=LIMIT_Q7):
+    """A docstring, never recorded as run."""
+    y = x * k
+    return y
+
+
+@numba.njit
+def kernel_q7(x):
+    return x + SHARED_Q7
+
+
+def caller_q7(x):
+    return kernel_q7(x)
+
+
+ROBUST_SAMPLES = 5
+'''
+
+
+def test_a_header_or_a_constant_reaches_only_what_uses_it():
+    """select's lines for a mutant run at import: a function's header (defaults, decorators) by its first
+    statement after the docstring; a module constant by the lines that read it, through another constant and a
+    compiled kernel to the kernel's caller; a constant a test file names (sets' tests read ROBUST_SAMPLES): the
+    whole part (None), as any other line run at import."""
+    line = {text: i + 1 for i, text in enumerate(SOURCE.splitlines())}
+    body, caller = line["    y = x * k"], line["    return kernel_q7(x)"]
+    assert mutation.reached_lines(SOURCE, {line["def scale_q7(x, k=LIMIT_Q7):"]}, "sets") == {body}
+    assert mutation.reached_lines(SOURCE, {line['    """A docstring, never recorded as run."""']}, "sets") == {body}
+    assert mutation.reached_lines(SOURCE, {line["LIMIT_Q7 = 3"]}, "sets") == {body, caller}
+    assert mutation.reached_lines(SOURCE, {line["@numba.njit"]}, "sets") == {caller}
+    assert mutation.reached_lines(SOURCE, {line["ROBUST_SAMPLES = 5"]}, "sets") is None
+    assert mutation.reached_lines(SOURCE, {line["    return y"]}, "sets") == {line["    return y"]}
