@@ -9,6 +9,8 @@ block and rho once it runs out.
 from __future__ import annotations
 
 import dataclasses
+import json
+import re
 
 import numpy as np
 import pytest
@@ -724,6 +726,30 @@ def test_the_analytic_centre_of_a_box_is_its_middle():
     centre, _ = sets._analytic_centre(np.vstack([H, [1.0, 0.0]]), np.append(h, 5.0), np.zeros(2))
     x = centre[0]
     assert 1 / (2 - x) + 1 / (5 - x) == pytest.approx(1 / (x + 1), rel=1e-8) and centre[1] == pytest.approx(-1.0, abs=1e-9)
+
+
+def test_an_empty_set_or_slice_is_reported_as_empty():
+    """An empty set (here 0.5 <= x <= 0) has no interior, and a plane that misses a cube (z = 5 + x / 10, no row
+    of it parallel to the plane) gives an empty slice: the callers' own messages, not an infeasible LP's."""
+    import types
+
+    with pytest.raises(RuntimeError, match="empty interior"):
+        sets.remove_redundant(np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]]), np.array([0.0, -0.5, 1.0, 1.0]))
+    cube = types.SimpleNamespace(H=np.vstack([np.eye(3), -np.eye(3)]), h=np.ones(6))
+    axes = np.array([[1.0, 0.0], [0.0, 1.0], [0.1, 0.0]])
+    with pytest.raises(ValueError, match="the slice is empty"):
+        sets.slice_polygon(cube, np.array([0.0, 0.0, 5.0]), axes)
+    corners = sets.slice_polygon(cube, np.array([0.0, 0.0, 0.95]), axes)  # z <= 1 cuts x at 0.5
+    np.testing.assert_allclose(corners[np.lexsort(corners.T)], [[-1, -1], [0.5, -1], [-1, 1], [0.5, 1]], atol=1e-12)
+
+
+def test_the_signature_is_16_hex_digits_of_the_parameters(cfg):
+    """A set's signature names its artifact in a sweep's shared folder (sets/sig-SIGNATURE.npz) and is stored in
+    it: 16 hexadecimal digits, the same for the same parameters, another for any other value."""
+    params = sets.set_params(cfg)
+    signature = sets.params_signature(params)
+    assert re.fullmatch(r"[0-9a-f]{16}", signature) and sets.params_signature(json.loads(json.dumps(params))) == signature
+    assert sets.params_signature({**params, "governor.nbar": params["governor.nbar"] + 1}) != signature
 
 
 def test_the_chain_takes_each_row_once_nearest_normal_next():

@@ -1063,12 +1063,16 @@ def _chain(H: np.ndarray, rows: np.ndarray) -> np.ndarray:
 
 
 def _chebyshev_centre(H: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, float]:
-    """The centre and radius of the largest ball in {x : H x <= h} (unit rows)."""
+    """The centre and radius of the largest ball in {x : H x <= h} (unit rows).
+
+    The radius is free: an empty set has a negative one (the point nearest to meeting every row), so the
+    callers' ``radius <= 0`` reports an empty set as it reports a flat one, rather than an infeasible LP.
+    """
     m, dim = H.shape
     c = np.zeros(dim + 1)
     c[-1] = -1.0
     A = np.hstack([H, np.ones((m, 1))])
-    res = scipy.optimize.linprog(c, A_ub=A, b_ub=h, bounds=[(None, None)] * dim + [(0, None)], method="highs")
+    res = scipy.optimize.linprog(c, A_ub=A, b_ub=h, bounds=(None, None), method="highs")
     if res.status != 0:
         raise RuntimeError(f"Chebyshev centre LP failed: {res.message}")
     return res.x[:dim], float(res.x[-1])
