@@ -944,18 +944,16 @@ def remove_redundant(H: np.ndarray, h: np.ndarray, rays: int = 4000, seed: int =
     centre, barrier = _analytic_centre(H, h, centre)
     irredundant = np.zeros(m, dtype=bool)
 
-    def first_hit(origin: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def first_hit(origin: np.ndarray, directions: np.ndarray) -> np.ndarray:
+        """The row each ray from ``origin`` crosses first (rays that cross none are left out)."""
         rate = H @ directions.T  # (m, k)
         with np.errstate(divide="ignore", invalid="ignore"):
             t = np.where(rate > 1e-12, (h - H @ origin)[:, None] / rate, np.inf)
-        row, dist = np.argmin(t, axis=0), t.min(axis=0)
-        ok = np.isfinite(dist)
-        return row[ok], origin + dist[ok, None] * directions[ok]
+        return np.argmin(t, axis=0)[np.isfinite(t.min(axis=0))]
 
     shape = np.linalg.inv(barrier)
     rng = np.random.default_rng(seed)
-    rows, _ = first_hit(centre, np.vstack([H, H @ shape, rng.normal(size=(rays, dim)) @ np.linalg.cholesky(shape).T]))
-    irredundant[rows] = True
+    irredundant[first_hit(centre, np.vstack([H, H @ shape, rng.normal(size=(rays, dim)) @ np.linalg.cholesky(shape).T]))] = True
 
     with _quiet_stdout():  # HiGHS prints a banner from C++ when the first instance is made
         highs = highspy.Highs()
@@ -982,7 +980,7 @@ def remove_redundant(H: np.ndarray, h: np.ndarray, rays: int = 4000, seed: int =
             if H[i] @ x <= h[i] + REDUNDANCY_TOL:
                 redundant[i] = True
                 break
-            j, _ = first_hit(centre, (x - centre)[None, :])
+            j = first_hit(centre, (x - centre)[None, :])
             j = int(j[0]) if j.size else i
             if irredundant[j]:  # no progress (a near tie at x, rounding): the same LP would come back; keep i
                 irredundant[i] = True
