@@ -752,6 +752,22 @@ def test_the_signature_is_16_hex_digits_of_the_parameters(cfg):
     assert sets.params_signature({**params, "governor.nbar": params["governor.nbar"] + 1}) != signature
 
 
+def test_an_unbounded_set_keeps_its_rows_and_ends():
+    """remove_redundant on sets without an analytic centre: a half-strip (x <= 0, |y| <= 1, whose barrier falls
+    without bound as x -> -inf) and a strip that contains a line (|y| <= 1, a singular barrier Hessian), each
+    with a redundant y <= 2: the rays start from the Chebyshev centre instead, and the same rows come out."""
+    half_strip = np.array([[1.0, 0.0], [0.0, 1.0], [0.0, -1.0], [0.0, 1.0]]), np.array([0.0, 1.0, 1.0, 2.0])
+    H, h = sets.remove_redundant(*half_strip)
+    np.testing.assert_array_equal(H, half_strip[0][:3])
+    np.testing.assert_array_equal(h, half_strip[1][:3])
+    centre, _ = sets._analytic_centre(half_strip[0][:3], half_strip[1][:3], np.array([-1.0, 0.0]))
+    np.testing.assert_array_equal(centre, [-1.0, 0.0])  # Newton does not converge: the start
+    line = np.array([[0.0, 1.0], [0.0, -1.0], [0.0, 1.0]]), np.array([1.0, 1.0, 2.0])
+    H, h = sets.remove_redundant(*line)
+    np.testing.assert_array_equal(H, line[0][:2])
+    np.testing.assert_array_equal(h, [1.0, 1.0])
+
+
 def test_the_chain_takes_each_row_once_nearest_normal_next():
     """remove_redundant decides its rows in this order: every row once (a row left out would be kept unchecked,
     one taken twice decided twice), each next the nearest normal among those left, from the first given."""
