@@ -32,8 +32,9 @@ context per test and per fixture, ``scripts/mutation_coverage.py``; a
 module- or session-scoped fixture's lines count for every test that uses it)
 and kept in ``results/mutation/{module}.lines.json``. A function's header (a
 ``def``, its defaults and decorators) selects the tests that run the
-function's first statement; a module constant, the tests that run the lines
-that read it (the whole part if another module or a test file names it);
+function's first line run; a module constant, the tests that run the lines
+that read it (both for inert values only, and the whole part for a constant
+another module, a test file or a ``global`` names: :func:`reached_lines`);
 another line run at import or collection (a class body) selects the whole
 part; a line of a numba-compiled function (which coverage cannot see)
 selects the tests that run its callers; a mutant no test executes survives
@@ -324,10 +325,20 @@ def changed_lines(before: str, after: str) -> set[int]:
     return out
 
 
-def first_statement(f: ast.FunctionDef) -> ast.stmt:
-    """A function's first statement after its docstring (coverage never records a docstring as run)."""
+def first_statement(f: ast.FunctionDef | ast.AsyncFunctionDef) -> ast.stmt:
+    """A function's first statement after its docstring."""
     doc = isinstance(f.body[0], ast.Expr) and isinstance(f.body[0].value, ast.Constant) and isinstance(f.body[0].value.value, str)
     return f.body[1] if doc and len(f.body) > 1 else f.body[0]
+
+
+INERT = (ast.Constant, ast.Name, ast.Attribute, ast.UnaryOp, ast.BinOp, ast.BoolOp, ast.Compare, ast.Tuple, ast.List,
+         ast.Set, ast.Dict, ast.expr_context, ast.operator, ast.unaryop, ast.boolop, ast.cmpop)  # fmt: skip
+
+
+def inert(node: ast.AST) -> bool:
+    """Whether an expression only makes a value at import: literals, names and attributes read, and operators on
+    them (no call, which could act there). Its one way to act is an error, which fails every test that imports it."""
+    return all(isinstance(n, INERT) for n in ast.walk(node))
 
 
 def reached_lines(source: str, changed: set[int], module: str) -> set[int] | None:
@@ -335,20 +346,28 @@ def reached_lines(source: str, changed: set[int], module: str) -> set[int] | Non
     statement's header with its decorators), and for a line in a numba-compiled function, which coverage
     cannot see, the statements that call that function. None if such a function is called from another module.
 
-    Two kinds of line run at import have a narrower reach. A function's header (its decorators, defaults and
-    docstring) acts only when the function is called: its first statement stands for it. A module constant
-    (a top-level assignment to plain names) acts only where the module reads it: the lines that read it stand
-    for it; None if another module of the package or one of the module's test files names it.
+    Two kinds of line run at import have a narrower reach when their values are inert (:func:`inert`; a call
+    could act at import: those keep the whole part, None). A function's header (its decorators,
+    defaults and docstring) acts only when the function is called: its first line that coverage records as
+    run stands for it (None if it has none). A module constant (a top-level assignment to plain names) acts
+    only where the module reads it: the lines that read it stand for it; None if another module of the
+    package, a test file or a ``global`` statement names it.
     """
+    from coverage.parser import PythonParser
+
     tree = ast.parse(source)
+    parser = PythonParser(text=source)
+    parser.parse_source()
+    executable = parser.statements  # the first line of every statement coverage can record as run
     functions = [f for f in ast.walk(tree) if isinstance(f, (ast.FunctionDef, ast.AsyncFunctionDef))]
-    constants = {}  # line -> the names a top-level assignment on it binds
+    rebound = {name for node in ast.walk(tree) if isinstance(node, ast.Global) for name in node.names}
+    constants = {}  # line -> the names a top-level assignment of an inert value on it binds (None: another value)
     for node in tree.body:
         targets = node.targets if isinstance(node, ast.Assign) else [node.target] if isinstance(node, ast.AnnAssign) else []
         if targets and all(isinstance(t, ast.Name) for t in targets):
-            constants.update(dict.fromkeys(range(node.lineno, node.end_lineno + 1), [t.id for t in targets]))
-    fast, slow = MODULES[module]
-    tests = [(ROOT / f).read_text() for f in sorted({*fast, *slow, "tests/conftest.py"})]
+            names = [t.id for t in targets] if inert(node.value) and not rebound & {t.id for t in targets} else None
+            constants.update(dict.fromkeys(range(node.lineno, node.end_lineno + 1), names))
+    tests = [p.read_text() for p in sorted((ROOT / "tests").glob("*.py"))]  # a test file may import another's helpers
     spans = []
     for node in ast.walk(tree):
         if isinstance(node, ast.stmt):
@@ -360,27 +379,30 @@ def reached_lines(source: str, changed: set[int], module: str) -> set[int] | Non
         if isinstance(f, ast.FunctionDef) and any("jit" in ast.unparse(d) for d in f.decorator_list)
     ]  # fmt: skip
     others = [p.read_text() for p in (ROOT / "src" / "dualstage").rglob("*.py") if p.resolve() != source_path(module).resolve()]
-    out, todo, seen = set(), sorted(changed), set()
+    out, todo, seen = set(), [(line, False) for line in sorted(changed)], set()
     while todo:
-        line = todo.pop()
-        if line in seen:
+        line, own = todo.pop()  # own: the line's own statement, even if it is a header (a function's first line run)
+        if (line, own) in seen:
             continue
-        seen.add(line)
+        seen.add((line, own))
         kernel = next((f for f in compiled if f.body[0].lineno <= line <= f.end_lineno), None)
         if kernel is not None:
             if any(re.search(rf"\b{kernel.name}\b", text) for text in others):
                 return None
-            todo += [n.lineno for n in ast.walk(tree) if getattr(n, "id", getattr(n, "attr", None)) == kernel.name and not kernel.lineno <= n.lineno <= kernel.end_lineno]
+            todo += [(n.lineno, False) for n in ast.walk(tree) if getattr(n, "id", getattr(n, "attr", None)) == kernel.name and not kernel.lineno <= n.lineno <= kernel.end_lineno]
             continue
-        header = next((f for f in functions if min([f.lineno] + [d.lineno for d in f.decorator_list]) <= line < first_statement(f).lineno), None)
+        header = None if own else next((f for f in functions if min([f.lineno] + [d.lineno for d in f.decorator_list]) <= line < first_statement(f).lineno), None)
         if header is not None:
-            todo.append(first_statement(header).lineno)
-            continue
-        names = constants.get(line)
-        if names is not None:
-            if any(re.search(rf"\b{name}\b", text) for name in names for text in others + tests):
+            run = [n for n in executable if first_statement(header).lineno <= n <= header.end_lineno]
+            if not run or not all(inert(d) for d in [*header.args.defaults, *header.args.kw_defaults] if d is not None):
                 return None
-            todo += [n.lineno for n in ast.walk(tree) if isinstance(n, ast.Name) and n.id in names and isinstance(n.ctx, ast.Load)]
+            todo.append((min(run), True))
+            continue
+        if not own and line in constants:
+            names = constants[line]
+            if names is None or any(re.search(rf"\b{name}\b", text) for name in names for text in others + tests):
+                return None
+            todo += [(n.lineno, False) for n in ast.walk(tree) if isinstance(n, ast.Name) and n.id in names and isinstance(n.ctx, ast.Load)]
             continue
         inside = [(b - a, a, b) for a, b in spans if a <= line <= b]
         _, a, b = min(inside, default=(0, line, line))

@@ -171,41 +171,62 @@ def test_verdicts_of_another_source_are_neither_exported_nor_adopted(session, ve
     assert mutation.adopt(session("second", 1), MODULE) == 0
 
 
-SOURCE = '''import numba
+def made_up(text: str) -> str:
+    """Names of a made-up module, spelt with $ here: reached_lines looks a constant's name up in the test files."""
+    return text.replace("$", "_Q7")
 
-LIMIT_Q7 = 3
-SHARED_Q7 = LIMIT_Q7 + 1
+
+SOURCE = made_up('''import numba
+
+LIMIT$ = 3
+SHARED$ = LIMIT$ + 1
+CALLED$ = len("abc")
 
 
-def scale_q7(x, k=LIMIT_Q7):
+def scale$(x, k=LIMIT$):
     """A docstring, never recorded as run."""
+    global COUNT$
     y = x * k
     return y
 
 
+def nested$(k=2):
+    def inner():
+        return k
+
+    return inner
+
+
 @numba.njit
-def kernel_q7(x):
-    return x + SHARED_Q7
+def kernel$(x):
+    return x + SHARED$
 
 
-def caller_q7(x):
-    return kernel_q7(x)
+def caller$(x):
+    return kernel$(x)
 
 
 ROBUST_SAMPLES = 5
-'''
+''')
 
 
 def test_a_header_or_a_constant_reaches_only_what_uses_it():
-    """select's lines for a mutant run at import: a function's header (defaults, decorators) by its first
-    statement after the docstring; a module constant by the lines that read it, through another constant and a
-    compiled kernel to the kernel's caller; a constant a test file names (sets' tests read ROBUST_SAMPLES): the
-    whole part (None), as any other line run at import."""
+    """select's lines for a mutant run at import. A function's header (defaults, decorators, docstring): the
+    first line after it that coverage records as run (not a docstring, not a ``global``; a nested ``def`` line,
+    not the nested body). A module constant: the lines that read it, through another constant and a compiled
+    kernel to the kernel's caller. The whole part (None) for a constant a test file names (sets' tests read
+    ROBUST_SAMPLES) and for one whose value is a call (it could act at import)."""
     line = {text: i + 1 for i, text in enumerate(SOURCE.splitlines())}
-    body, caller = line["    y = x * k"], line["    return kernel_q7(x)"]
-    assert mutation.reached_lines(SOURCE, {line["def scale_q7(x, k=LIMIT_Q7):"]}, "sets") == {body}
-    assert mutation.reached_lines(SOURCE, {line['    """A docstring, never recorded as run."""']}, "sets") == {body}
-    assert mutation.reached_lines(SOURCE, {line["LIMIT_Q7 = 3"]}, "sets") == {body, caller}
-    assert mutation.reached_lines(SOURCE, {line["@numba.njit"]}, "sets") == {caller}
-    assert mutation.reached_lines(SOURCE, {line["ROBUST_SAMPLES = 5"]}, "sets") is None
-    assert mutation.reached_lines(SOURCE, {line["    return y"]}, "sets") == {line["    return y"]}
+
+    def reached(text):
+        return mutation.reached_lines(SOURCE, {line[made_up(text)]}, "sets")
+
+    body, caller, inner = line["    y = x * k"], line[made_up("    return kernel$(x)")], line["    def inner():"]
+    assert reached("def scale$(x, k=LIMIT$):") == {body}
+    assert reached('    """A docstring, never recorded as run."""') == {body}
+    assert reached("def nested$(k=2):") == {inner}
+    assert reached("LIMIT$ = 3") == {body, caller}
+    assert reached("@numba.njit") == {caller}
+    assert reached("ROBUST_SAMPLES = 5") is None
+    assert reached("CALLED$ = len(\"abc\")") is None
+    assert reached("    return y") == {line["    return y"]}
