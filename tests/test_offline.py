@@ -448,3 +448,91 @@ def test_compression_passes_scan_every_interval_from_the_first(planned_cfg, reso
         c, K, removed = calls_of_pass[-1]
         assert not removed and c == K - 1  # the pass went to the last interval
         assert any(r for _, _, r in calls_of_pass) == (n < len(passes) - 1)  # only the last pass removed nothing
+
+
+def test_cut_starts_an_interval_only_when_the_points_would_not_fit():
+    """cut (the optimistic schedule's boundaries): points wanted no later than the current interval stay in it
+    while they fit one box (spread at most span on each axis) and number fewer than M; a wider spread, M points
+    or a later want start a new one (empty intervals up to the wanted one)."""
+    from dualstage.controllers.offline import cut
+
+    pts = np.column_stack([np.full(5, 0.1), 0.1 + 1e-3 * np.arange(5)])  # 1 mm apart on y
+    now = np.zeros(5, dtype=np.int64)
+    np.testing.assert_array_equal(cut(pts, now, 10, 4.5e-3), [0, 5])  # 4 mm spread: one box
+    np.testing.assert_array_equal(cut(pts, now, 10, 2.5e-3), [0, 3, 5])  # point 3 would make it 3 mm
+    np.testing.assert_array_equal(cut(pts, now, 2, 1.0), [0, 2, 4, 5])  # at most M = 2 a box
+    np.testing.assert_array_equal(cut(pts, np.array([0, 0, 2, 2, 2]), 10, 1.0), [0, 2, 2, 5])  # wanted in interval 2
+
+
+def test_plan_times_each_phase_from_its_own_start(cfg, resources, short_problem, monkeypatch):
+    """Plan.seconds: each phase's time is the difference of the clock at its end and its start. A fake
+    perf_counter (one unit a call, started far from 0) makes it deterministic: every phase non-negative, and
+    together no longer than the whole call."""
+    import itertools
+    import time
+
+    points, reference = short_problem
+    planner = Planner(cfg, [resources.admissible_set(0, a) for a in range(2)], Params())
+    clock = itertools.count(10**6)
+    monkeypatch.setattr(time, "perf_counter", lambda: float(next(clock)))
+    start = time.perf_counter()
+    plan = planner.plan(points[:10], initial_state(reference))
+    total = time.perf_counter() - start
+    assert set(plan.seconds) == {"grow", "compress", "final"}
+    assert all(0 <= s for s in plan.seconds.values()) and sum(plan.seconds.values()) <= total
+
+
+@pytest.fixture(scope="module")
+def interval_plan(cfg, resources, short_problem):
+    """(planner, points, plan): the optimistic start's plan of the 40 points, a schedule of intervals whose ticks
+    (interval_ticks) are also a valid schedule of ticks: every point within box_half_width < delta - verify of
+    the slow stage at every tick of its interval. Tests copy it (dataclasses.replace) before changing it."""
+    points, reference = short_problem
+    planner = Planner(cfg, [resources.admissible_set(0, a) for a in range(2)], Params())
+    return planner, points, planner.plan(points, initial_state(reference))
+
+
+def test_shifting_the_tail_by_zero_ticks_keeps_every_tick(interval_plan):
+    """_shift_tail(d = 0): every tick scaled by (last - 0) / last, rounded up, is the tick it was; the tail's LP
+    at those ticks is feasible (the plan's own commands machine them), so the re-planned tail keeps them all."""
+    planner, points, plan = interval_plan
+    p = dataclasses.replace(plan, rounds=dict(plan.rounds))
+    assert planner._shift_tail(points, p, 0, 0, planner.params.window)
+    np.testing.assert_array_equal(p.ticks, plan.ticks)
+    assert p.rounds["compress"] == plan.rounds["compress"] + 1
+
+
+def test_a_clipped_tail_is_first_replanned_at_its_own_ticks(cfg, resources, interval_plan):
+    """_trim_tail's re-plan of a clipped tail tries d = 0 first (then 1, 2, 4 ... M ticks later): a plan whose
+    slow stage is moved off its points at the last interval's start (its boundary state, 5 cm out) is clipped,
+    and re-planning the tail at the very same ticks is feasible, so it is unclipped with no tick moved, in one
+    solve."""
+    _, points, plan = interval_plan
+    planner = Planner(cfg, [resources.admissible_set(0, a) for a in range(2)], Params(compress=False))
+    p = dataclasses.replace(plan, rounds=dict(plan.rounds), x=plan.x.copy())
+    p.x[:, -2, 0] += 0.05
+    assert planner._clipped(points, p, 0)
+    planner._trim_tail(points, p, 2 * planner.params.window + 1)
+    assert not planner._clipped(points, p, 0)
+    np.testing.assert_array_equal(p.ticks, plan.ticks)
+    assert p.rounds["compress"] == plan.rounds["compress"] + 1
+
+
+def test_lp_rows_are_the_instants_and_the_points_inside_each_sub_step(cfg, resources):
+    """AxisLP's rows, in order: the dynamics, Y at the N + 1 instants of every interval, Y at the set's points
+    strictly inside every T_p sub-step (offset_maps without its first and last maps, the sub-step's ends: rows of
+    the instants already, with the same command, which would only be copied), two box rows an instant, the
+    terminal set's rows."""
+    from dualstage.controllers.offline import AxisLP
+    from dualstage.sets import offset_maps
+
+    lp = AxisLP(cfg, resources.admissible_set(0, 0), 0)
+    Gx, Gv = offset_maps(cfg, 0)
+    assert len(lp.inner) == len(Gx) - 2
+    for (gx, gv), s in zip(lp.inner, range(1, len(Gx) - 1)):
+        np.testing.assert_array_equal(gx, Gx[s])
+        np.testing.assert_array_equal(gv, Gv[s])
+    K, N, n, p = 3, lp.N, lp.n, lp.C.shape[0]
+    h, box_row, term_row = lp._model(K)
+    assert box_row == K * N * n + K * (N + 1) * p + (len(Gx) - 2) * K * N * p
+    assert term_row == box_row + 2 * K * (N + 1) and h.getNumRow() == term_row + len(lp.T_h)
