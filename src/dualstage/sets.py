@@ -63,6 +63,7 @@ NEWTON_STEPS = 50
 NEWTON_TOL = 1e-10  # the Newton decrement squared at which the centre is taken (twice the barrier's excess over its minimum)
 NEWTON_INSIDE = 0.99  # a step goes at most this fraction of the way to the nearest row
 NEWTON_ARMIJO = 0.25  # the backtracking's sufficient decrease
+RAY_CHUNK = 512  # remove_redundant's rays per matrix product: (m, 512) arrays, 15 MB each at m = 3050
 EIGEN_RTOL = 1e-12  # curvatures of the barrier this far below its largest are taken as flat (unbounded directions)
 NEWTON_HALVINGS = 60  # a step this many times halved (by 1e-18) that still does not decrease the barrier: give up
 
@@ -947,11 +948,15 @@ def remove_redundant(H: np.ndarray, h: np.ndarray, rays: int = 4000, seed: int =
     irredundant = np.zeros(m, dtype=bool)
 
     def first_hit(origin: np.ndarray, directions: np.ndarray) -> np.ndarray:
-        """The row each ray from ``origin`` crosses first (rays that cross none are left out)."""
-        rate = H @ directions.T  # (m, k)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = np.where(rate > 1e-12, (h - H @ origin)[:, None] / rate, np.inf)
-        return np.argmin(t, axis=0)[np.isfinite(t.min(axis=0))]
+        """The row each ray from ``origin`` crosses first (rays that cross none are left out), RAY_CHUNK rays at a
+        time: an (m, rays) array of 2 m + 4000 rays would take gigabytes at m = 7500 (nbar = 80)."""
+        slack, rows = h - H @ origin, []
+        for k in range(0, len(directions), RAY_CHUNK):
+            rate = H @ directions[k : k + RAY_CHUNK].T  # (m, chunk)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t = np.where(rate > 1e-12, slack[:, None] / rate, np.inf)
+            rows.append(np.argmin(t, axis=0)[np.isfinite(t.min(axis=0))])
+        return np.concatenate(rows)
 
     # the ellipsoid's shape and a square root of it, by the Hessian's eigenvectors: a pseudo-inverse, since an
     # unbounded set's barrier can be flat along a direction (a line in the set), where no ray meets a row anyway
