@@ -536,3 +536,87 @@ def test_lp_rows_are_the_instants_and_the_points_inside_each_sub_step(cfg, resou
     h, box_row, term_row = lp._model(K)
     assert box_row == K * N * n + K * (N + 1) * p + (len(Gx) - 2) * K * N * p
     assert term_row == box_row + 2 * K * (N + 1) and h.getNumRow() == term_row + len(lp.T_h)
+
+
+def test_plan_counts_every_lp_solve_of_each_phase(cfg, resources, short_problem):
+    """Plan.rounds: the LP solves (both axes) of each phase, from zero: without a warm start, every solve of the
+    growing, every splice compression tests, and the one whole-pattern solve of the final check, so together they
+    are the planner's _solve calls."""
+    points, reference = short_problem
+    planner = Planner(cfg, [resources.admissible_set(0, a) for a in range(2)], Params())
+    calls, solve = [], planner._solve
+
+    def counted(*args, **kwargs):
+        calls.append(1)
+        return solve(*args, **kwargs)
+
+    splices, splice = [], planner._splice
+    planner._solve = counted
+    planner._splice = lambda *args: splices.append(1) or splice(*args)
+    plan = planner.plan(points[:10], initial_state(reference))
+    assert splices and plan.rounds["compress"] == len(splices) and plan.rounds["final"] == 1
+    assert sum(plan.rounds.values()) == len(calls)
+
+
+def test_growing_stops_after_exactly_max_rounds_solves(cfg, resources, short_problem):
+    """_grow solves at most max_rounds times: a schedule that needs n solves to grow is planned with max_rounds = n
+    and refused with max_rounds = n - 1 (one solve short)."""
+    points, reference = short_problem
+    sets = [resources.admissible_set(0, a) for a in range(2)]
+    n = Planner(cfg, sets, Params(compress=False)).plan(points[:10], initial_state(reference)).rounds["grow"]
+    assert n >= 2  # the optimistic schedule needs splitting
+    assert Planner(cfg, sets, Params(max_rounds=n, compress=False)).plan(points[:10], initial_state(reference)).rounds["grow"] == n
+    with pytest.raises(RuntimeError, match=rf"no feasible schedule after {n - 1} rounds"):
+        Planner(cfg, sets, Params(max_rounds=n - 1, compress=False)).plan(points[:10], initial_state(reference))
+
+
+def test_removing_an_interval_scales_the_window_ticks_by_l_minus_one_over_l(interval_plan, monkeypatch):
+    """_remove's window LP: the window's L intervals become L - 1, each tick t (counted from the window's start)
+    becomes ceil(t (L - 1) / L), kept one a tick at most, in order. The LP is recorded (and refused: the plan
+    stays as it was) to see the ticks it is asked for, from the plan's own interval ticks."""
+    planner, points, plan = interval_plan
+    M, w, K = planner.cfg.timing.M, planner.params.window, plan.u.shape[1]
+    p = dataclasses.replace(plan, rounds=dict(plan.rounds))
+    asked = []
+    monkeypatch.setattr(planner, "_solve", lambda pts, x0, J, x_end=None, at=None: asked.append((J, at)))  # None: refused
+    assert not planner._remove(points, p, 0, w)
+    L = min(K, w + 1)
+    assert L >= 2 and len(asked) == 1 and len(asked[0][0]) == L
+    rel = plan.ticks[: plan.J[L]]
+    want, prev = [], 0
+    for t in rel.tolist():
+        prev = max(prev + 1, (t * (L - 1) + L - 1) // L)
+        want.append(prev)
+    k, m, targets = asked[0][1]
+    np.testing.assert_array_equal(k * M + m, want)
+    np.testing.assert_array_equal(targets, points[: plan.J[L]])
+    np.testing.assert_array_equal(p.ticks, plan.ticks)
+    assert p.rounds["compress"] == plan.rounds["compress"] + 1
+
+
+def test_a_warm_start_is_timed_from_its_own_start(cfg, resources, short_problem, monkeypatch):
+    """Plan.seconds["warm"]: the warm-start run's time, the clock at its end minus the clock at its start. A fake
+    perf_counter (one unit a call, started far from 0) and a run that takes 100 units (the real run, made before,
+    returned with the clock moved on) make it deterministic: 101 units, within the whole call."""
+    import time
+
+    points, reference = short_problem
+    ctrl = make("offline", "offline", Params(warm_start=("ecg_track",), starts=("greedy",)), cfg, resources)
+    problem = Problem(points=points, reference=reference, x0=initial_state(reference))
+    run = ctrl.warm_run(problem, "ecg_track", "greedy")
+    now = [10.0**6]
+
+    def clock():
+        now[0] += 1
+        return now[0]
+
+    def warm_run(*args):
+        now[0] += 100
+        return run
+
+    monkeypatch.setattr(time, "perf_counter", clock)
+    monkeypatch.setattr(ctrl, "warm_run", warm_run)
+    start = time.perf_counter()
+    plan = ctrl.plan(problem)
+    total = time.perf_counter() - start
+    assert plan.start == "ecg_track greedy" and plan.seconds["warm"] == 101.0 <= total
