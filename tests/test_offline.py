@@ -620,3 +620,17 @@ def test_a_warm_start_is_timed_from_its_own_start(cfg, resources, short_problem,
     plan = ctrl.plan(problem)
     total = time.perf_counter() - start
     assert plan.start == "ecg_track greedy" and plan.seconds["warm"] == 101.0 <= total
+
+
+def test_the_last_point_keeping_its_tick_resets_every_point_before_it_that_would_collide(cfg, resources):
+    """unclipped: a point is taken on the first tick (no earlier than given) with it in reach at that tick and the
+    one before; if that would delay the last point, the last keeps its given tick, and so does every point before
+    it whose shifted tick would collide, down to the first. Here point 0 (given tick 1) is in reach from tick 5,
+    point 1 (given tick 2) from tick 6: point 1 keeps tick 2, so point 0, at 5, collides and keeps tick 1; with
+    point 1 given tick 9 nothing is delayed and point 0 keeps its shift to 5."""
+    planner = Planner(cfg, [resources.admissible_set(0, a) for a in range(2)], Params())
+    far = 10 * planner.tick_half
+    P = np.r_[np.zeros((4, 2)), np.full((8, 2), far)]
+    points = np.full((2, 2), far)
+    np.testing.assert_array_equal(planner.unclipped(points, P, np.array([1, 2])), [1, 2])
+    np.testing.assert_array_equal(planner.unclipped(points, P, np.array([1, 9])), [5, 9])
