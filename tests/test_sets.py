@@ -768,6 +768,16 @@ def test_an_unbounded_set_keeps_its_rows_and_ends():
     np.testing.assert_array_equal(h, [1.0, 1.0])
 
 
+def test_a_steady_state_margin_inside_the_position_margin_names_that_margin():
+    """V' must lie inside the tightened Y: a steady_state_margin at or below the inter-sample position margin is
+    the one-line error naming the key and that margin (the position's, not the velocity's 47 times larger one)."""
+    cfg = load_config(overrides={"sets.intersample": "tightened", "sets.steady_state_margin": 1e-6})
+    lo_m, hi_m = sets.intersample_margins(cfg)
+    assert hi_m[1] > 10 * max(lo_m[0], hi_m[0])
+    with pytest.raises(sets.InputError, match=rf"'sets\.steady_state_margin': must exceed the inter-sample position margin {max(lo_m[0], hi_m[0]):.3g} m "):
+        sets.bounds_at_instants(cfg)
+
+
 def test_the_chain_takes_each_row_once_nearest_normal_next():
     """remove_redundant decides its rows in this order: every row once (a row left out would be kept unchecked,
     one taken twice decided twice), each next the nearest normal among those left, from the first given."""
