@@ -367,7 +367,7 @@ def short_problem(cfg, small_pattern):
     return points, minimal_motion_reference(points, cfg.stroke.half_width)
 
 
-@pytest.mark.parametrize("warm_start", [("ecg_track",), ()], ids=["ecg_track", "optimistic"])
+@pytest.mark.parametrize("warm_start", [pytest.param(("ecg_track",), marks=pytest.mark.slow), ()], ids=["ecg_track", "optimistic"])
 def test_a_short_pattern_is_planned_within_the_limits_and_no_slower_than_its_starts(warm_start, planned_cfg, resources, short_problem):
     """Fast: on 40 points, from the tracking ECG's planned and greedy runs and from the optimistic schedule, every
     candidate plan checked by exact re-simulation (check_plan); the plan machined in planned mode completes within
