@@ -634,3 +634,59 @@ def test_the_last_point_keeping_its_tick_resets_every_point_before_it_that_would
     points = np.full((2, 2), far)
     np.testing.assert_array_equal(planner.unclipped(points, P, np.array([1, 2])), [1, 2])
     np.testing.assert_array_equal(planner.unclipped(points, P, np.array([1, 9])), [5, 9])
+
+
+def test_a_splice_is_tested_on_window_intervals_either_side_of_its_merges(interval_plan, monkeypatch):
+    """_splice's window LP (_compress's docstring): ``w`` intervals either side of the merged pairs (fewer at the
+    plan's ends), the merged boundaries taken out, from the plan's state at the window's start to exactly its
+    state at the window's end, or to the terminal set (no end state) when the window reaches the plan's last
+    interval. The LP is recorded (and refused: the plan stays as it was) to see the window it is asked for."""
+    planner, points, plan = interval_plan
+    K = plan.u.shape[1]
+    assert K == len(plan.J) - 1 >= 8
+    asked = []
+    monkeypatch.setattr(planner, "_solve", lambda pts, x0, J, x_end=None, at=None: asked.append((x0, J, x_end)))  # None: refused
+    # (w, batch, the window's first and last boundary): clipped at the start, inside, two merges, ending at t_K
+    cases = [(4, [1], 0, 7), (2, [1], 0, 5), (2, [3], 1, 7), (2, [1, 3], 0, 7), (2, [K - 4], K - 6, K), (1, [K - 3], K - 4, K)]
+    for w, batch, a, b in cases:
+        p = dataclasses.replace(plan, rounds=dict(plan.rounds))
+        assert not planner._splice(points, p, batch, w)
+        x0, J, x_end = asked[-1]
+        np.testing.assert_array_equal(J, np.delete(plan.J[a : b + 1], np.asarray(batch) + 1 - a))
+        np.testing.assert_array_equal(x0, plan.x[:, a])
+        if b == K:
+            assert x_end is None  # the end of the run: the terminal set, not the plan's last state
+        else:
+            np.testing.assert_array_equal(x_end, plan.x[:, b])
+        np.testing.assert_array_equal(p.J, plan.J)
+        assert p.rounds["compress"] == plan.rounds["compress"] + 1
+    assert len(asked) == len(cases)
+
+
+def test_positions_are_the_slow_stage_at_every_tick_up_to_the_plans_end(interval_plan):
+    """Planner.positions: the slow stage's positions at ticks 0..KM of a plan's commands, the exact T_f response
+    from each interval's boundary state; the last row, tick KM (where a point on the last interval's last tick
+    is machined, and checked by unclipped and _clipped), is the plan's end, its state at t_K."""
+    planner, _, plan = interval_plan
+    tick, M, K = TickModel(planner.cfg), planner.cfg.timing.M, plan.u.shape[1]
+    P = planner.positions(plan.x, plan.u)
+    assert P.shape == (K * M + 1, 2)
+    for k in range(K):
+        states = tick.ticks(plan.x[:, k], plan.u[:, k])
+        np.testing.assert_allclose(P[k * M : (k + 1) * M + 1], states[:, :, 0], rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(P[-1], plan.y[:, -1])
+
+
+def test_plan_ticks_counts_its_lp_solves_and_one_final_check(cfg, resources, interval_plan):
+    """Plan.rounds of a schedule of ticks (plan_ticks, here of the interval plan's own commands and ticks): no
+    growing, every LP solve (the removals and the tail's) counted as compression, and the final phase one exact
+    re-simulation (check_ticks), as the final check of a schedule of intervals counts one."""
+    _, points, start = interval_plan
+    planner = Planner(cfg, [resources.admissible_set(0, a) for a in range(2)], Params(window=2))
+    solves, checks = [], []
+    solve, check = planner._solve, planner.check_ticks
+    planner._solve = lambda *args, **kwargs: solves.append(1) or solve(*args, **kwargs)
+    planner.check_ticks = lambda *args: checks.append(1) or check(*args)
+    plan = planner.plan_ticks(points, start.x[:, 0], start.u, start.ticks)
+    assert len(solves) > 0 and len(checks) == 1
+    assert plan.rounds == {"grow": 0, "compress": len(solves), "final": 1}
