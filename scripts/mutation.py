@@ -619,8 +619,9 @@ def run(
     if not db.exists() and not execute:
         raise SystemExit(f"mutation.py: {db}: no session to report on (run the module first)")
     if not db.exists():
-        if test(module) != 0:  # on the unmutated source: a failing baseline would count every mutant killed
-            raise SystemExit(f"mutation.py: the tests of {module} fail without a mutant; fix them first")
+        # the baseline: on the unmutated source every test must pass (a failing one would count every mutant
+        # killed); the line map is made by running them all and stops if one fails, so it is the baseline
+        line_map(module)
         subprocess.run([BIN / "cosmic-ray", "init", cfg, db], check=True, cwd=ROOT)
         subprocess.run([BIN / "cr-filter-operators", db, cfg], check=True, cwd=ROOT)
         subprocess.run([BIN / "cr-filter-pragma", db], check=True, cwd=ROOT)

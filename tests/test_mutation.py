@@ -230,3 +230,16 @@ def test_a_header_or_a_constant_reaches_only_what_uses_it():
     assert reached("ROBUST_SAMPLES = 5") is None
     assert reached("CALLED$ = len(\"abc\")") is None
     assert reached("    return y") == {line["    return y"]}
+
+
+def test_a_failing_test_stops_the_run_before_a_session_is_made(tmp_path, monkeypatch):
+    """The baseline: a test that fails on the unmutated source would count every mutant killed. Making the line map
+    runs every test (under coverage) and stops there, before cosmic-ray's session exists."""
+    failing = tmp_path / "test_fails.py"
+    failing.write_text("def test_fails():\n    assert False\n")
+    monkeypatch.setattr(mutation, "OUT", tmp_path / "out")
+    mutation.OUT.mkdir()
+    monkeypatch.setitem(mutation.MODULES, MODULE, ([str(failing)], []))
+    with pytest.raises(SystemExit, match="fast tests of controllers/base fail under coverage"):
+        mutation.run(MODULE)
+    assert not list(mutation.OUT.glob("*.sqlite"))
