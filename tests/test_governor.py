@@ -175,6 +175,8 @@ class Shadow:
 
 
 @pytest.mark.slow
+# Clarabel may stop at "inaccurate" on these flat QPs: the reference path takes such an answer only if it meets the rows
+@pytest.mark.filterwarnings("ignore:Solution may be inaccurate:UserWarning")
 def test_fast_and_reference_paths_agree(cfg, resources, small_pattern, small_reference):
     """On every QP of a run (72 steps), both paths reach the same optimum, and the compiled step's QP data is eq. (17)'s.
 
