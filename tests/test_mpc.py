@@ -274,12 +274,8 @@ def test_controllers_of_one_resources_build_each_model_once(cfg, request, monkey
     import dualstage.controllers.mpc as mpc
     from conftest import cached_resources
 
-    import dualstage.sets
-
     built, build = [], mpc.mpc_model
     monkeypatch.setattr(mpc, "mpc_model", lambda *a, **k: built.append(a[1]) or build(*a, **k))
-    # what is counted is the builds, not their rows: the redundant rows kept (an equivalent QP) save 3 s a build
-    monkeypatch.setattr(dualstage.sets, "remove_redundant", lambda G, g: (G, g))
     params, other = Params(horizon=3), Params(horizon=3, rate_weight=0.02)
     shared = cached_resources(cfg, request)
     first, second = (make("mpc", "mpc", params, cfg, shared) for _ in range(2))
