@@ -9,7 +9,7 @@ import pytest
 
 from dualstage.controllers import make
 from dualstage.controllers.base import Problem
-from dualstage.controllers.offline import Params, Planner, interval_ticks, split, stroke_boxes, tick_intervals
+from dualstage.controllers.offline import Params, Plan, Planner, interval_ticks, split, stroke_boxes, tick_intervals
 from dualstage.metrics import lower_bound
 from dualstage.simulate import TickModel, initial_state, simulate
 from test_simulate import check_on_fine_grid
@@ -663,6 +663,22 @@ def test_a_splice_is_tested_on_window_intervals_either_side_of_its_merges(interv
     assert len(asked) == len(cases)
 
 
+def test_compression_batches_every_other_pair_among_the_next_window_intervals(cfg, resources, monkeypatch):
+    """_compress's batches (its docstring): from interval k, the merges (c, c + 1) among the next ``window``
+    intervals that do not overlap, c = k, k + 2, ... (a pair taken, the next candidate is c + 2), halved while the
+    window LP refuses them, then the same from k + 1. Six intervals of one point each, all at one place (every pair
+    mergeable), window 4, every splice refused (recorded, no LP solved): the batches are known by hand."""
+    planner = Planner(cfg, [resources.admissible_set(0, a) for a in range(2)], Params(window=4))
+    K, M = 6, cfg.timing.M
+    points = np.full((K, 2), 0.1)
+    plan = Plan(np.arange(K + 1), np.zeros((2, K)), np.zeros((2, K + 1, 2)), np.arange(K) * M + 1, {"grow": 0, "compress": 0, "final": 0})
+    asked = []
+    monkeypatch.setattr(planner, "_splice", lambda pts, p, batch, w: asked.append(list(batch)) or False)  # refused
+    planner._compress(points, plan)
+    assert asked == [[0, 2], [0], [1, 3], [1], [2, 4], [2], [3], [4]]
+    np.testing.assert_array_equal(plan.J, np.arange(K + 1))
+
+
 def test_positions_are_the_slow_stage_at_every_tick_up_to_the_plans_end(interval_plan):
     """Planner.positions: the slow stage's positions at ticks 0..KM of a plan's commands, the exact T_f response
     from each interval's boundary state; the last row, tick KM (where a point on the last interval's last tick
@@ -690,3 +706,17 @@ def test_plan_ticks_counts_its_lp_solves_and_one_final_check(cfg, resources, int
     plan = planner.plan_ticks(points, start.x[:, 0], start.u, start.ticks)
     assert len(solves) > 0 and len(checks) == 1
     assert plan.rounds == {"grow": 0, "compress": len(solves), "final": 1}
+
+
+def test_removing_stops_after_exactly_max_rounds_solves(cfg, resources, interval_plan):
+    """plan_ticks' removals solve at most max_rounds times (as _grow does): from the interval plan's own commands and
+    ticks, the removal passes end after exactly max_rounds = 1, 2, 3 window LPs (counted where the tail's trim
+    starts), so the cap binds at each."""
+    _, points, start = interval_plan
+    sets = [resources.admissible_set(0, a) for a in range(2)]
+    for n in (1, 2, 3):
+        planner = Planner(cfg, sets, Params(window=2, max_rounds=n))
+        at_trim, trim = [], planner._trim_tail
+        planner._trim_tail = lambda pts, plan, L: at_trim.append(plan.rounds["compress"]) or trim(pts, plan, L)
+        planner.plan_ticks(points, start.x[:, 0], start.u, start.ticks)
+        assert at_trim == [n]
