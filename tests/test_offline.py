@@ -720,3 +720,81 @@ def test_removing_stops_after_exactly_max_rounds_solves(cfg, resources, interval
         planner._trim_tail = lambda pts, plan, L: at_trim.append(plan.rounds["compress"]) or trim(pts, plan, L)
         planner.plan_ticks(points, start.x[:, 0], start.u, start.ticks)
         assert at_trim == [n]
+
+
+def test_a_clipped_tail_tries_every_power_of_two_ticks_later_then_m(cfg, resources, interval_plan, monkeypatch):
+    """_trim_tail's unclipped re-plan: the last point d = 0, 1, 2, 4, ... 2**floor(log2 M) ticks later, then M, the
+    first shift the tail's LP accepts. M = 500 here is not a power of two, so 256 and M are two shifts. The LP is
+    recorded (the last point's asked tick) and refuses every shift but those of 256 ticks or more (an answer of
+    zeros of the right shapes): the tail is moved 256 ticks, not M; refusing all, every shift is tried once."""
+    _, points, plan = interval_plan
+    planner = Planner(cfg, [resources.admissible_set(0, a) for a in range(2)], Params(compress=False))
+    M, L = cfg.timing.M, 2 * planner.params.window + 1
+    last = plan.ticks[-1] - max(0, plan.u.shape[1] - L) * M  # counted from the tail's first interval, as the LP's
+    top = 2 ** int(np.log2(M))
+    assert top < M  # not a power of two: the largest power below M is a shift of its own
+    powers = [2**i for i in range(int(np.log2(M)) + 1)]  # 1, 2, 4, ... top
+    for accept, shifts in ((top, [0, *powers]), (None, [0, *powers, M])):
+        p = dataclasses.replace(plan, rounds=dict(plan.rounds), x=plan.x.copy())
+        p.x[:, -2, 0] += 0.05  # the slow stage 5 cm off at the last interval's start: clipped (as in the test above)
+        assert planner._clipped(points, p, 0)
+        asked = []
+
+        def solve(pts, x0, J, x_end=None, at=None):
+            k, m, _ = at
+            asked.append(int(k[-1] * M + m[-1] - last))
+            if accept is None or asked[-1] < accept:
+                return None
+            K = len(J) - 1
+            return np.zeros((2, K)), np.zeros((2, K + 1, plan.x.shape[2])), np.zeros(K)
+
+        monkeypatch.setattr(planner, "_solve", solve)
+        planner._trim_tail(points, p, L)
+        assert asked == shifts
+        assert p.rounds["compress"] == plan.rounds["compress"] + len(shifts)
+        assert p.ticks[-1] == plan.ticks[-1] + (top if accept else 0)
+
+
+def test_shifting_the_tail_earlier_asks_the_lp_only_if_the_last_point_moves(cfg, resources, monkeypatch):
+    """_shift_tail(d > 0): the ticks scaled by (last - d) / last, rounded up and kept one a tick at most; if that
+    leaves the last point where it was (a tail of consecutive ticks: one a tick at most keeps it there) the
+    shift is refused with no LP; otherwise the LP is asked for the scaled ticks, wherever the last point lands
+    (after, or on, the former tick of the point before it), also when it is the tail's only point. The LP is
+    recorded and refuses."""
+    planner = Planner(cfg, [resources.admissible_set(0, a) for a in range(2)], Params())
+    M = cfg.timing.M
+    # (ticks, d, the ticks asked for, or None: refused without a solve)
+    cases = [([1, 5, 10], 1, [1, 5, 9]), ([1, 5, 6], 2, [1, 4, 5]), ([10], 1, [9]), ([1, 2, 3], 1, None), ([1, 2, 3, 40], 4, [1, 2, 3, 36])]
+    for ticks, d, want in cases:
+        ticks = np.array(ticks, dtype=np.int64)
+        plan = Plan(tick_intervals(ticks, 1, M), np.zeros((2, 1)), np.zeros((2, 2, 2)), ticks, {"grow": 0, "compress": 0, "final": 0})
+        points = np.full((len(ticks), 2), 0.1)
+        asked = []
+        monkeypatch.setattr(planner, "_solve", lambda pts, x0, J, x_end=None, at=None: asked.append(at[0] * M + at[1]))  # None: refused
+        assert not planner._shift_tail(points, plan, 0, d, 0)
+        if want is None:
+            assert asked == [] and plan.rounds["compress"] == 0
+        else:
+            assert len(asked) == 1 and plan.rounds["compress"] == 1
+            np.testing.assert_array_equal(asked[0], want)
+        np.testing.assert_array_equal(plan.ticks, ticks)
+
+
+def test_plan_ticks_times_its_phases_from_the_calls_start(cfg, resources, interval_plan, monkeypatch):
+    """Plan.seconds of a schedule of ticks: grow (the setup: boundary states, unclipped ticks) and compress (the
+    removals and the tail's trim) both from the clock at the call's start, final (the exact re-simulation) from
+    compression's end, with a fake perf_counter (one unit a call, started far from 0): every phase non-negative,
+    compress no shorter than the setup it includes, and compress and final together within the whole call."""
+    import itertools
+    import time
+
+    _, points, start = interval_plan
+    planner = Planner(cfg, [resources.admissible_set(0, a) for a in range(2)], Params(window=2))
+    clock = itertools.count(10**6)
+    monkeypatch.setattr(time, "perf_counter", lambda: float(next(clock)))
+    begin = time.perf_counter()
+    plan = planner.plan_ticks(points, start.x[:, 0], start.u, start.ticks)
+    total = time.perf_counter() - begin
+    assert set(plan.seconds) == {"grow", "compress", "final"}
+    assert all(0 <= s for s in plan.seconds.values())
+    assert plan.seconds["grow"] <= plan.seconds["compress"] and plan.seconds["compress"] + plan.seconds["final"] <= total
