@@ -578,6 +578,15 @@ def test_robust_margin_covers_every_instant_of_the_step():
     assert start[2] == pytest.approx(dense[2], rel=1e-12) and start[2] > robust_deviation(cfg, [cfg.timing.Ts / sets.ROBUST_SAMPLES])[2]
 
 
+def test_the_hold_margin_is_nothing_without_the_robust_option(cfg):
+    """robust_position_margin, the index predictor's hysteresis (StrokeRule.hold): 0 without the robust option (the
+    nominal plan keeps no point beyond its reach), and with it the robust margin of the position (both axes share
+    the default's model)."""
+    assert not cfg.robust.active and sets.robust_position_margin(cfg) == 0.0
+    robust = load_config(overrides={"robust.natural_frequency": 0.1, "robust.damping": 0.1, "robust.noise_position": 2e-5})
+    assert robust.robust.active and sets.robust_position_margin(robust) == sets.robust_margins(robust)[0] > 0
+
+
 def test_the_fallback_lp_returns_the_maximiser_or_nothing():
     """remove_redundant's second solver: max c.x over H x <= h, the point itself; None when there is no maximum."""
     H, h = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, -1.0]]), np.array([1.0, 2.0, 0.0])
@@ -728,6 +737,41 @@ def test_the_analytic_centre_of_a_box_is_its_middle():
     assert 1 / (2 - x) + 1 / (5 - x) == pytest.approx(1 / (x + 1), rel=1e-8) and centre[1] == pytest.approx(-1.0, abs=1e-9)
 
 
+def test_the_analytic_centre_backtracks_and_still_ends_at_the_centre(monkeypatch):
+    """On a long, thin polygon (10 rows, nearly all across its short side, as the sets are long and thin), from its
+    Chebyshev centre (remove_redundant's start) a Newton step is too long and is shortened (the barrier's sufficient
+    decrease refused at least once). The point returned is still the analytic centre: pure Newton steps from it
+    (to the barrier's gradient at rounding) move it by at most what the stopping rule allows (Newton decrement
+    lambda < 1e-5: within lambda / (1 - lambda) in the barrier's local norm), far from the start; with the
+    barrier's Hessian there."""
+    rng = np.random.default_rng(271)
+    H = rng.normal(size=(10, 2)) * [1.0, 30.0]
+    H /= np.linalg.norm(H, axis=1, keepdims=True)
+    h = rng.uniform(0.1, 1.0, 10)
+    start, radius = sets._chebyshev_centre(H, h)
+    refused = []
+    below = sets._barrier_below
+
+    def spy(*args):
+        refused.append(not below(*args))
+        return not refused[-1]
+
+    monkeypatch.setattr(sets, "_barrier_below", spy)
+    centre, hessian = sets._analytic_centre(H, h, start)
+    assert any(refused)
+
+    def barrier_hessian(x):
+        return (H / (h - H @ x)[:, None] ** 2).T @ H
+
+    x = centre
+    for _ in range(6):
+        x = x - np.linalg.solve(barrier_hessian(x), H.T @ (1.0 / (h - H @ x)))
+    assert np.all(h - H @ x > 0) and np.linalg.norm(H.T @ (1.0 / (h - H @ x))) < 1e-9 * np.sum(1.0 / (h - H @ x))
+    d = centre - x
+    assert np.sqrt(d @ barrier_hessian(x) @ d) <= 1.1e-5 and np.linalg.norm(centre - start) > 10 * radius
+    np.testing.assert_allclose(hessian, barrier_hessian(centre), rtol=1e-12)
+
+
 def test_an_empty_set_or_slice_is_reported_as_empty():
     """An empty set (here 0.5 <= x <= 0) has no interior, and a plane that misses a cube (z = 5 + x / 10, no row
     of it parallel to the plane) gives an empty slice: the callers' own messages, not an infeasible LP's."""
@@ -801,6 +845,26 @@ def test_every_row_kept_is_irredundant_under_asymmetric_limits():
         others = np.delete(np.arange(aset.rows_after), i)
         best = scipy.optimize.linprog(-aset.H[i], A_ub=aset.H[others], b_ub=aset.h[others], bounds=(None, None), method="highs")
         assert best.status == 3 or -best.fun > aset.h[i] + 1e-9, f"row {i} is implied by the others"
+
+
+def test_the_build_times_add_up_within_the_clock_s_advance(monkeypatch):
+    """AdmissibleSet.timings (printed by `dualstage sets`, stored in the artifact, a sweep's set seconds): the margins,
+    the recursion and the redundancy removal each take a positive time, and the total is their sum, within the
+    clock's advance over the whole call (a fake clock, each reading 1.5 s after the last)."""
+    import types
+
+    readings = []
+
+    def perf_counter():
+        readings.append(100.0 + 1.5 * len(readings))
+        return readings[-1]
+
+    monkeypatch.setattr(sets, "time", types.SimpleNamespace(perf_counter=perf_counter))
+    cfg = load_config(overrides={"governor.nbar": 2, "timing.N": 2, "sets.intersample": "paper"})
+    t = sets.admissible_set(cfg).timings
+    assert min(t["margins_s"], t["recursion_s"], t["redundancy_s"]) > 0
+    assert t["total_s"] == pytest.approx(t["margins_s"] + t["recursion_s"] + t["redundancy_s"], rel=1e-12)
+    assert t["total_s"] <= readings[-1] - readings[0]
 
 
 def test_the_default_axis_is_x(resonant_cfg):
@@ -882,6 +946,35 @@ def test_admitted_margins_cover_both_sides_under_asymmetric_limits():
     assert not np.allclose(lo_m, hi_m)  # the sides differ here: each must be its own
 
 
+def test_admitted_margins_are_the_excess_on_their_grid_plus_a_remainder_of_its_spacing():
+    """admitted_margins(grid) = the largest excess over the chord at tau_j = j T / grid, j = 1..grid - 1, over every
+    sub-interval start of the first T_s (the proof's E_ij), plus K (T / grid)^2 / 8 with K of the model and those
+    starts alone: with the excess computed here (matrix exponential, LPs over the unshrunk set at each start of
+    _start_maps), what is left at grid 2 (T / 2) is positive and 4 times what is left at grid 4 (T / 4, T / 2, 3 T / 4)."""
+    cfg = load_config(RESONANT, overrides={"governor.nbar": 2, "limits.velocity": [-0.08, 0.12]})  # the set above's
+    base = sets.unshrunk_set(cfg, 0, 2)
+    starts = sets._start_maps(cfg, 0, base.nbar)
+    sys = slow_stage(cfg.plant.slow)
+    A, B, C, D = (np.asarray(getattr(sys, k), dtype=float) for k in "ABCD")
+    n = A.shape[0]
+    T = cfg.timing.Tp / cfg.sets.intersample_points
+
+    def z_map(tau):  # z(tau) = M (x, v), from expm of the augmented system
+        F = scipy.linalg.expm(tau * np.block([[A, B], [np.zeros((1, n + 1))]]))
+        return C @ F[:n] + np.hstack([np.zeros((3, n)), D])
+
+    support = sets._Support(base.H, base.h)  # checked against maxima known by hand above
+    left = {}
+    for grid in (2, 4):
+        taus = np.arange(1, grid) * T / grid
+        excess = np.array([z_map(tau) - (1 - tau / T) * z_map(0.0) - (tau / T) * z_map(T) for tau in taus])  # (point, p, n + 1)
+        rows = np.einsum("jpi,kid->kjpd", excess, starts).reshape(-1, base.dim)
+        worst = support.maximum(np.vstack([-rows, rows])).reshape(2, -1, 3).max(axis=1)  # lower side, upper side
+        left[grid] = np.array(sets.admitted_margins(cfg, 0, grid=grid)) - np.maximum(worst, 0.0)
+    assert np.all(left[2] > 0)
+    np.testing.assert_allclose(left[2], 4 * left[4], rtol=1e-6, atol=1e-10)
+
+
 def test_a_slice_is_the_polygon_of_the_cut_counter_clockwise():
     """slice_polygon (the slice figure's): the cut of a cube-with-a-corner-off {|theta_i| <= 1, theta_0 + theta_1 <= 1.5}
     through (0, 0, 0.5) along its first two coordinates is the square with that corner cut, vertices counter-clockwise;
@@ -899,6 +992,22 @@ def test_a_slice_is_the_polygon_of_the_cut_counter_clockwise():
     np.testing.assert_allclose(np.roll(poly, -start, axis=0), want, atol=1e-9)  # this order is counter-clockwise
     with pytest.raises((ValueError, RuntimeError), match="empty"):  # (a plane past a face: that row alone is empty)
         sets.slice_polygon(cube, np.array([0.0, 0.0, 2.0]), axes)
+
+
+def test_a_slice_that_just_misses_or_only_touches_the_set_is_empty():
+    """slice_polygon on the cube |theta_i| <= 1: a plane just past its top (z = 1.2 + x / 10 meets it nowhere, but
+    only just: the slice's Chebyshev radius is -0.5, not below -1) and one that touches it along an edge only (the
+    points (1 - s, y, 1 + s): s = 0, a segment without interior) are both the empty slice, refused with that
+    message rather than handed to the half-space intersection."""
+    import types
+
+    cube = types.SimpleNamespace(H=np.vstack([np.eye(3), -np.eye(3)]), h=np.ones(6))
+    tilted = np.array([[1.0, 0.0], [0.0, 1.0], [0.1, 0.0]])
+    assert sets._chebyshev_centre(*sets.normalise(cube.H @ tilted, cube.h - cube.H @ [0.0, 0.0, 1.2]))[1] == pytest.approx(-0.5)
+    with pytest.raises(ValueError, match="the slice is empty"):
+        sets.slice_polygon(cube, np.array([0.0, 0.0, 1.2]), tilted)
+    with pytest.raises(ValueError, match="the slice is empty"):
+        sets.slice_polygon(cube, np.array([1.0, 0.0, 1.0]), np.array([[-1.0, 0.0], [0.0, 1.0], [1.0, 0.0]]))
 
 
 def test_quiet_stdout_silences_file_descriptor_1_for_the_moment_only(capfd):
