@@ -798,3 +798,30 @@ def test_plan_ticks_times_its_phases_from_the_calls_start(cfg, resources, interv
     assert set(plan.seconds) == {"grow", "compress", "final"}
     assert all(0 <= s for s in plan.seconds.values())
     assert plan.seconds["grow"] <= plan.seconds["compress"] and plan.seconds["compress"] + plan.seconds["final"] <= total
+
+
+def test_a_warm_run_cut_before_the_last_point_is_skipped_not_a_start(cfg, resources, short_problem, monkeypatch):
+    """OfflinePlanner.plan: a warm-start run that did not machine every point (here cut at a simulation.time_limit_s
+    of one T_s, the real runs) is no start: each is recorded in ``skipped`` with its count and the time limit, and
+    neither its schedule nor its ticks are planned from; with no start left, the plan is the optimistic schedule's.
+    The planner is recorded (its plans stand-ins: only which calls plan() makes is checked)."""
+    points, reference = short_problem
+    cut = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, time_limit_s=cfg.timing.Ts))
+    ctrl = make("offline", "offline", Params(warm_start=("ecg_track",)), cut, resources)
+    problem = Problem(points=points, reference=reference, x0=initial_state(reference))
+    done = {mode: len(ctrl.warm_run(problem, "ecg_track", mode).machined["j"]) for mode in ("planned", "greedy")}
+    assert all(0 < n < len(points) for n in done.values())
+    asked = []
+
+    def record(method):
+        def stand_in(*args):
+            asked.append((method, len(args)))
+            return Plan(np.array([0, len(points)]), np.zeros((2, 1)), np.zeros((2, 2, 2)), np.arange(len(points)) + 1, {}, {})
+
+        monkeypatch.setattr(ctrl.planner, method, stand_in)
+
+    record("plan"), record("plan_ticks")
+    plan = ctrl.plan(problem)
+    assert ctrl.skipped == [f"ecg_track {mode}: {done[mode]} of {len(points)} points in {cfg.timing.Ts:g} s" for mode in ("planned", "greedy")]
+    assert asked == [("plan", 2)]  # points and x0 alone: the optimistic schedule
+    assert ctrl.candidates == [plan] and plan.start == ""
