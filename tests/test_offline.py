@@ -825,3 +825,57 @@ def test_a_warm_run_cut_before_the_last_point_is_skipped_not_a_start(cfg, resour
     assert ctrl.skipped == [f"ecg_track {mode}: {done[mode]} of {len(points)} points in {cfg.timing.Ts:g} s" for mode in ("planned", "greedy")]
     assert asked == [("plan", 2)]  # points and x0 alone: the optimistic schedule
     assert ctrl.candidates == [plan] and plan.start == ""
+
+
+def test_removing_an_interval_is_refused_without_a_solve_if_the_last_point_would_leave_the_window(cfg, resources, monkeypatch):
+    """_remove: the window's ticks scaled by (L - 1) / L, rounded up and kept one a tick at most, must all fit the
+    L - 1 intervals left, ticks up to (L - 1) M; the last point (the ticks only grow) decides. Consecutive ticks at
+    the window's end scale onto one tick, so the last is pushed one tick past the window: refused with no LP,
+    though the first fits. Two points ending a tick earlier fit, and the LP (recorded, accepting: an answer of
+    zeros of the right shapes) is asked for them and spliced."""
+    planner = Planner(cfg, [resources.admissible_set(0, a) for a in range(2)], Params())
+    M = cfg.timing.M
+    # (ticks, K = L, the ticks asked for, or None: refused without a solve)
+    cases = [([2 * M - 1, 2 * M], 2, None), ([3 * M - 1, 3 * M], 3, None), ([2 * M - 2, 2 * M], 2, [M - 1, M])]
+    for ticks, K, want in cases:
+        ticks = np.array(ticks, dtype=np.int64)
+        plan = Plan(tick_intervals(ticks, K, M), np.zeros((2, K)), np.zeros((2, K + 1, 2)), ticks, {"grow": 0, "compress": 0, "final": 0})
+        points = np.full((len(ticks), 2), 0.1)
+        asked = []
+
+        def solve(pts, x0, J, x_end=None, at=None):
+            asked.append(at[0] * M + at[1])
+            return np.zeros((2, len(J) - 1)), np.zeros((2, len(J), 2)), np.zeros(len(J) - 1)
+
+        monkeypatch.setattr(planner, "_solve", solve)
+        assert planner._remove(points, plan, 0, K) == (want is not None)
+        if want is None:
+            assert asked == [] and plan.rounds["compress"] == 0
+            np.testing.assert_array_equal(plan.ticks, ticks)
+            assert plan.u.shape[1] == K
+        else:
+            assert len(asked) == 1 and plan.rounds["compress"] == 1
+            np.testing.assert_array_equal(asked[0], want)
+            np.testing.assert_array_equal(plan.ticks, want)
+            assert plan.u.shape[1] == K - 1
+
+
+def test_the_controller_applies_each_intervals_command_then_holds_the_last(cfg, resources):
+    """OfflinePlanner.step: at t_k it applies the stored plan's command of interval k (u[:, k]), predicting its
+    positions at t_k, t_k+1; after the plan's K intervals it holds the last command, u[:, K - 1], its status
+    'holding' and its prediction the plan's end. A hand-made plan of K = 3 intervals, one point each, whose three
+    commands all differ, stored as the result (no planning)."""
+    from dualstage.controllers import Observation
+    from dualstage.controllers.base import STATUS_OPTIMAL
+    from dualstage.controllers.offline import STATUS_HOLDING
+
+    ctrl = make("offline", "offline", Params(), cfg, resources)
+    K, M = 3, cfg.timing.M
+    u = np.array([[0.01, 0.02, 0.03], [-0.01, -0.02, -0.03]])
+    x = np.arange(2 * (K + 1) * 2, dtype=float).reshape(2, K + 1, 2) / 100
+    ctrl.result = Plan(np.arange(K + 1), u, x, np.arange(K) * M + 1, {"grow": 0, "compress": 0, "final": 0})
+    for k in range(K + 2):
+        d = ctrl.step(Observation(k=k, t=k * cfg.timing.Ts, x=x[:, min(k, K)], j=min(k, K)))
+        np.testing.assert_array_equal(d.command, u[:, min(k, K - 1)])
+        assert d.status == (STATUS_OPTIMAL if k < K else STATUS_HOLDING)
+        np.testing.assert_array_equal(d.predicted, x[:, [min(k, K), min(k + 1, K)], 0])
