@@ -149,6 +149,18 @@ def test_bad_params():
         Params(starts=[])
     assert Params(warm_start="ecg").warm_start == ("ecg",) and Params(warm_start="").warm_start == ()
     assert Params(warm_start=["ecg", "mpc"], starts="greedy").starts == ("greedy",)
+    with pytest.raises(ValueError, match="max_rounds"):
+        Params(max_rounds=2.5)  # an integer, and at least 1 (the edge, 1, is taken: test_growing_stops_at_max_rounds)
+    assert Params(max_rounds=1).max_rounds == 1
+
+
+def test_an_entry_without_parameters_is_the_shipped_offline_but_for_its_warm_start(cfg):
+    """An offline entry without parameters (controllers.base: the kind's Params of the keys given) is the shipped
+    ``offline``, config.yaml's values and config/README.md's table (max_rounds, compress, window, starts), except the
+    warm start: none by default (the optimistic schedule), the shipped entry's online controllers otherwise."""
+    shipped = cfg.controllers["offline"].params
+    assert Params().warm_start == () and shipped.warm_start
+    assert dataclasses.replace(Params(), warm_start=shipped.warm_start) == shipped
 
 
 @pytest.mark.slow
