@@ -476,6 +476,25 @@ def test_cut_starts_an_interval_only_when_the_points_would_not_fit():
     np.testing.assert_array_equal(cut(pts, np.array([0, 0, 2, 2, 2]), 10, 1.0), [0, 2, 2, 5])  # wanted in interval 2
 
 
+def test_optimistic_schedule_of_points_at_one_spot_is_bound_by_the_rate(cfg):
+    """optimistic_schedule where only the point rate binds: 10 points at one spot within delta of the start on
+    both axes (least travel zero, so every axis time is 0), T_s = 1/32 s and M = 4 (T_f = 1/128 s: every
+    t / T_s below is exact). Point i (0-based) is no earlier than tick i + 1, t_i = (i + 1) T_f, so it is wanted
+    in interval floor((i + 1) / 4): points 0-2 in 0, 3-6 in 1, 7-9 in 2 (tick M, t = T_s, counts to the next
+    interval). cut starts an interval only at a later want (never at the M cap: at most 4 a box, spread 0), so
+    J = [0, 3, 7, 10]. Points wanted two ticks earlier ((i - 1) T_f, the first at t = 0) would be cut by the
+    M cap alone: [0, 4, 8, 10]."""
+    from dualstage.controllers.offline import optimistic_schedule
+    from dualstage.reference import least_travel
+
+    c = dataclasses.replace(cfg, timing=dataclasses.replace(cfg.timing, Ts=1 / 32, M=4))
+    assert c.timing.Tf == 1 / 128
+    x0 = np.array([[0.01, 0.0], [-0.02, 0.0]])  # positions 1 cm and -2 cm, at rest
+    points = np.zeros((10, 2))
+    assert all(least_travel(points[:, a], x0[a, 0], c.stroke.delta)[0] == 0.0 for a in range(2))  # within 2.5 cm
+    np.testing.assert_array_equal(optimistic_schedule(points, x0, c, 1e-3), [0, 3, 7, 10])
+
+
 def test_plan_times_each_phase_from_its_own_start(cfg, resources, short_problem, monkeypatch):
     """Plan.seconds: each phase's time is the difference of the clock at its end and its start. A fake
     perf_counter (one unit a call, started far from 0) makes it deterministic: every phase non-negative, and
