@@ -476,6 +476,24 @@ def test_cut_starts_an_interval_only_when_the_points_would_not_fit():
     np.testing.assert_array_equal(cut(pts, np.array([0, 0, 2, 2, 2]), 10, 1.0), [0, 2, 2, 5])  # wanted in interval 2
 
 
+def test_cut_counts_the_interval_it_starts_at_the_cap_or_the_spread():
+    """cut: an interval started because the current one is full (M points) or too wide (spread > span), with
+    no later want, is the next interval k + 1, and a later point's want is measured from it. Points at one spot,
+    M = 2, want [0, 0, 0, 1]: points 0, 1 fill interval 0, point 2 starts interval 1 (J = [0, 2]); point 3 wants
+    interval 1, which it is in, and it is the second point there: no cut, J = [0, 2, 4]. Want [0, 0, 0, 2]: point 3
+    starts interval 2, one boundary more, J = [0, 2, 3, 4] (point 3 in interval 2, not 3). By the spread: y at 0,
+    3, 3 mm, span 2.5 mm, want [0, 0, 1]: point 1 starts interval 1 (3 mm wide), point 2 is wanted there and fits
+    (spread 0): J = [0, 1, 3]. Counting the started interval as still k (the cut not advancing it) would make
+    these [0, 2, 3, 4], [0, 2, 3, 3, 4] and [0, 1, 2, 3]."""
+    from dualstage.controllers.offline import cut
+
+    spot = np.full((4, 2), 0.1)
+    np.testing.assert_array_equal(cut(spot, np.array([0, 0, 0, 1]), 2, 1.0), [0, 2, 4])
+    np.testing.assert_array_equal(cut(spot, np.array([0, 0, 0, 2]), 2, 1.0), [0, 2, 3, 4])
+    wide = np.column_stack([np.full(3, 0.1), 0.1 + np.array([0.0, 3e-3, 3e-3])])
+    np.testing.assert_array_equal(cut(wide, np.array([0, 0, 1]), 10, 2.5e-3), [0, 1, 3])
+
+
 def test_optimistic_schedule_of_points_at_one_spot_is_bound_by_the_rate(cfg):
     """optimistic_schedule where only the point rate binds: 10 points at one spot within delta of the start on
     both axes (least travel zero, so every axis time is 0), T_s = 1/32 s and M = 4 (T_f = 1/128 s: every
