@@ -1091,3 +1091,79 @@ def test_local_margins_bound_the_excess_between_their_samples(overrides):
     dense_hi, dense_lo = e.max(axis=(0, 1)), (-e).max(axis=(0, 1))
     assert np.all(hi >= dense_hi) and np.all(lo >= dense_lo)
     assert np.all(hi <= dense_hi * 1.02 + 1e-15) and np.all(lo <= dense_lo * 1.02 + 1e-15)
+
+
+def test_the_admitted_margins_remainder_is_a_bound_on_the_curvature_times_d2_over_8():
+    """The remainder of admitted_margins (its margin less the excess on its grid, here grid 2: tau = T / 2) is
+    K d^2 / 8, d = T / grid, with K a bound on |z_i''| over the admitted states that is sound and not grossly
+    loose: at least the largest |z_i''(sigma)| = |C_i A e^(A sigma) (A x + B v)| of the unshrunk set's states at
+    every sub-interval start (LPs, sigma on 11 points of [0, T]), and at most 8 times it (the modal bound here is
+    3.2, 1.5 and 1.5 times it). So the d^2 / 8 of the interpolation error is the factor, not another."""
+    cfg = load_config(RESONANT, overrides={"governor.nbar": 2, "limits.velocity": [-0.08, 0.12]})  # the sets above's
+    base = sets.unshrunk_set(cfg, 0, 2)
+    starts = sets._start_maps(cfg, 0, base.nbar)
+    sys = slow_stage(cfg.plant.slow)
+    A, B, C, D = (np.asarray(getattr(sys, k), dtype=float) for k in "ABCD")
+    n = A.shape[0]
+    T = cfg.timing.Tp / cfg.sets.intersample_points
+    support = sets._Support(base.H, base.h)
+
+    def z_map(tau):  # z(tau) = M (x, v), from expm of the augmented system
+        F = scipy.linalg.expm(tau * np.block([[A, B], [np.zeros((1, n + 1))]]))
+        return C @ F[:n] + np.hstack([np.zeros((3, n)), D])
+
+    excess = (z_map(T / 2) - z_map(0.0) / 2 - z_map(T) / 2)[None]  # (point, p, n + 1)
+    rows = np.einsum("jpi,kid->kjpd", excess, starts).reshape(-1, base.dim)
+    worst = support.maximum(np.vstack([-rows, rows])).reshape(2, -1, 3).max(axis=1)  # lower side, upper side
+    K = (np.array(sets.admitted_margins(cfg, 0, grid=2)) - np.maximum(worst, 0.0)) / ((T / 2) ** 2 / 8)
+
+    curvature = np.array([C @ A @ scipy.linalg.expm(A * s) @ np.hstack([A, B]) for s in np.linspace(0.0, T, 11)])
+    rows = np.einsum("spi,kid->kspd", curvature, starts).reshape(-1, base.dim)
+    largest = support.maximum(np.vstack([rows, -rows])).reshape(2, -1, 3).max(axis=(0, 1))  # max |z_i''| sampled
+    np.testing.assert_allclose(K[0], K[1], rtol=1e-9)  # one remainder for both sides
+    assert np.all(K >= largest) and np.all(K <= 8 * largest), (K, largest)
+
+
+def test_each_axis_s_parameters_name_its_own_model(resonant_cfg):
+    """set_params (what an artifact stores, and its signature): on the resonant example, whose axes differ, the x
+    axis's name plant.slow (the 4th-order model) and the y axis's plant.slow_y (second order), not each other's."""
+    plant = resonant_cfg.to_dict()["plant"]
+    assert plant["slow"] != plant["slow_y"]
+    assert sets.set_params(resonant_cfg, 4, 0)["plant.slow"] == plant["slow"]
+    assert sets.set_params(resonant_cfg, 4, 1)["plant.slow"] == plant["slow_y"]
+
+
+def test_robust_margins_that_close_y_to_a_single_value_are_the_robust_error():
+    """Y shrunk to one value (hi == lo: no interior) is refused as an empty Y is, and named the robust option's doing
+    when its margins did it. A velocity error bound equal to the velocity limit, 0.1 m/s of +-0.1 ('paper': no
+    inter-sample margin), closes the velocity's bounds to exactly 0 <= dy/dt <= 0: its margin is the bound itself,
+    at the step's start, where the measured velocity's map is (0, 1), and smaller later (the servo damps it)."""
+    v = load_config().limits.velocity[1]
+    cfg = load_config(overrides={"sets.intersample": "paper", "robust.noise_velocity": v, "governor.nbar": 2, "sets.steady_state_margin": 0.01})
+    assert cfg.limits.velocity == (-v, v) and sets.robust_margins(cfg)[1] == v  # exactly: hi - lo = 0.0
+    with pytest.raises(sets.InputError, match=r"config key 'robust': the robust margins \(with the inter-sample ones\) leave Y empty on the x axis"):
+        sets.bounds_at_instants(cfg)
+
+
+def test_hull_refuses_end_tangents_that_meet_behind_the_piece(monkeypatch):
+    """A piece's hull vertex is where its end tangents meet, X = G(a) + s G'(a) = G(b) - t G'(b): the triangle
+    contains the arc only if s > 0 and t > 0. True tangents meet so (hull_maps's proof), but computed ones need not:
+    poles -10 and -1, C = (1, 0.1), D = 1 and one piece of 5.6e-10 s gave t = -8.8e-9 with a relative residual of
+    2e-15 on one machine (the turn, 6e-10 rad, is below the rounding of the end values): why the sign is checked.
+    Here, on a piece of 10 ms that is accepted with its true tangents, the end tangent is replaced by the one that
+    meets the start tangent at s = T_p, t = -T_p / 2 exactly: refused, though t > -1 and the residual is rounding."""
+    import control
+
+    sys = control.ss(np.diag([-10.0, -1.0]), [[10.0], [1.0]], [[1.0, 0.1]], [[1.0]])
+    Tp = 1e-2
+    assert sets.hull_maps(sys, Tp, 1).shape == (3, 1, 3)
+    true_rate = sets.output_rate
+
+    def rate(s, tau):  # the true rate at the start, at the end one with gap = T_p G'(0) - (T_p / 2) G'(T_p)
+        if tau == 0.0:
+            return true_rate(s, tau)
+        return (sets.output_map(s, tau) - sets.output_map(s, 0.0) - tau * true_rate(s, 0.0)) / (-tau / 2)
+
+    monkeypatch.setattr(sets, "output_rate", rate)
+    with pytest.raises(ValueError, match="the end tangents of piece 1 of output 0 do not meet ahead of it"):
+        sets.hull_maps(sys, Tp, 1)
