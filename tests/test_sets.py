@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import re
+import types
 
 import numpy as np
 import pytest
@@ -914,23 +915,31 @@ def test_an_empty_or_truncated_set_file_is_one_clear_error(tmp_path):
         sets.load(cut)
 
 
+def resonant_chord_case():
+    """The resonant x axis at nbar = 2 with asymmetric velocity limits (the two sides' margins differ), its unshrunk
+    set, the sub-interval T, and z(tau) = M (x, v) by the matrix exponential of the augmented system (not
+    sets.output_map): what the admitted-margins tests below compare with."""
+    cfg = load_config(RESONANT, overrides={"governor.nbar": 2, "limits.velocity": [-0.08, 0.12]})
+    sys = slow_stage(cfg.plant.slow)
+    A, B, C, D = (np.asarray(getattr(sys, k), dtype=float) for k in "ABCD")
+    n = A.shape[0]
+
+    def z_map(tau):
+        F = scipy.linalg.expm(tau * np.block([[A, B], [np.zeros((1, n + 1))]]))
+        return C @ F[:n] + np.hstack([np.zeros((3, n)), D])
+
+    T = cfg.timing.Tp / cfg.sets.intersample_points
+    return types.SimpleNamespace(cfg=cfg, base=sets.unshrunk_set(cfg, 0, 2), A=A, B=B, n=n, C=C, T=T, z_map=z_map)
+
+
 def test_admitted_margins_cover_both_sides_under_asymmetric_limits():
     """The admitted-states margins bound the excess over the chord from below and from above, each on its own side:
     with asymmetric velocity limits the two differ, and each covers the LP maximum (scipy, a second solver) of that
     side's excess over the unshrunk set's states at the first sub-interval, the excess computed here by the
     matrix exponential on the points the bound's grid uses."""
-    cfg = load_config(RESONANT, overrides={"governor.nbar": 2, "limits.velocity": [-0.08, 0.12]})
-    lo_m, hi_m = sets.admitted_margins(cfg, 0)
-    base = sets.unshrunk_set(cfg, 0, 2)
-    sys = slow_stage(cfg.plant.slow)
-    A, B, C, D = (np.asarray(getattr(sys, k), dtype=float) for k in "ABCD")
-    n = A.shape[0]
-    T = cfg.timing.Tp / cfg.sets.intersample_points
-
-    def z_map(tau):  # z(tau) = M (x, v), from expm of the augmented system
-        F = scipy.linalg.expm(tau * np.block([[A, B], [np.zeros((1, n + 1))]]))
-        return C @ F[:n] + np.hstack([np.zeros((3, n)), D])
-
+    case = resonant_chord_case()
+    base, n, T, z_map = case.base, case.n, case.T, case.z_map
+    lo_m, hi_m = sets.admitted_margins(case.cfg, 0)
     start = np.zeros((n + 1, base.dim))  # theta -> (x, v): the state, and the first block's command x-bar_1 + rho
     start[:n, :n] = np.eye(n)
     start[n, n] = start[n, -1] = 1.0
@@ -951,18 +960,9 @@ def test_admitted_margins_are_the_excess_on_their_grid_plus_a_remainder_of_its_s
     sub-interval start of the first T_s (the proof's E_ij), plus K (T / grid)^2 / 8 with K of the model and those
     starts alone: with the excess computed here (matrix exponential, LPs over the unshrunk set at each start of
     _start_maps), what is left at grid 2 (T / 2) is positive and 4 times what is left at grid 4 (T / 4, T / 2, 3 T / 4)."""
-    cfg = load_config(RESONANT, overrides={"governor.nbar": 2, "limits.velocity": [-0.08, 0.12]})  # the set above's
-    base = sets.unshrunk_set(cfg, 0, 2)
+    case = resonant_chord_case()
+    cfg, base, T, z_map = case.cfg, case.base, case.T, case.z_map
     starts = sets._start_maps(cfg, 0, base.nbar)
-    sys = slow_stage(cfg.plant.slow)
-    A, B, C, D = (np.asarray(getattr(sys, k), dtype=float) for k in "ABCD")
-    n = A.shape[0]
-    T = cfg.timing.Tp / cfg.sets.intersample_points
-
-    def z_map(tau):  # z(tau) = M (x, v), from expm of the augmented system
-        F = scipy.linalg.expm(tau * np.block([[A, B], [np.zeros((1, n + 1))]]))
-        return C @ F[:n] + np.hstack([np.zeros((3, n)), D])
-
     support = sets._Support(base.H, base.h)  # checked against maxima known by hand above
     left = {}
     for grid in (2, 4):
@@ -1099,19 +1099,10 @@ def test_the_admitted_margins_remainder_is_a_bound_on_the_curvature_times_d2_ove
     loose: at least the largest |z_i''(sigma)| = |C_i A e^(A sigma) (A x + B v)| of the unshrunk set's states at
     every sub-interval start (LPs, sigma on 11 points of [0, T]), and at most 8 times it (the modal bound here is
     3.2, 1.5 and 1.5 times it). So the d^2 / 8 of the interpolation error is the factor, not another."""
-    cfg = load_config(RESONANT, overrides={"governor.nbar": 2, "limits.velocity": [-0.08, 0.12]})  # the sets above's
-    base = sets.unshrunk_set(cfg, 0, 2)
+    case = resonant_chord_case()
+    cfg, base, A, B, C, T, z_map = case.cfg, case.base, case.A, case.B, case.C, case.T, case.z_map
     starts = sets._start_maps(cfg, 0, base.nbar)
-    sys = slow_stage(cfg.plant.slow)
-    A, B, C, D = (np.asarray(getattr(sys, k), dtype=float) for k in "ABCD")
-    n = A.shape[0]
-    T = cfg.timing.Tp / cfg.sets.intersample_points
     support = sets._Support(base.H, base.h)
-
-    def z_map(tau):  # z(tau) = M (x, v), from expm of the augmented system
-        F = scipy.linalg.expm(tau * np.block([[A, B], [np.zeros((1, n + 1))]]))
-        return C @ F[:n] + np.hstack([np.zeros((3, n)), D])
-
     excess = (z_map(T / 2) - z_map(0.0) / 2 - z_map(T) / 2)[None]  # (point, p, n + 1)
     rows = np.einsum("jpi,kid->kjpd", excess, starts).reshape(-1, base.dim)
     worst = support.maximum(np.vstack([-rows, rows])).reshape(2, -1, 3).max(axis=1)  # lower side, upper side
