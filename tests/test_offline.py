@@ -928,3 +928,66 @@ def test_the_controller_applies_each_intervals_command_then_holds_the_last(cfg, 
         np.testing.assert_array_equal(d.command, u[:, min(k, K - 1)])
         assert d.status == (STATUS_OPTIMAL if k < K else STATUS_HOLDING)
         np.testing.assert_array_equal(d.predicted, x[:, [min(k, K), min(k + 1, K)], 0])
+
+
+def test_interval_ticks_of_a_window_count_from_its_first_interval():
+    """interval_ticks takes any schedule, a window of one too (J[0] > 0, as stroke_boxes does: J = plan.J[a:b + 1]):
+    its points J[0]..J[-1] - 1 get ticks 1, 2, ... in each interval, counted from the window's first, as a schedule
+    from point 0 with the same counts."""
+    np.testing.assert_array_equal(interval_ticks(np.array([3, 5, 5, 8]), 10), [1, 2, 21, 22, 23])
+    np.testing.assert_array_equal(interval_ticks(np.array([2, 3]), 10), [1])  # one point: one tick
+    np.testing.assert_array_equal(interval_ticks(np.array([4, 4, 6]), 7), [8, 9])  # an empty first interval
+
+
+def test_a_kept_model_re_bounds_its_terminal_rows_at_every_solve(cfg, resources):
+    """AxisLP.solve on the kept model of one K, in turn without and with an end state: the terminal set's rows are
+    bounded by h (less verify) when the run must end in it, unbounded when it must end in x_end (a window), whatever
+    the solve before left (the model is built with them unbounded); each answer ends where it must. Hand-made: three
+    intervals of one point each at the start's position (at rest at 0.1 m), the end state the first answer's."""
+    from dualstage.controllers.offline import AxisLP
+
+    lp = AxisLP(cfg, resources.admissible_set(0, 0), 0)
+    K, T = 3, len(lp.T_h)
+    h, _, term_row = lp._model(K)
+    x0 = initial_state(np.array([[0.1, 0.1]]), cfg)[0, : lp.n]
+    J = np.arange(K + 1)
+    lo, hi = stroke_boxes(np.full((K, 2), 0.1), J, Planner(cfg, [resources.admissible_set(0, a) for a in range(2)], Params()).half)
+    x_end = lp.solve(x0, J, lo[:, 0], hi[:, 0])[1][-1]
+    for end in (None, x_end, None, x_end, x_end, None, None):
+        u, states, slack = lp.solve(x0, J, lo[:, 0], hi[:, 0], end)
+        rows = h.getLp()
+        np.testing.assert_array_equal(np.asarray(rows.row_lower_)[term_row : term_row + T], -np.inf)
+        np.testing.assert_array_equal(np.asarray(rows.row_upper_)[term_row : term_row + T], lp.T_h if end is None else np.inf)
+        assert len(lp.models) == 1 and slack.max() <= 1e-9
+        if end is None:  # (x(KN), u_(K-1)) in the terminal set
+            assert np.max(lp.T_H @ np.r_[states[-1], u[-1]] - lp.T_h) <= 1e-9
+        else:
+            np.testing.assert_allclose(states[-1], x_end, atol=1e-9)
+
+
+def test_a_schedule_of_ticks_on_a_kept_model_of_interval_boxes_has_no_boxes(cfg, resources):
+    """Planner._solve for a schedule of ticks (J all zeros: every interval empty, its interval boxes NaN, unused) on
+    the kept HiGHS models of a K last solved with interval boxes: every box row is unbounded again (AxisLP.solve
+    re-bounds them all: an empty interval has no box), so only the ticks' rows constrain and the answer needs no
+    slack, as from a fresh planner. (HiGHS refuses a bound change with a NaN in it as a whole, kError, nothing
+    changed: boxing the empty intervals would keep the previous schedule's boxes.) Hand-made: at rest at 0.1 m, three
+    intervals of one point each at 0.08 m (boxes up to 0.08 + half < 0.105), then a target 0.03 m ahead of the start
+    at the last tick, which takes the slow stage to 0.13 - (delta - verify) > 0.105 m, within its reach."""
+    planner = Planner(cfg, [resources.admissible_set(0, a) for a in range(2)], Params())
+    K, M = 3, cfg.timing.M
+    x0 = initial_state(np.array([[0.1, 0.1]]), cfg)
+    assert 0.08 + planner.half < 0.105 < 0.13 - planner.tick_half
+    boxed = planner._solve(np.full((K, 2), 0.08), x0, np.arange(K + 1))
+    assert boxed is not None and boxed[2].max() <= 1e-9
+    at = (np.array([K - 1]), np.array([M]), np.array([[0.13, 0.13]]))
+    ticks = planner._solve(np.full((1, 2), 0.13), x0, np.zeros(K + 1, dtype=np.int64), None, at)
+    fresh = Planner(cfg, [resources.admissible_set(0, a) for a in range(2)], Params())._solve(np.full((1, 2), 0.13), x0, np.zeros(K + 1, dtype=np.int64), None, at)
+    assert fresh is not None and fresh[2].max() <= 1e-9
+    assert ticks is not None and ticks[2].max() <= 1e-9
+    for lp in planner.lps:
+        h, box_row, term_row = lp._model(K)
+        assert len(lp.models) == 1 and h.getNumRow() == term_row + len(lp.T_h)  # the ticks' rows deleted again
+        rows = h.getLp()
+        np.testing.assert_array_equal(np.asarray(rows.row_lower_)[box_row:term_row], -np.inf)
+        np.testing.assert_array_equal(np.asarray(rows.row_upper_)[box_row:term_row], np.inf)
+    assert np.all(ticks[1][:, -1, 0] >= 0.13 - planner.tick_half - 1e-9)  # the target reached at the last tick (t_K)
