@@ -991,3 +991,31 @@ def test_a_schedule_of_ticks_on_a_kept_model_of_interval_boxes_has_no_boxes(cfg,
         np.testing.assert_array_equal(np.asarray(rows.row_lower_)[box_row:term_row], -np.inf)
         np.testing.assert_array_equal(np.asarray(rows.row_upper_)[box_row:term_row], np.inf)
     assert np.all(ticks[1][:, -1, 0] >= 0.13 - planner.tick_half - 1e-9)  # the target reached at the last tick (t_K)
+
+
+def test_trimming_a_tail_of_empty_intervals_is_a_no_op(cfg, resources, monkeypatch):
+    """_trim_tail: if the last L intervals hold no point (J ends in entries equal to the number of points: a tail
+    with nothing to trim or re-plan, or no points at all) it returns at once, with no LP asked (_solve recorded,
+    accepting), no round counted and the plan unchanged; shifting an empty tail would scale its ticks by their
+    last, which is not there. Hand-made plans of K = 3 intervals, ticks in the first alone: L = 2 (the tail
+    intervals 1 and 2), L = 3 and 7 with no points (the whole plan, a = 0)."""
+    planner = Planner(cfg, [resources.admissible_set(0, a) for a in range(2)], Params())
+    M, K = cfg.timing.M, 3
+    asked = []
+
+    def solve(pts, x0, J, x_end=None, at=None):
+        asked.append(at)
+        return np.zeros((2, len(J) - 1)), np.zeros((2, len(J), 2)), np.zeros(len(J) - 1)
+
+    monkeypatch.setattr(planner, "_solve", solve)
+    for ticks, L in (([1, 5, 10], 2), ([], 3), ([], 7)):
+        ticks = np.array(ticks, dtype=np.int64)
+        J = tick_intervals(ticks, K, M)
+        assert J[max(0, K - L)] == len(ticks) == J[-1]
+        plan = Plan(J, np.ones((2, K)), np.ones((2, K + 1, 2)), ticks, {"grow": 1, "compress": 2, "final": 0})
+        points = np.full((len(ticks), 2), 0.1)
+        planner._trim_tail(points, plan, L)
+        assert asked == [] and plan.rounds == {"grow": 1, "compress": 2, "final": 0}
+        assert plan.J is J and plan.ticks is ticks
+        np.testing.assert_array_equal(plan.u, np.ones((2, K)))
+        np.testing.assert_array_equal(plan.x, np.ones((2, K + 1, 2)))
