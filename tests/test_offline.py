@@ -1019,3 +1019,44 @@ def test_trimming_a_tail_of_empty_intervals_is_a_no_op(cfg, resources, monkeypat
         assert plan.J is J and plan.ticks is ticks
         np.testing.assert_array_equal(plan.u, np.ones((2, K)))
         np.testing.assert_array_equal(plan.x, np.ones((2, K + 1, 2)))
+
+
+def test_growing_by_windows_asks_each_window_of_the_start_and_the_last_with_empties_to_the_terminal_set(cfg, resources, monkeypatch):
+    """_grow_windows: the start's schedule J (K intervals) is grown by windows of L = 2 w + 1 intervals, J[a:b + 1]
+    with b = min(K, a + L), from the run's state at t_a to exactly its state at t_b; the last window (b = K) is
+    J[a:K + 1] with w empty intervals more (w copies of J[-1]), to the terminal set (no end state); the windows'
+    grown schedules, commands and states are joined. _grow is recorded (accepting each window as it is: zeros of
+    the right shapes) and the run's boundary states are stand-ins, so the windows are known by hand: K a multiple
+    of L and not (a last window of one interval, and of several), w = 0 (windows of one interval) too."""
+    J = np.array([0, 2, 3, 3, 5, 8, 9, 11])  # up to K = 7: an empty interval (2) and one of two points (6)
+    xr = np.arange(2 * len(J) * 2, dtype=float).reshape(2, len(J), 2)  # the states at t_0..t_7
+    for w, K in ((1, 7), (1, 6), (2, 7), (2, 5), (0, 3), (3, 7)):
+        planner = Planner(cfg, [resources.admissible_set(0, a) for a in range(2)], Params(window=w))
+        L, Jk = 2 * w + 1, J[: K + 1]
+        monkeypatch.setattr(planner, "boundary_states", lambda x0, u: xr[:, : u.shape[1] + 1])
+        asked = []
+
+        def grow(points, x0, Jw, x_end, rounds):
+            asked.append((x0, Jw, x_end))
+            return Jw, (np.full((2, len(Jw) - 1), float(len(asked))), np.zeros((2, len(Jw), 2)), np.zeros(len(Jw) - 1))
+
+        monkeypatch.setattr(planner, "_grow", grow)
+        rounds = {"grow": 0, "compress": 0, "final": 0}
+        Jg, u, x = planner._grow_windows(np.zeros((Jk[-1], 2)), xr[:, 0], Jk, np.zeros((2, K)), rounds)
+        starts = list(range(0, K, L))
+        assert len(asked) == len(starts) == -(-K // L)
+        for i, a in enumerate(starts):
+            b = min(K, a + L)
+            x0, Jw, x_end = asked[i]
+            np.testing.assert_array_equal(x0, xr[:, a])
+            if b < K:
+                np.testing.assert_array_equal(Jw, Jk[a : b + 1])
+                np.testing.assert_array_equal(x_end, xr[:, b])
+            else:
+                assert i == len(starts) - 1
+                np.testing.assert_array_equal(Jw, np.r_[Jk[a:], np.full(w, Jk[-1])])
+                assert x_end is None  # the end of the run: the terminal set
+        np.testing.assert_array_equal(Jg, np.r_[Jk, np.full(w, Jk[-1])])  # every point in the grown schedule
+        want = np.concatenate([np.full(len(Jw) - 1, float(i + 1)) for i, (_, Jw, _) in enumerate(asked)])
+        np.testing.assert_array_equal(u, np.stack([want, want]))
+        assert x.shape == (2, K + w + 1, 2) and rounds == {"grow": 0, "compress": 0, "final": 0}
