@@ -1158,3 +1158,91 @@ def test_hull_refuses_end_tangents_that_meet_behind_the_piece(monkeypatch):
     monkeypatch.setattr(sets, "output_rate", rate)
     with pytest.raises(ValueError, match="the end tangents of piece 1 of output 0 do not meet ahead of it"):
         sets.hull_maps(sys, Tp, 1)
+
+
+# -- found by the review of the sets survivors (each checked to fail with its mutant applied, pass without) --------------
+
+
+def test_normalise_puts_the_rows_in_the_order_of_their_entries_first_entry_first():
+    """normalise gives its rows in one order, lexicographic in their unit entries with the first entry first (an
+    exact repeat once, with the tighter bound): the order of a set's rows, of its artifact's, and of the rows every
+    LP over it sees (the Chebyshev centre of a default set at nbar 8, not unique, moves by up to 0.018 in theta with another order).
+    Rows whose order by the first entry and by the last differ; and a small set's rows, which remove_redundant
+    keeps in that order."""
+    H = np.array([[3.0, 4.0], [1.0, 0.0], [0.0, -2.0], [-1.0, 0.0], [3.0, -4.0], [0.0, 1.0], [3.0, 0.0]])
+    h = np.array([5.0, 2.0, 2.0, 1.0, 5.0, 1.0, 3.0])  # [3, 0] <= 3 repeats [1, 0] <= 2, and is the tighter
+    Hn, hn = sets.normalise(H, h)
+    np.testing.assert_array_equal(Hn, [[-1.0, 0.0], [0.0, -1.0], [0.0, 1.0], [0.6, -0.8], [0.6, 0.8], [1.0, 0.0]])
+    np.testing.assert_array_equal(hn, np.ones(6))
+    cfg = load_config(overrides={"governor.nbar": 2, "timing.N": 2, "sets.intersample": "paper"})
+    rows = [tuple(r) for r in np.round(sets.admissible_set(cfg).H, 12)]
+    assert rows == sorted(rows)
+
+
+def test_hull_refuses_an_output_whose_path_is_straight_to_the_last_bit():
+    """The velocity of a double integrator (a pure mass) under a held command is a straight line in time: C A = 0
+    exactly, so det(C A; C A^2) and the tolerance's product of norms are both 0. No curvature: refused, as a path
+    straight within the relative tolerance is (the test is <=, not <)."""
+    import control
+
+    sys = control.ss([[0.0, 1.0], [0.0, 0.0]], [[0.0], [1.0]], [[0.0, 1.0]], [[0.0]])
+    with pytest.raises(ValueError, match="output 0's path has no curvature"):
+        sets.hull_maps(sys, 1e-2, 2)
+
+
+@pytest.mark.parametrize("nbar", [0, 2])
+def test_tolerance_margins_take_the_longest_row_of_the_register_and_of_the_tail(nbar):
+    """tolerance_margins = tolerances.verify times each output's largest raw row norm over theta, of the register's
+    rows (q points per T_p, the block ends' left limits) and of the tail's (q points per T_p, up to sets.max_steps
+    sub-steps after the register): here every row over theta from the independent simulator applied to the unit
+    vectors. At nbar = 2 the longest position row is the tail's (the command's drop to rho); at nbar = 0 (the RG
+    set) there is only the tail."""
+    cfg = load_config(overrides={"governor.nbar": 2, "sets.intersample": "tightened"})
+    q, n0 = cfg.sets.intersample_points, nbar * cfg.timing.N
+    sim = Simulator(cfg, fine=q)
+    z = sim.at_constrained_points(np.eye(2 + nbar + 1), nbar, n0 + cfg.sets.max_steps + 1, q)  # (unit vector, point, output)
+    norms = np.sqrt((z**2).sum(axis=0))  # (point, output): the raw norm of each row over theta
+    tail = norms[n0 * q : len(norms) - nbar]
+    np.testing.assert_allclose(sets.tolerance_margins(cfg, 0, nbar), cfg.tolerances.verify * norms.max(axis=0), rtol=1e-9)
+    register = np.vstack([norms[: n0 * q], norms[len(norms) - nbar :]])
+    assert tail[:, 0].max() > 1.01 * register[:, 0].max(initial=0.0)  # not vacuous: the tail's row is the longest
+
+
+def test_local_margins_remainder_keeps_its_factor_at_least_1_for_a_contractive_model():
+    """local_margins adds to the sampled excess max|e''| d^2 / 8 with |e''| <= |C_i A| max(1, e^(mu T)) |w|: for
+    sigma in [0, T], |e^(A sigma)| <= e^(mu sigma), which for mu < 0 is largest (1) at sigma = 0, not e^(mu T).
+    A 0.05 Hz servo, whose coordinates here are contractive (mu < 0): the margins less the excess on their grid
+    (4 samples, an independent matrix exponential at the local polytope's vertices) are |C_i A| |w| d^2 / 8 itself."""
+    wn = 2 * np.pi * 0.05
+    slow = {"model": "transfer_function", "num": [wn**2], "den": [1.0, 2 * 0.9 * wn, wn**2]}
+    cfg = load_config({"plant": {"slow": slow}}, overrides={"governor.nbar": 2, "sets.intersample": "tightened", "sets.intersample_points": 1})
+    sys = slow_stage(cfg.plant.slow)
+    A, B, C, D = (np.asarray(getattr(sys, k), dtype=float) for k in "ABCD")
+    n, T, samples = A.shape[0], cfg.timing.Tp, 4
+    mu = np.linalg.eigvalsh((A + A.T) / 2).max()
+    assert np.exp(mu * T) < 1 - 1e-3  # contractive, by more than the tolerance below
+
+    def z_map(tau):  # z(tau) = M (x, v), from expm of the augmented system
+        F = scipy.linalg.expm(tau * np.block([[A, B], [np.zeros((1, n + 1))]]))
+        return C @ F[:n] + np.hstack([np.zeros((3, n)), D])
+
+    vertices = sets.admissible_vertices(cfg, T)
+    e = np.array([(z_map(t) - (1 - t / T) * z_map(0.0) - (t / T) * z_map(T)) @ vertices.T for t in np.arange(1, samples) * T / samples])
+    w = np.linalg.norm(vertices @ np.hstack([A, B]).T, axis=1).max()
+    remainder = np.linalg.norm(C @ A, axis=1) * w * (T / samples) ** 2 / 8
+    lo, hi = sets.local_margins(cfg, samples=samples)
+    np.testing.assert_allclose(hi - np.maximum(e.max(axis=(0, 2)), 0.0), remainder, rtol=1e-9)
+    np.testing.assert_allclose(lo - np.maximum((-e).max(axis=(0, 2)), 0.0), remainder, rtol=1e-9)
+
+
+@pytest.mark.parametrize("pairs", [3, 4])
+def test_an_unbounded_local_polytope_names_the_model_s_order(pairs):
+    """Six rows (z(t), z(t + T) in Y) cannot pin the n + 1 variables (x, v) of a model of order 6 or more: the
+    UnboundedPolytope names the model's order n (2 states per pole pair here), not a count of the maps' n + 1 columns."""
+    w = 2 * np.pi * np.array([4.0, 25.0, 15.0, 9.0])[:pairs]
+    zeta = np.array([0.8, 0.05, 0.1, 0.3])[:pairs]
+    poles = [[-z * x, x * np.sqrt(1 - z**2)] for x, z in zip(w, zeta)]
+    slow = {"model": "zeros_poles_gain", "zeros": [], "poles": poles, "gain": float(np.prod(w**2))}
+    cfg = load_config({"plant": {"slow": slow}}, overrides={"governor.nbar": 2})
+    with pytest.raises(sets.UnboundedPolytope, match=rf"^the local polytope of a model of order {2 * pairs} is unbounded$"):
+        sets.admissible_vertices(cfg)
