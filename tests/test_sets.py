@@ -1246,3 +1246,35 @@ def test_an_unbounded_local_polytope_names_the_model_s_order(pairs):
     cfg = load_config({"plant": {"slow": slow}}, overrides={"governor.nbar": 2})
     with pytest.raises(sets.UnboundedPolytope, match=rf"^the local polytope of a model of order {2 * pairs} is unbounded$"):
         sets.admissible_vertices(cfg)
+
+
+@pytest.mark.parametrize("samples", [2, 3])
+def test_local_margins_sample_every_inner_point_of_their_grid(samples):
+    """local_margins(cfg, axis, samples) is the largest excess over the chord at every inner point of its grid,
+    tau_j = j T / samples for j = 1..samples - 1 (T: the interval between constrained points), over the vertices of
+    the local polytope, plus its remainder |C_i A| max(1, e^(mu T)) max|A x + B v| (T / samples)^2 / 8 (as its
+    docstring defines it), here evaluated independently by the matrix exponential. With samples = 2 the grid's only
+    inner point, tau = T / 2, is its last one: a grid that dropped it would leave only the remainder (with 3 the
+    maxima are at T / 3 here, where the last point, 2 T / 3, has more than half of them)."""
+    cfg = load_config(overrides={"sets.intersample": "tightened"})
+    sys = slow_stage(cfg.plant.slow)
+    T = cfg.timing.Tp / sets.constraint_points(cfg)[0]
+    A, B, C, D = (np.asarray(getattr(sys, k), dtype=float) for k in "ABCD")
+    n = A.shape[0]
+    vertices = sets.admissible_vertices(cfg, T)
+    x, v = vertices[:, :n], vertices[:, n]
+    aug = np.block([[A, B], [np.zeros((1, n + 1))]])
+
+    def z(tau):  # (vertex, output) with the command held from each vertex
+        F = scipy.linalg.expm(tau * aug)
+        return (x @ F[:n, :n].T + v[:, None] * F[:n, n]) @ C.T + v[:, None] * D[:, 0]
+
+    z0, z1 = z(0.0), z(T)
+    e = np.array([z(j * T / samples) - (1 - j / samples) * z0 - (j / samples) * z1 for j in range(1, samples)])
+    mu = np.linalg.eigvalsh((A + A.T) / 2).max()
+    w = np.linalg.norm(x @ A.T + v[:, None] * B[:, 0], axis=1).max()
+    remainder = np.linalg.norm(C @ A, axis=1) * max(1.0, np.exp(mu * T)) * w * (T / samples) ** 2 / 8
+    lo, hi = sets.local_margins(cfg, 0, samples)
+    assert np.all(e[-1].max(axis=0) > 0.5 * e.max(axis=(0, 1)))  # the last inner point is (near) a maximiser
+    np.testing.assert_allclose(hi, np.maximum(e.max(axis=(0, 1)), 0.0) + remainder, rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(lo, np.maximum((-e).max(axis=(0, 1)), 0.0) + remainder, rtol=1e-9, atol=1e-15)
