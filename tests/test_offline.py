@@ -1060,3 +1060,32 @@ def test_growing_by_windows_asks_each_window_of_the_start_and_the_last_with_empt
         want = np.concatenate([np.full(len(Jw) - 1, float(i + 1)) for i, (_, Jw, _) in enumerate(asked)])
         np.testing.assert_array_equal(u, np.stack([want, want]))
         assert x.shape == (2, K + w + 1, 2) and rounds == {"grow": 0, "compress": 0, "final": 0}
+
+
+def test_compression_passes_repeat_until_one_merges_nothing(cfg, resources, monkeypatch):
+    """_compress's passes (its docstring): a pass that merged something is followed by another, from k = 0 again,
+    until one merges nothing. Six intervals of one point each, all at one place (every pair mergeable: M = 500),
+    window 4; the recorded _splice merges (deletes the boundaries, as the real one does) every batch whose merged
+    intervals hold at most 4 points and refuses the rest. Pass 1 merges (0, 1) and (2, 3): J = 0 2 4 5 6; pass 2
+    merges the new (0, 1) and (2, 3): J = 0 4 6; pass 3 is refused (6 points), merges nothing, and compression ends.
+    One pass alone would leave four intervals."""
+    planner = Planner(cfg, [resources.admissible_set(0, a) for a in range(2)], Params(window=4))
+    K, M = 6, cfg.timing.M
+    assert M >= K
+    points = np.full((K, 2), 0.1)
+    plan = Plan(np.arange(K + 1), np.zeros((2, K)), np.zeros((2, K + 1, 2)), np.arange(K) * M + 1, {"grow": 0, "compress": 0, "final": 0})
+    asked = []
+
+    def splice(pts, p, batch, w):
+        asked.append((list(batch), list(p.J)))
+        p.rounds["compress"] += 1
+        if max(p.J[c + 2] - p.J[c] for c in batch) > 4:
+            return False
+        p.J = np.delete(p.J, np.asarray(batch) + 1)
+        return True
+
+    monkeypatch.setattr(planner, "_splice", splice)
+    planner._compress(points, plan)
+    assert asked == [([0, 2], [0, 1, 2, 3, 4, 5, 6]), ([0, 2], [0, 2, 4, 5, 6]), ([0], [0, 4, 6])]
+    np.testing.assert_array_equal(plan.J, [0, 4, 6])
+    assert plan.rounds["compress"] == 3
