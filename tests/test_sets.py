@@ -1278,3 +1278,27 @@ def test_local_margins_sample_every_inner_point_of_their_grid(samples):
     assert np.all(e[-1].max(axis=0) > 0.5 * e.max(axis=(0, 1)))  # the last inner point is (near) a maximiser
     np.testing.assert_allclose(hi, np.maximum(e.max(axis=(0, 1)), 0.0) + remainder, rtol=1e-9, atol=1e-15)
     np.testing.assert_allclose(lo, np.maximum((-e).max(axis=(0, 1)), 0.0) + remainder, rtol=1e-9, atol=1e-15)
+
+
+def test_adopt_margins_files_them_as_the_x_axis_s_by_default(monkeypatch):
+    """adopt_margins(cfg, aset) without an axis takes the artifact's robust margins as the x axis's: axis 0 is the
+    default of every function of one axis (test_the_default_axis_is_x). With a y model of its own (a 6 Hz servo,
+    whose margins differ), robust_margins(cfg) is then served from the x axis's artifact, not recomputed, and the
+    y axis's are not taken from it (a default of 1 would file x's margins under y's key)."""
+    slow_y = {"model": "second_order", "natural_frequency_hz": 6.0, "damping": 0.7}
+    cfg = load_config({"plant": {"slow_y": slow_y}}, overrides={"governor.nbar": 2, "robust.natural_frequency": 0.1, "robust.noise_position": 2e-5})
+    assert sets.set_axes(cfg) == (0, 1) and sets.set_params(cfg, 2, 0) != sets.set_params(cfg, 2, 1)
+    aset = sets.admissible_set(cfg)  # the x axis's
+    assert aset.params == sets.set_params(cfg, 2, 0) and aset.robust[0] > 0
+    assert not np.array_equal(sets.robust_margins(cfg, axis=1), aset.robust)
+
+    def recomputed(*args):
+        raise AssertionError("the robust margins were recomputed")
+
+    monkeypatch.setattr(sets, "_ROBUST", {})
+    monkeypatch.setattr(sets, "_robust_margins", recomputed)
+    sets.adopt_margins(cfg, aset)
+    assert sets.robust_margins(cfg) is aset.robust
+    assert sets.robust_margins(cfg, axis=0) is aset.robust
+    with pytest.raises(AssertionError, match="recomputed"):
+        sets.robust_margins(cfg, axis=1)
