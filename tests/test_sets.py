@@ -1302,3 +1302,32 @@ def test_adopt_margins_files_them_as_the_x_axis_s_by_default(monkeypatch):
     assert sets.robust_margins(cfg, axis=0) is aset.robust
     with pytest.raises(AssertionError, match="recomputed"):
         sets.robust_margins(cfg, axis=1)
+
+
+def test_admissible_set_refuses_a_negative_horizon():
+    """admissible_set(cfg, nbar) refuses nbar < 0 before it computes anything, -1 included (nbar = -1 would otherwise
+    build a set of n + nbar + 1 = 2 variables from a horizon of -N points); nbar = 0, the RG set, is built."""
+    cfg = load_config(overrides={"governor.nbar": 2})
+    for nbar in (-1, -2):
+        with pytest.raises(ValueError, match=rf"^nbar must be >= 0 \(got {nbar}\)$"):
+            sets.admissible_set(cfg, nbar)
+    assert sets.admissible_set(cfg, 0).nbar == 0
+
+
+def test_vertices_keep_a_degenerate_vertex_that_rounding_puts_outside():
+    """_vertices accepts a candidate within tol (1 + |b_i|) of every row: a relative tolerance, because the solve's
+    rounding grows with the bounds. Here three rows meet at p = (70000, 50000) (bounds of order 1e4 to 1e5); every
+    pair of them solves to a point that rounding puts outside some row by far more than tol / (1 + |b_i|) (an absolute
+    tolerance shrinking with the bound would drop it) and by far less than tol (1 + |b_i|): the vertex p must still
+    be returned."""
+    tol, s, c = 1e-9, 1e5, 1.3
+    p = np.array([0.7, 0.5]) * s
+    th, far = c + np.array([-0.4, 0.0, 0.4]), c + np.pi + np.array([-1.5, 1.5])
+    N, F = np.c_[np.cos(th), np.sin(th)], np.c_[np.cos(far), np.sin(far)]
+    A, b = np.vstack([N, F]), np.r_[N @ p, F @ p + s]
+    for pair in ((0, 1), (0, 2), (1, 2)):  # the test's premise: every pair's solution is just outside, in rounding
+        excess = A @ np.linalg.solve(N[list(pair)], b[list(pair)]) - b
+        assert np.max(excess * (1 + np.abs(b))) > 10 * tol and np.all(excess <= 1e-3 * tol * (1 + np.abs(b)))
+    vertices = sets._vertices(A, b, tol)
+    assert np.any(np.linalg.norm(vertices - p, axis=1) < 1e-9 * s)
+    assert np.all(A @ vertices.T <= b[:, None] + tol * (1 + np.abs(b[:, None])))
