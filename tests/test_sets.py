@@ -1069,6 +1069,16 @@ def test_box_points_and_the_hull_position_rows(cfg):
         assert Gv[s][0] == Gv[0][0]
 
 
+def local_vertex_case(cfg):
+    """The x axis's servo (A, B, C, D, order n), the interval T between constrained points, and the local polytope's
+    vertices split into states x and commands v: what the local-margins tests evaluate by the matrix exponential."""
+    sys = slow_stage(cfg.plant.slow)
+    A, B, C, D = (np.asarray(getattr(sys, k), dtype=float) for k in "ABCD")
+    n, T = A.shape[0], cfg.timing.Tp / sets.constraint_points(cfg)[0]
+    vertices = sets.admissible_vertices(cfg, T)
+    return A, B, C, D, n, T, vertices[:, :n], vertices[:, n]
+
+
 @pytest.mark.parametrize("overrides", [{}, {"plant.slow.natural_frequency_hz": 8.0, "plant.slow.damping": 0.3}], ids=["default", "8 Hz, zeta 0.3"])
 def test_local_margins_bound_the_excess_between_their_samples(overrides):
     """local_margins (`tightened`) is an upper bound, not a sample: at least the excess over the chord on a grid of
@@ -1076,12 +1086,7 @@ def test_local_margins_bound_the_excess_between_their_samples(overrides):
     default servo: 0.03 %; 8 Hz, zeta 0.3: 1.3 %)."""
     cfg = load_config(overrides={"sets.intersample": "tightened", **overrides})
     lo, hi = sets.local_margins(cfg)
-    sys = slow_stage(cfg.plant.slow)
-    T = cfg.timing.Tp / sets.constraint_points(cfg)[0]
-    A, B, C, D = (np.asarray(getattr(sys, k), dtype=float) for k in "ABCD")
-    n = A.shape[0]
-    vertices = sets.admissible_vertices(cfg, T)
-    x, v = vertices[:, :n], vertices[:, n]
+    A, B, C, D, n, T, x, v = local_vertex_case(cfg)
 
     tau = np.linspace(0.0, T, 20001)
     F = scipy.linalg.expm(tau[:, None, None] * np.block([[A, B], [np.zeros((1, n + 1))]]))  # the augmented exponential at each tau
@@ -1257,12 +1262,7 @@ def test_local_margins_sample_every_inner_point_of_their_grid(samples):
     inner point, tau = T / 2, is its last one: a grid that dropped it would leave only the remainder (with 3 the
     maxima are at T / 3 here, where the last point, 2 T / 3, has more than half of them)."""
     cfg = load_config(overrides={"sets.intersample": "tightened"})
-    sys = slow_stage(cfg.plant.slow)
-    T = cfg.timing.Tp / sets.constraint_points(cfg)[0]
-    A, B, C, D = (np.asarray(getattr(sys, k), dtype=float) for k in "ABCD")
-    n = A.shape[0]
-    vertices = sets.admissible_vertices(cfg, T)
-    x, v = vertices[:, :n], vertices[:, n]
+    A, B, C, D, n, T, x, v = local_vertex_case(cfg)
     aug = np.block([[A, B], [np.zeros((1, n + 1))]])
 
     def z(tau):  # (vertex, output) with the command held from each vertex
