@@ -264,6 +264,8 @@ def test_only_the_controllers_that_check_admissibility_claim_the_constraints():
     assert not Bare.enforces_constraints
     assert not REGISTRY["freqsplit"].enforces_constraints and not REGISTRY["freqsplit_tuned"].enforces_constraints
     assert REGISTRY["ecg"].enforces_constraints and REGISTRY["mpc"].enforces_constraints
+    # the tracking ECG and the offline plan (the yardstick) guarantee Y and the stroke too: the contract runs hold them to it
+    assert REGISTRY["ecg_track"].enforces_constraints and REGISTRY["offline"].enforces_constraints
 
 
 def test_resources_build_what_they_cache_once_per_key(cfg):
