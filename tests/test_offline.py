@@ -1089,3 +1089,21 @@ def test_compression_passes_repeat_until_one_merges_nothing(cfg, resources, monk
     assert asked == [([0, 2], [0, 1, 2, 3, 4, 5, 6]), ([0, 2], [0, 2, 4, 5, 6]), ([0], [0, 4, 6])]
     np.testing.assert_array_equal(plan.J, [0, 4, 6])
     assert plan.rounds["compress"] == 3
+
+
+def test_the_horizons_it_declares_are_the_sets_it_asks_for(cfg, resources, monkeypatch):
+    """horizons() is what the workflow builds and passes for a controller (dualstage.workflow.horizons): the shipped
+    offline entry, and one without warm starts, must declare every set it asks its Resources for when made (the
+    terminal set, nbar = 0, that its LPs end in) and those of its warm starts, or it would build them at run time."""
+    from dualstage.controllers import REGISTRY
+
+    real = type(resources).admissible_set
+    for params in (cfg.controllers["offline"].params, Params()):  # the shipped warm starts, and none (optimistic)
+        asked = []
+        monkeypatch.setattr(type(resources), "admissible_set", lambda self, nbar, axis=0: asked.append(nbar) or real(self, nbar, axis))
+        make("offline", "offline", params, cfg, resources)
+        declared = REGISTRY["offline"].horizons(cfg, params)
+        assert asked and set(asked) <= set(declared), (params.warm_start, asked, declared)
+        for name in params.warm_start:
+            start = cfg.controllers[name]
+            assert set(REGISTRY[start.kind].horizons(cfg, start.params)) <= set(declared)
