@@ -618,16 +618,15 @@ def run(
     db = OUT / f"{module.replace('/', '.')}.sqlite"
     if not db.exists() and not execute:
         raise SystemExit(f"mutation.py: {db}: no session to report on (run the module first)")
-    if not db.exists():
-        # the baseline: on the unmutated source every test must pass (a failing one would count every mutant
-        # killed); the line map is made by running them all and stops if one fails, so it is the baseline
+    if execute:
+        # also the baseline, before a new session: on the unmutated source every test must pass (a failing one
+        # would count every mutant killed); making the map runs them all and stops if one fails
         line_map(module)
+    if not db.exists():  # execute is true here (checked above)
         subprocess.run([BIN / "cosmic-ray", "init", cfg, db], check=True, cwd=ROOT)
         subprocess.run([BIN / "cr-filter-operators", db, cfg], check=True, cwd=ROOT)
         subprocess.run([BIN / "cr-filter-pragma", db], check=True, cwd=ROOT)
         stamp(db).write_text(source_sha(module))
-    if execute:
-        line_map(module)
     if (size is not None or shard is not None) and execute:
         sample(db, seed, size, shard)
     if execute:
