@@ -804,6 +804,30 @@ def test_a_clipped_tail_tries_every_power_of_two_ticks_later_then_m(cfg, resourc
         assert p.ticks[-1] == plan.ticks[-1] + (top if accept else 0)
 
 
+def test_compressing_the_tail_starts_at_half_an_interval_and_halves_on_failure(cfg, resources, interval_plan, monkeypatch):
+    """_trim_tail with ``compress``: the last point d = M // 2 ticks earlier first, the same d again after a success
+    (the window then ends in the terminal set: no extra intervals), halved after each failure down to 1 tick. The
+    shift is recorded and accepted only the first time: with M = 500, d = 250, 250, 125, 62, 31, 15, 7, 3, 1, the
+    first with ``window`` extra intervals, the others with none; the plan is then not clipped, so no unclipped
+    re-plan follows."""
+    _, points, plan = interval_plan
+    planner = Planner(cfg, [resources.admissible_set(0, a) for a in range(2)], Params(compress=True))
+    M, w = cfg.timing.M, planner.params.window
+    asked = []
+
+    def shift(pts, p, a, d, extra):
+        asked.append((d, extra))
+        return len(asked) == 1
+
+    monkeypatch.setattr(planner, "_shift_tail", shift)
+    p = dataclasses.replace(plan, rounds=dict(plan.rounds))
+    assert not planner._clipped(points, p, max(0, plan.u.shape[1] - (2 * w + 1)))
+    planner._trim_tail(points, p, 2 * w + 1)
+    halvings = [M // 2 ** i for i in range(1, int(np.log2(M)) + 1)]  # 250, 125, ... 1
+    assert M == 500 and halvings[-1] == 1
+    assert asked == [(M // 2, w), *((d, 0) for d in halvings)]
+
+
 def test_shifting_the_tail_earlier_asks_the_lp_only_if_the_last_point_moves(cfg, resources, monkeypatch):
     """_shift_tail(d > 0): the ticks scaled by (last - d) / last, rounded up and kept one a tick at most; if that
     leaves the last point where it was (a tail of consecutive ticks: one a tick at most keeps it there) the
