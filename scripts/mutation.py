@@ -7,7 +7,7 @@ requirements-mutation.lock if missing). Run it with ``nice -n 19``: one mutant a
     .venv/bin/python scripts/mutation.py reference metrics
     .venv/bin/python scripts/mutation.py --sample 40 --seed 1 sets   # a seeded uniform sample of 40 mutants
     .venv/bin/python scripts/mutation.py --report governor   # the scores so far of a stopped session, no run
-    .venv/bin/python scripts/mutation.py --retest sets       # run a session's survivors again (after new tests)
+    .venv/bin/python scripts/mutation.py --retest sets       # a session's survivors again (after new tests), then the rest
     .venv/bin/python scripts/mutation.py --shard 1/2 governor   # half of the mutants; the other copy runs --shard 2/2
     .venv/bin/python scripts/mutation.py --report --merge ../copy2/results/mutation/governor.sqlite governor
 
@@ -142,6 +142,7 @@ DROP = ("core/VariableInserter", "core/VariableReplacer", "core/RemoveDecorator"
 TIMEOUT_S = 600  # several times the slowest test command (slow tests included) on a loaded machine; a mutant that hangs is killed
 NOT_SAMPLED = "mutation.py: not in the sample"  # the output of a work item --sample skipped
 ADOPTED = "mutation.py: the verdict of an earlier session"  # the output of a verdict taken from VERDICTS
+HELD = "mutation.py: held back while the survivors run again"  # a pending item --retest runs after them
 VERDICTS = ROOT / "scripts" / "mutation_verdicts"  # each module's verdicts so far, committed (export, adopt)
 SERVER = "MUTATION_SERVER"  # the socket of the fork server run() starts (scripts/mutation_server.py), for --test
 SERVER_START_S = 900  # one run of the module's fast tests (to learn what they import), on a loaded machine
@@ -484,7 +485,7 @@ def merge(db: Path, module: str, others: list[Path]) -> int:
                 if {place(w.mutations[0]) for w in theirs.work_items} != set(mine):
                     raise SystemExit(f"mutation.py: --merge {other}: not the same mutants as {db} (another source or operators)")
                 for item, result in theirs.completed_work_items:
-                    if result.worker_outcome.value == "skipped" and (result.output or "").startswith(NOT_SAMPLED):
+                    if result.worker_outcome.value == "skipped" and (result.output or "").startswith((NOT_SAMPLED, HELD)):
                         continue
                     mutation = item.mutations[0]
                     if result.diff and original_line(result.diff) != lines[mutation.start_pos[0] - 1].strip():
@@ -534,11 +535,28 @@ def mutated_line(diff: str) -> str:
 
 
 def forget_survivors(db: Path) -> int:
-    """Drop the results of the session's surviving mutants, so that the next exec runs them again."""
+    """Drop the results of the session's surviving mutants, so that the next exec runs them again, and hold back
+    the mutants not run yet (a stopped session's) until :func:`release_held`: the survivors run first, so the new
+    tests' kills are confirmed before the rest of the session goes on. A survivors' pass that was stopped goes on
+    (nothing new is held)."""
     import sqlite3
 
     with sqlite3.connect(db) as con:
+        if not con.execute("SELECT count(*) FROM work_results WHERE output = ?", (HELD,)).fetchone()[0]:
+            con.execute(
+                "INSERT INTO work_results (job_id, worker_outcome, output) SELECT job_id, 'SKIPPED', ? FROM work_items "
+                "WHERE job_id NOT IN (SELECT job_id FROM work_results)",
+                (HELD,),
+            )
         return con.execute("DELETE FROM work_results WHERE test_outcome = 'SURVIVED'").rowcount
+
+
+def release_held(db: Path) -> int:
+    """Make the mutants :func:`forget_survivors` held back pending again."""
+    import sqlite3
+
+    with sqlite3.connect(db) as con:
+        return con.execute("DELETE FROM work_results WHERE output = ?", (HELD,)).rowcount
 
 
 def verdicts_file(module: str) -> Path:
@@ -627,6 +645,8 @@ def run(
         subprocess.run([BIN / "cr-filter-operators", db, cfg], check=True, cwd=ROOT)
         subprocess.run([BIN / "cr-filter-pragma", db], check=True, cwd=ROOT)
         stamp(db).write_text(source_sha(module))
+    if execute and not retest:
+        release_held(db)  # a stopped --retest's: pending again
     if (size is not None or shard is not None) and execute:
         sample(db, seed, size, shard)
     if execute:
@@ -640,6 +660,9 @@ def run(
     if execute:
         with server(module, env) as served:
             subprocess.run([BIN / "cosmic-ray", "exec", cfg, db], check=True, cwd=ROOT, env=served)
+            if release_held(db):
+                print(f"{module}: the survivors run again; the mutants not run yet follow", flush=True)
+                subprocess.run([BIN / "cosmic-ray", "exec", cfg, db], check=True, cwd=ROOT, env=served)
     export(db, module)
     dump = subprocess.run([BIN / "cosmic-ray", "dump", db], capture_output=True, text=True, check=True, cwd=ROOT).stdout
     eq = equivalent()
@@ -652,6 +675,7 @@ def run(
             continue
         if result.get("worker_outcome") == "skipped":
             counts["not_sampled"] += (result.get("output") or "").startswith(NOT_SAMPLED)
+            counts["not_run"] += (result.get("output") or "").startswith(HELD)
             continue
         mutation = item["mutations"][0]
         key = (module, mutation["operator_name"], original_line(result.get("diff") or ""))
@@ -678,7 +702,7 @@ def main(argv: list[str]) -> int:
     parser.add_argument("modules", nargs="*", metavar="MODULE", help=f"default: all ({', '.join(MODULES)})")
     parser.add_argument("--report", action="store_true", help="print the scores of the sessions so far, run nothing")
     parser.add_argument("--sample", type=int, metavar="K", help="run the first K of a seeded permutation of the mutants (a uniform sample; the rest skipped)")
-    parser.add_argument("--retest", action="store_true", help="run the surviving mutants of the sessions again (new tests)")
+    parser.add_argument("--retest", action="store_true", help="run the surviving mutants of the sessions again (new tests) first, then the mutants not run yet")
     parser.add_argument("--shard", metavar="I/N", help="run the I-th of N disjoint parts of a seeded permutation of the mutants (N copies of the project side by side)")
     parser.add_argument("--merge", type=Path, action="append", default=[], metavar="DB", help="take the verdicts of another session of the module (a shard's .sqlite); with --report")
     parser.add_argument("--seed", type=int, default=0, help="the sample's or shard's seed (default 0)")

@@ -126,6 +126,24 @@ def test_a_merge_refuses_a_session_with_other_mutants(session):
         mutation.merge(first, MODULE, [other])
 
 
+def test_a_retest_runs_the_survivors_before_the_mutants_not_run_yet(session):
+    """forget_survivors: the survivors pending, every mutant not run yet held back; a second call (a stopped
+    survivors' pass) holds nothing more; release_held makes the held ones pending again, and the verdicts stay."""
+    db = session("retest")
+    every = pending(db)
+    with use_db(str(db), WorkDB.Mode.open) as work_db:  # three run (the first a survivor), the rest not yet
+        for n, job in enumerate(list(every.values())[:3]):
+            outcome = work_item.TestOutcome.SURVIVED if n == 0 else work_item.TestOutcome.KILLED
+            work_db.set_result(job, work_item.WorkResult(worker_outcome=work_item.WorkerOutcome.NORMAL, test_outcome=outcome, output="", diff=""))
+    survivor = list(every.values())[0]
+    assert mutation.forget_survivors(db) == 1
+    assert list(pending(db).values()) == [survivor]
+    assert mutation.forget_survivors(db) == 0 and list(pending(db).values()) == [survivor]
+    assert mutation.release_held(db) == len(every) - 3
+    assert set(pending(db).values()) == set(every.values()) - set(list(every.values())[1:3])
+    assert mutation.release_held(db) == 0
+
+
 @pytest.fixture
 def verdicts(tmp_path, monkeypatch):
     """scripts/mutation_verdicts in tmp_path (the committed verdicts are the project's)."""
