@@ -1131,3 +1131,43 @@ def test_the_horizons_it_declares_are_the_sets_it_asks_for(cfg, resources, monke
         for name in params.warm_start:
             start = cfg.controllers[name]
             assert set(REGISTRY[start.kind].horizons(cfg, start.params)) <= set(declared)
+
+
+@pytest.mark.parametrize("answer", ["infeasible", "slack"])
+def test_a_compressed_schedule_that_does_not_solve_as_a_whole_is_refused(cfg, resources, short_problem, monkeypatch, answer):
+    """The final check of a plan without a warm start (one LP over the whole compressed schedule) refuses the
+    plan if that LP has no answer or needs slack beyond ``tolerances.accept``: its LP answer made infeasible, or
+    its slack raised by twice the tolerance, after the compression (the solves before it unchanged)."""
+    points, reference = short_problem
+    planner = Planner(cfg, [resources.admissible_set(0, a) for a in range(2)], Params())
+    compressed, compress, solve = [], planner._compress, planner._solve
+    monkeypatch.setattr(planner, "_compress", lambda *args: compress(*args) or compressed.append(1))
+
+    def final(*args, **kwargs):
+        out = solve(*args, **kwargs)
+        if not compressed or out is None:
+            return out
+        return None if answer == "infeasible" else (out[0], out[1], out[2] + 2 * planner.slack_tol)
+
+    monkeypatch.setattr(planner, "_solve", final)
+    with pytest.raises(RuntimeError, match="does not solve as a whole"):
+        planner.plan(points[:10], initial_state(reference))
+
+
+def test_the_plan_is_the_start_whose_last_point_is_machined_first(cfg, resources, short_problem, monkeypatch):
+    """OfflineController.plan keeps, of its starts' plans, the one with the earliest last tick: two stand-in plans
+    whose last ticks (9 before 10) and the ticks before them (5 after 2) order them differently; the second wins."""
+    from types import SimpleNamespace
+
+    points, reference = short_problem
+    ctrl = make("offline", "offline", Params(warm_start=("ecg_track",)), cfg, resources)
+    n = len(points)
+    run = SimpleNamespace(machined={"j": np.arange(n), "t": np.arange(1, n + 1) * cfg.timing.Tf}, steps={"vx": np.zeros(1), "vy": np.zeros(1), "j": np.zeros(1, dtype=int)})
+    monkeypatch.setattr(ctrl, "warm_run", lambda problem, name, mode: run)
+    stand_ins = {"plan": [1, 2, 10], "plan_ticks": [1, 5, 9]}
+    for method, ticks in stand_ins.items():
+        plan = Plan(np.array([0, n]), np.zeros((2, 1)), np.zeros((2, 2, 2)), np.array(ticks), {}, {})
+        monkeypatch.setattr(ctrl.planner, method, lambda *args, plan=plan: plan)
+    chosen = ctrl.plan(Problem(points=points, reference=reference, x0=initial_state(reference)))
+    assert [list(p.ticks) for p in ctrl.candidates] == [[1, 2, 10], [1, 5, 9]]
+    assert list(chosen.ticks) == [1, 5, 9] and chosen.start == "ecg_track greedy"
