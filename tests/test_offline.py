@@ -1171,3 +1171,64 @@ def test_the_plan_is_the_start_whose_last_point_is_machined_first(cfg, resources
     chosen = ctrl.plan(Problem(points=points, reference=reference, x0=initial_state(reference)))
     assert [list(p.ticks) for p in ctrl.candidates] == [[1, 2, 10], [1, 5, 9]]
     assert list(chosen.ticks) == [1, 5, 9] and chosen.start == "ecg_track greedy"
+
+
+def test_a_kept_model_frees_the_end_state_without_an_end_and_fixes_it_with_one(cfg, resources):
+    """AxisLP.solve's state columns at t_0 and t_K: the first always fixed to x0; the last free (-inf to inf: the
+    terminal set's rows alone constrain it) when the run must end in the terminal set, fixed to x_end when it must
+    end there, whatever the solve before left. The same hand-made three intervals as the test above."""
+    from dualstage.controllers.offline import AxisLP
+
+    lp = AxisLP(cfg, resources.admissible_set(0, 0), 0)
+    K, n = 3, lp.n
+    h = lp._model(K)[0]
+    first, last = K + np.arange(n), K + K * lp.N * n + np.arange(n)  # the commands' K columns come first
+    x0 = initial_state(np.array([[0.1, 0.1]]), cfg)[0, :n]
+    J = np.arange(K + 1)
+    lo, hi = stroke_boxes(np.full((K, 2), 0.1), J, Planner(cfg, [resources.admissible_set(0, a) for a in range(2)], Params()).half)
+    x_end = lp.solve(x0, J, lo[:, 0], hi[:, 0])[1][-1]
+    for end in (None, x_end, None):
+        lp.solve(x0, J, lo[:, 0], hi[:, 0], end)
+        cols = h.getLp()
+        lower, upper = np.asarray(cols.col_lower_), np.asarray(cols.col_upper_)
+        np.testing.assert_array_equal(lower[first], x0)
+        np.testing.assert_array_equal(upper[first], x0)
+        np.testing.assert_array_equal(lower[last], -np.inf if end is None else end)
+        np.testing.assert_array_equal(upper[last], np.inf if end is None else end)
+
+
+def test_the_grown_count_is_the_intervals_before_compressing(cfg, resources, short_problem):
+    """Plan.grown: the number of intervals the growing left, K = len(J) - 1; without compression, the plan's own."""
+    points, reference = short_problem
+    planner = Planner(cfg, [resources.admissible_set(0, a) for a in range(2)], Params(compress=False))
+    plan = planner.plan(points[:10], initial_state(reference))
+    assert plan.grown == len(plan.J) - 1 == plan.u.shape[1]
+
+
+def test_a_point_exactly_tick_half_from_the_slow_stage_is_in_reach(cfg, resources):
+    """unclipped: a point is in reach at a tick if both axes are within tick_half of the slow stage at that tick and
+    the one before, the bound included. The first point is exactly tick_half away (x) at ticks 0 and 1 and on the
+    stage from tick 2: it keeps tick 1 (not 3). The second, on the stage at its ticks 4 and 5, keeps 5."""
+    planner = Planner(cfg, [resources.admissible_set(0, a) for a in range(2)], Params())
+    h = planner.tick_half
+    points = np.array([[0.0, 0.0], [0.1, 0.1]])
+    P = np.array([[h, 0.0], [h, 0.0], [0.0, 0.0], [0.0, 0.0], [0.1, 0.1], [0.1, 0.1], [0.1, 0.1]])
+    assert np.abs(P[1, 0] - points[0, 0]) == h
+    np.testing.assert_array_equal(planner.unclipped(points, P, np.array([1, 5])), [1, 5])
+
+
+def test_optimistic_schedule_of_a_sweep_is_the_same_either_way_under_symmetric_limits(cfg):
+    """optimistic_schedule, a straight sweep of 16 points 1 cm apart along x at rest on y (at 0.1 m/s the axis
+    travel binds, not the rate): the same schedule in the +x and the -x direction, v_lo = -v_hi, each direction's
+    steps timed by its own limit; longer than the rate alone allows."""
+    from dualstage.controllers.offline import optimistic_schedule
+
+    assert cfg.limits.velocity[0] == -cfg.limits.velocity[1]
+    xs = 0.04 + 0.01 * np.arange(16)
+    J = {}
+    for way, x in (("+x", xs), ("-x", 0.25 - xs)):
+        points = np.c_[x, np.full(16, 0.1)]
+        x0 = np.array([[x[0], 0.0], [0.1, 0.0]])
+        J[way] = optimistic_schedule(points, x0, cfg, 1e-3)
+    np.testing.assert_array_equal(J["+x"], J["-x"])
+    assert len(J["+x"]) - 1 > 1 + 16 // cfg.timing.M
