@@ -853,24 +853,32 @@ def test_shifting_the_tail_earlier_asks_the_lp_only_if_the_last_point_moves(cfg,
         np.testing.assert_array_equal(plan.ticks, ticks)
 
 
-def test_plan_ticks_times_its_phases_from_the_calls_start(cfg, resources, interval_plan, monkeypatch):
-    """Plan.seconds of a schedule of ticks: grow (the setup: boundary states, unclipped ticks) and compress (the
-    removals and the tail's trim) both from the clock at the call's start, final (the exact re-simulation) from
-    compression's end, with a fake perf_counter (one unit a call, started far from 0): every phase non-negative,
-    compress no shorter than the setup it includes, and compress and final together within the whole call."""
+def test_plan_ticks_times_its_phases_one_after_another(cfg, resources, interval_plan, monkeypatch):
+    """Plan.seconds of a schedule of ticks: grow (the setup: boundary states, unclipped ticks), compress (the
+    removals and the tail's trim) from the setup's end, final (the exact re-simulation) from compression's end.
+    A fake perf_counter (one unit a call, started far from 0) that the setup advances by 1000 units: grow counts
+    them, compress does not, and the three phases together are within the whole call."""
     import itertools
     import time
 
     _, points, start = interval_plan
     planner = Planner(cfg, [resources.admissible_set(0, a) for a in range(2)], Params(window=2))
-    clock = itertools.count(10**6)
-    monkeypatch.setattr(time, "perf_counter", lambda: float(next(clock)))
+    clock, jump = itertools.count(10**6), [0]
+    monkeypatch.setattr(time, "perf_counter", lambda: float(next(clock) + jump[0]))
+    unclipped = planner.unclipped
+
+    def slow_setup(*args):
+        jump[0] += 1000
+        return unclipped(*args)
+
+    monkeypatch.setattr(planner, "unclipped", slow_setup)
     begin = time.perf_counter()
     plan = planner.plan_ticks(points, start.x[:, 0], start.u, start.ticks)
     total = time.perf_counter() - begin
     assert set(plan.seconds) == {"grow", "compress", "final"}
     assert all(0 <= s for s in plan.seconds.values())
-    assert plan.seconds["grow"] <= plan.seconds["compress"] and plan.seconds["compress"] + plan.seconds["final"] <= total
+    assert plan.seconds["grow"] >= 1000 > plan.seconds["compress"]
+    assert sum(plan.seconds.values()) <= total
 
 
 def test_a_warm_run_cut_before_the_last_point_is_skipped_not_a_start(cfg, resources, short_problem, monkeypatch):
@@ -1217,18 +1225,24 @@ def test_a_point_exactly_tick_half_from_the_slow_stage_is_in_reach(cfg, resource
     np.testing.assert_array_equal(planner.unclipped(points, P, np.array([1, 5])), [1, 5])
 
 
-def test_optimistic_schedule_of_a_sweep_is_the_same_either_way_under_symmetric_limits(cfg):
-    """optimistic_schedule, a straight sweep of 16 points 1 cm apart along x at rest on y (at 0.1 m/s the axis
-    travel binds, not the rate): the same schedule in the +x and the -x direction, v_lo = -v_hi, each direction's
-    steps timed by its own limit; longer than the rate alone allows."""
+def test_optimistic_schedule_of_a_sweep_times_each_direction_by_its_own_limit(cfg):
+    """optimistic_schedule, a straight sweep of 16 points 1 cm apart along x, at rest on y (the axis travel binds,
+    not the rate): the sweep in +x under velocity limits (lo, hi) is the schedule of its mirror image in -x under
+    (-hi, -lo), for symmetric and asymmetric limits, and longer than the rate alone allows; halving the limit of
+    the direction it travels in lengthens it, halving the other's does not. (Each step is timed by its own
+    direction's limit: a step in -x once took a negative time, -steps / v_lo, so a sweep in -x was bound by the
+    rate alone.)"""
     from dualstage.controllers.offline import optimistic_schedule
 
-    assert cfg.limits.velocity[0] == -cfg.limits.velocity[1]
     xs = 0.04 + 0.01 * np.arange(16)
-    J = {}
-    for way, x in (("+x", xs), ("-x", 0.25 - xs)):
-        points = np.c_[x, np.full(16, 0.1)]
-        x0 = np.array([[x[0], 0.0], [0.1, 0.0]])
-        J[way] = optimistic_schedule(points, x0, cfg, 1e-3)
-    np.testing.assert_array_equal(J["+x"], J["-x"])
-    assert len(J["+x"]) - 1 > 1 + 16 // cfg.timing.M
+
+    def schedule(x, velocity):
+        c = dataclasses.replace(cfg, limits=dataclasses.replace(cfg.limits, velocity=velocity))
+        return optimistic_schedule(np.c_[x, np.full(16, 0.1)], np.array([[x[0], 0.0], [0.1, 0.0]]), c, 1e-3)
+
+    for lo, hi in ((-0.1, 0.1), (-0.1, 0.05), (-0.05, 0.1)):
+        np.testing.assert_array_equal(schedule(xs, (lo, hi)), schedule(0.25 - xs, (-hi, -lo)))
+    base = schedule(0.25 - xs, (-0.1, 0.1))
+    assert len(base) - 1 > 1 + 16 // cfg.timing.M
+    assert len(schedule(0.25 - xs, (-0.05, 0.1))) > len(base)
+    np.testing.assert_array_equal(schedule(0.25 - xs, (-0.1, 0.05)), base)

@@ -325,7 +325,7 @@ def optimistic_schedule(points: np.ndarray, x0: np.ndarray, cfg, span: float) ->
     t = (np.arange(len(points)) + 1) * cfg.timing.Tf
     for a in range(2):
         steps = np.diff(np.r_[x0[a, 0], least_travel(points[:, a], x0[a, 0], cfg.stroke.delta)[1]])
-        t = np.maximum(t, np.cumsum(np.where(steps > 0, steps / v_hi, -steps / v_lo)))
+        t = np.maximum(t, np.cumsum(np.where(steps > 0, steps / v_hi, steps / v_lo)))  # both >= 0: v_lo < 0 < v_hi
     return cut(points, np.floor(t / cfg.timing.Ts).astype(np.int64), cfg.timing.M, span)
 
 
@@ -477,8 +477,9 @@ class Planner:
         K = u.shape[1]
         x = self.boundary_states(x0, u)
         ticks = self.unclipped(points, self.positions(x, u), ticks)
+        t_setup = time.perf_counter()
         plan = Plan(tick_intervals(ticks, K, M), np.asarray(u, dtype=float), x, ticks,
-                    {"grow": 0, "compress": 0, "final": 0}, {"grow": time.perf_counter() - t0}, K, "greedy")  # fmt: skip
+                    {"grow": 0, "compress": 0, "final": 0}, {"grow": t_setup - t0}, K, "greedy")  # fmt: skip
         removed = True
         while removed and self.params.compress:
             removed, c = False, 0
@@ -494,7 +495,7 @@ class Planner:
         t1 = time.perf_counter()
         plan.rounds["final"] += 1
         self.check_ticks(points, plan)
-        plan.seconds.update(compress=t1 - t0, final=time.perf_counter() - t1)
+        plan.seconds.update(compress=t1 - t_setup, final=time.perf_counter() - t1)
         return plan
 
     def positions(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -564,7 +565,7 @@ class Planner:
         within ``max_rounds``. Then, if a point of the tail is still out of reach at the tick before its own (the
         last point may keep the greedy run's tick, :meth:`unclipped`, where the fast stage is clipped), d = 0,
         -1, -2, -4, ... -M until feasible: the tail re-planned unclipped, the last point as few ticks later as that
-        takes (whatever the cap: at most log2 M + 2 solves). The LP has ``window`` more intervals after them in
+        takes (whatever the cap: at most floor(log2 M) + 3 solves). The LP has ``window`` more intervals after them in
         which to reach the terminal set (a greedy run ends on its last point, mid-motion): they lengthen the
         plan, not its machining time."""
         M, w = self.cfg.timing.M, self.params.window
