@@ -636,6 +636,9 @@ def run(
     db = OUT / f"{module.replace('/', '.')}.sqlite"
     if not db.exists() and not execute:
         raise SystemExit(f"mutation.py: {db}: no session to report on (run the module first)")
+    if execute and db.exists() and (not stamp(db).exists() or stamp(db).read_text() != source_sha(module)):
+        # its mutants are places in another source: run here, they would mutate other code
+        raise SystemExit(f"mutation.py: {db} was made from another source of {module}: move it away (and its .source) to start a new session")
     if execute:
         # also the baseline, before a new session: on the unmutated source every test must pass (a failing one
         # would count every mutant killed); making the map runs them all and stops if one fails

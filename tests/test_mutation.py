@@ -228,6 +228,21 @@ ROBUST_SAMPLES = 5
 ''')
 
 
+def test_a_session_of_another_source_is_not_run(session, monkeypatch):
+    """run() refuses a session database made from another source (its mutants' places are in that source), before
+    the line map or anything else runs; a session without a stamp likewise."""
+    db = session("stale")
+    monkeypatch.setattr(mutation, "OUT", db.parent)
+    monkeypatch.setattr(mutation, "line_map", lambda module: pytest.fail("the line map ran"))
+    stale = db.parent / f"{mutation.stem(MODULE)}.sqlite"
+    db.rename(stale)
+    with pytest.raises(SystemExit, match="made from another source of controllers/base: move it away"):
+        mutation.run(MODULE)
+    mutation.stamp(stale).write_text("0" * 64)
+    with pytest.raises(SystemExit, match="made from another source"):
+        mutation.run(MODULE)
+
+
 def test_a_header_or_a_constant_reaches_only_what_uses_it():
     """select's lines for a mutant run at import. A function's header (defaults, decorators, docstring): the
     first line after it that coverage records as run (not a docstring, not a ``global``; a nested ``def`` line,
