@@ -263,7 +263,7 @@ def expand(cfg, name: str) -> Expansion:
 
     Each distinct set is also checked as its build would first check it
     (:func:`dualstage.sets.bounds_at_instants`, V' inside the Y imposed at
-    the T_p instants, for every axis with a set of its own: milliseconds), so
+    the T_p instants, for every axis with a set of its own: tens of milliseconds), so
     a point whose set cannot be built stops the sweep before its first job.
 
     Raises
