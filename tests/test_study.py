@@ -10,6 +10,7 @@ import pytest
 from dualstage import experiment, sets, study, workflow
 from dualstage.config import Mismatch, Study
 from dualstage.controllers import make
+from dualstage.controllers.base import STATUS_OPEN_LOOP, Controller, Decision
 from dualstage.simulate import simulate
 
 
@@ -140,3 +141,50 @@ def test_the_robust_set_passes_the_resonant_example_s_stall_point():
         run = experiment.run(dataclasses.replace(cfg, simulation=sim), points, "ecg", resources=resources, recording=False)
         assert run.metrics["complete"], (fw, fz, run.metrics["n_machined"])
         assert max(run.metrics["max_excess_tf"].values()) <= 0.0
+
+
+class _StepDown(Controller):
+    """A stand-in controller: one position step of DROP on x, held (the servo's velocity dips, then settles)."""
+
+    kind = "step_down"
+    DROP = 0.006
+
+    def reset(self, problem):
+        self.command = problem.x0[:, 0] - np.array([self.DROP, 0.0])
+
+    def step(self, obs):
+        return Decision(command=self.command.copy(), status=STATUS_OPEN_LOOP)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="study.sweep divides the velocity (acceleration) excess by the upper limit velocity[1] (acceleration[1]) "
+    "whatever side it is on: an excess below v_lo is reported relative to v_hi, not |v_lo|",
+)
+def test_the_velocity_excess_is_relative_to_the_limit_it_exceeds(cfg, monkeypatch):
+    """Limits v in [-0.05, 0.1] m/s: a step down whose velocity dips past v_lo (and nowhere near v_hi) exceeds
+    the lower limit by (max |v| - 0.05) / 0.05 of it, which the table's velocity_excess_rel must report."""
+    v_lo, v_hi = -0.05, 0.1
+    lim = dataclasses.replace(cfg.limits, velocity=(v_lo, v_hi))
+    small = dataclasses.replace(
+        cfg,
+        limits=lim,
+        study=Study("pcb", "ecg", (0.0,), (0.0,), (0.0,), cfg.study.robust_bound),
+        simulation=dataclasses.replace(cfg.simulation, time_limit_s=0.3),
+    )
+    runs = []
+    real_run = experiment.run
+
+    def run(run_cfg, points, controller, **kw):
+        runs.append(real_run(run_cfg, points, _StepDown("step_down", None, run_cfg, None), **kw))
+        return runs[-1]
+
+    monkeypatch.setattr(study.experiment, "run", run)
+    points = np.array([[0.10, 0.10], [0.12, 0.10]])
+    table = study.sweep(small, points)
+    assert len(runs) == 2
+    for r, row in zip(runs, table.itertuples()):
+        assert r.samples["ydx"].max() < -v_lo < r.metrics["max_velocity_tf"] < v_hi  # the excess is on the lower side only
+        expected = (r.metrics["max_velocity_tf"] + v_lo) / -v_lo  # the excess below v_lo, relative to |v_lo|
+        assert r.metrics["max_excess_tf"]["vel"] == pytest.approx(r.metrics["max_velocity_tf"] + v_lo)
+        assert row.velocity_excess_rel == pytest.approx(expected, rel=1e-9)
