@@ -156,15 +156,15 @@ class _StepDown(Controller):
         return Decision(command=self.command.copy(), status=STATUS_OPEN_LOOP)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="study.sweep divides the velocity (acceleration) excess by the upper limit velocity[1] (acceleration[1]) "
-    "whatever side it is on: an excess below v_lo is reported relative to v_hi, not |v_lo|",
-)
-def test_the_velocity_excess_is_relative_to_the_limit_it_exceeds(cfg, monkeypatch):
+@pytest.mark.parametrize("drop, velocity", [(0.006, (-0.05, 0.1)), (-0.006, (-0.1, 0.05))], ids=["below", "above"])
+def test_the_velocity_excess_is_relative_to_the_limit_it_exceeds(cfg, monkeypatch, drop, velocity):
     """Limits v in [-0.05, 0.1] m/s: a step down whose velocity dips past v_lo (and nowhere near v_hi) exceeds
-    the lower limit by (max |v| - 0.05) / 0.05 of it, which the table's velocity_excess_rel must report."""
-    v_lo, v_hi = -0.05, 0.1
+    the lower limit by (max |v| - 0.05) / 0.05 of it, which the table's velocity_excess_rel must report; and the
+    mirror image, a step up past v_hi = 0.05 with v_lo = -0.1, by the same share of v_hi. (It once divided by
+    v_hi whatever the side: half the share below.)"""
+    v_lo, v_hi = velocity
+    tight = min(-v_lo, v_hi)
+    monkeypatch.setattr(_StepDown, "DROP", drop)
     lim = dataclasses.replace(cfg.limits, velocity=(v_lo, v_hi))
     small = dataclasses.replace(
         cfg,
@@ -184,7 +184,7 @@ def test_the_velocity_excess_is_relative_to_the_limit_it_exceeds(cfg, monkeypatc
     table = study.sweep(small, points)
     assert len(runs) == 2
     for r, row in zip(runs, table.itertuples()):
-        assert r.samples["ydx"].max() < -v_lo < r.metrics["max_velocity_tf"] < v_hi  # the excess is on the lower side only
-        expected = (r.metrics["max_velocity_tf"] + v_lo) / -v_lo  # the excess below v_lo, relative to |v_lo|
-        assert r.metrics["max_excess_tf"]["vel"] == pytest.approx(r.metrics["max_velocity_tf"] + v_lo)
+        assert tight < r.metrics["max_velocity_tf"] < max(-v_lo, v_hi)  # the excess is on the tighter side only
+        expected = (r.metrics["max_velocity_tf"] - tight) / tight  # the excess relative to the limit it exceeds
+        assert r.metrics["max_excess_tf"]["vel"] == pytest.approx(r.metrics["max_velocity_tf"] - tight)
         assert row.velocity_excess_rel == pytest.approx(expected, rel=1e-9)

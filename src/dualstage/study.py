@@ -61,9 +61,12 @@ def sweep(cfg: Config, points: np.ndarray) -> pd.DataFrame:
         run_cfg = dataclasses.replace(vcfg, simulation=sim)
         run = experiment.run(run_cfg, points, st.controller, source="study", reference=reference, resources=resources[variant])
         m = run.metrics
+        # the run keeps the larger excess of the two sides, not which side: each is a share of the tighter limit,
+        # exact on that side and never understated on the other (the position's, of the range)
+        (v_lo, v_hi), (a_lo, a_hi) = cfg.limits.velocity, cfg.limits.acceleration
         excess = {
             q: m["max_excess_tf"][q] / lim
-            for q, lim in (("pos", cfg.limits.position[1] - cfg.limits.position[0]), ("vel", cfg.limits.velocity[1]), ("acc", cfg.limits.acceleration[1]))
+            for q, lim in (("pos", cfg.limits.position[1] - cfg.limits.position[0]), ("vel", min(-v_lo, v_hi)), ("acc", min(-a_lo, a_hi)))
         }
         rows.append(
             {
