@@ -35,7 +35,10 @@ YARDSTICK = "paper, enforcing"
 
 
 def excess_tf(run, base) -> float:
-    """The largest excess over the configured limits (``base``) on the T_f grid, physical units (<= 0: none)."""
+    """The largest excess over the configured limits (``base``) on the T_f grid, physical units (<= 0: none).
+
+    The runs keep |v| and |a| on the T_f grid, not their sign: they are compared with the tighter of each
+    quantity's two limits, exact for symmetric limits (the shipped ones) and never understated otherwise."""
     lim = base.limits
     vel, acc = run.steps["vel_max_tf"].max(), run.steps["acc_max_tf"].max()  # |.| on the T_f grid
     pos = run.metrics["max_excess_tf"]["pos"]  # position limits are never shrunk
@@ -43,7 +46,8 @@ def excess_tf(run, base) -> float:
 
 
 def overshoot(runs, base) -> tuple[float, float]:
-    """The largest relative excess of |velocity| and |acceleration| on the T_f grid over their limits (>= 0)."""
+    """The largest relative excess of |velocity| and |acceleration| on the T_f grid over their limits (>= 0), of
+    the tighter of each quantity's two limits (as :func:`excess_tf`)."""
     lim = base.limits
     v = max(r.steps["vel_max_tf"].max() for r in runs) / min(-lim.velocity[0], lim.velocity[1]) - 1
     a = max(r.steps["acc_max_tf"].max() for r in runs) / min(-lim.acceleration[0], lim.acceleration[1]) - 1
