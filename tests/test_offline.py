@@ -643,6 +643,28 @@ def test_removing_an_interval_scales_the_window_ticks_by_l_minus_one_over_l(inte
     assert p.rounds["compress"] == plan.rounds["compress"] + 1
 
 
+def test_removing_an_interval_tests_the_window_of_w_intervals_either_side(interval_plan, monkeypatch):
+    """_remove's window around interval c: intervals max(0, c - w) to min(K, c + w + 1) (c and w either side of
+    it, cut at the plan's ends), its LP asked for one interval fewer from the state at the window's start. The LP is
+    recorded and refused: windows of w = 1 at the first interval (2 intervals), inside the plan (3) and at the
+    last (2)."""
+    planner, points, plan = interval_plan
+    K = plan.u.shape[1]
+    assert K >= 4
+    for c, (a, b) in ((0, (0, 2)), (1, (0, 3)), (2, (1, 4)), (K - 1, (K - 2, K))):
+        asked = []
+        monkeypatch.setattr(planner, "_solve", lambda pts, x0, J, x_end=None, at=None: asked.append((x0, J, x_end)))
+        p = dataclasses.replace(plan, rounds=dict(plan.rounds))
+        assert not planner._remove(points, p, c, 1)
+        (x0, J, x_end), = asked
+        assert len(J) == b - a  # L boundaries: L - 1 intervals
+        np.testing.assert_array_equal(x0, plan.x[:, a])
+        if b == K:
+            assert x_end is None  # the run's end: the terminal set
+        else:
+            np.testing.assert_array_equal(x_end, plan.x[:, b])
+
+
 def test_a_warm_start_is_timed_from_its_own_start(cfg, resources, short_problem, monkeypatch):
     """Plan.seconds["warm"]: the warm-start run's time, the clock at its end minus the clock at its start. A fake
     perf_counter (one unit a call, started far from 0) and a run that takes 100 units (the real run, made before,
