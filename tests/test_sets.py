@@ -333,6 +333,23 @@ def test_redundancy_removal_keeps_the_set(aset, small_cfg):
         assert a.fun == pytest.approx(b.fun, rel=1e-7, abs=1e-9)
 
 
+def test_the_tail_recursion_may_take_all_of_max_steps():
+    """_tail_set tries the sub-steps k = 0 .. max_steps: a tail finitely determined at k* (its rows up to k* imply
+    step k* + 1, found at the (k* + 1)-th new step) is built with max_steps = k* + 1 to the same rows, and refused
+    with max_steps = k*, naming the key to raise."""
+    cfg = load_config(overrides={"governor.nbar": 8, "sets.intersample": "tightened"})
+    model, maps = sets.prediction_model(cfg), sets.offset_maps(cfg)
+    lo, hi = sets.bounds_at_instants(cfg)
+    H, h, k = sets._tail_set(model, maps, lo, hi, cfg.reference_range, cfg.sets.max_steps)
+    assert 0 < k < cfg.sets.max_steps - 1
+    H1, h1, k1 = sets._tail_set(model, maps, lo, hi, cfg.reference_range, k + 1)
+    assert k1 == k
+    np.testing.assert_array_equal(H1, H)
+    np.testing.assert_array_equal(h1, h)
+    with pytest.raises(RuntimeError, match=f"within sets.max_steps = {k} sub-steps; raise it"):
+        sets._tail_set(model, maps, lo, hi, cfg.reference_range, k)
+
+
 # -- higher-order, lightly damped models: the admitted-states inter-sample bound --------------------------
 
 RESONANT = "config/examples/resonant_stage.yaml"
