@@ -1158,6 +1158,28 @@ def test_robust_margins_that_close_y_to_a_single_value_are_the_robust_error():
         sets.bounds_at_instants(cfg)
 
 
+def test_robust_margins_fall_back_to_the_admitted_states_where_the_local_bound_closes_y(monkeypatch):
+    """robust_margins takes the model error's bound over the local polytope's vertices unless those margins leave Y
+    empty (lo + m >= hi - m on some output): then over the states the unshrunk set admits, as for an unbounded
+    polytope. Vertices made 1e4 times larger close Y; the margins are then the unbounded polytope's, which leave
+    Y open and differ from the true vertices' (which are used as they are)."""
+    cfg = load_config(overrides={"governor.nbar": 2, "robust.damping": 0.2, "robust.natural_frequency": 0.2})
+    vertices = sets.admissible_vertices(cfg)
+
+    def margins(stand_in):
+        monkeypatch.setattr(sets, "_ROBUST", {})
+        monkeypatch.setattr(sets, "admissible_vertices", stand_in)
+        return sets.robust_margins(cfg, samples=12)
+
+    def unbounded(cfg, axis=0):
+        raise sets.UnboundedPolytope("a stand-in")
+
+    local, admitted = margins(lambda cfg, axis=0: vertices), margins(unbounded)
+    lo, hi = cfg.limits.z_lo, cfg.limits.z_hi
+    assert np.all(lo + admitted < hi - admitted) and not np.array_equal(local, admitted)
+    np.testing.assert_array_equal(margins(lambda cfg, axis=0: 1e4 * vertices), admitted)
+
+
 def test_hull_refuses_end_tangents_that_meet_behind_the_piece(monkeypatch):
     """A piece's hull vertex is where its end tangents meet, X = G(a) + s G'(a) = G(b) - t G'(b): the triangle
     contains the arc only if s > 0 and t > 0. True tangents meet so (hull_maps's proof), but computed ones need not:
