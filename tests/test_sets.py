@@ -740,6 +740,18 @@ def test_support_answers_bounded_lps_with_its_own_model(monkeypatch):
     np.testing.assert_allclose(sets._Support(H, h).maximum(c), [1.0, 2.0, 3.0, 1.5, 4.0, 5.0], atol=1e-9)
 
 
+@pytest.mark.parametrize("second", ["real", "none", "inf"])
+def test_support_refuses_an_unbounded_direction_whatever_the_second_method_says(monkeypatch, second):
+    """_Support on a half-plane (x <= 1), in the direction +y: HiGHS is not optimal (unbounded), so the second
+    method is asked; whether it answers unbounded (inf, the real one), fails (None) or says inf itself, the
+    support refuses with its message rather than return a maximum."""
+    if second != "real":
+        monkeypatch.setattr(sets, "_maximise", lambda c, H, h: None if second == "none" else np.inf)
+    support = sets._Support(np.array([[1.0, 0.0]]), np.array([1.0]))
+    with pytest.raises(RuntimeError, match="the admitted states are unbounded: the set gives no inter-sample bound"):
+        support.maximum(np.array([[0.0, 1.0]]))
+
+
 def test_the_analytic_centre_of_a_box_is_its_middle():
     """The log barrier of a box is a sum over its axes, each least at its interval's middle, with Hessian
     sum a a^T / slack^2 = diag(2 / half-width^2): known exactly, from a start well off the middle (and with a
