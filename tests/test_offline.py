@@ -1268,3 +1268,31 @@ def test_optimistic_schedule_of_a_sweep_times_each_direction_by_its_own_limit(cf
     assert len(base) - 1 > 1 + 16 // cfg.timing.M
     assert len(schedule(0.25 - xs, (-0.05, 0.1))) > len(base)
     np.testing.assert_array_equal(schedule(0.25 - xs, (-0.1, 0.05)), base)
+
+
+def test_a_start_with_its_commands_is_grown_by_windows_and_without_them_as_a_whole(cfg, resources, interval_plan, monkeypatch):
+    """Planner.plan grows by windows (_grow_windows) exactly when it is given a start and the commands that machine
+    it; a start alone, or neither, grows the whole pattern at once."""
+    planner, points, plan = interval_plan
+    x0 = plan.x[:, 0]
+    calls, grow = [], planner._grow_windows
+    monkeypatch.setattr(planner, "_grow_windows", lambda *args: calls.append(1) or grow(*args))
+    planner.plan(points, x0, plan.J, plan.u)
+    assert calls == [1]
+    planner.plan(points, x0, plan.J)
+    planner.plan(points[:10], x0)
+    assert calls == [1]
+
+
+@pytest.mark.slow  # 65 models, up to 65 intervals each: seconds
+def test_an_axis_lp_keeps_its_last_keep_models_and_rebuilds_the_oldest(cfg, resources):
+    """AxisLP._model keeps one HiGHS model per K, at most KEEP = 64 of them, the oldest dropped first: after models
+    for K = 1..64 the first is the one kept; a 65th K drops it (asked again, it is built anew), and keeps the 64th."""
+    from dualstage.controllers.offline import AxisLP
+
+    lp = AxisLP(cfg, resources.admissible_set(0, 0), 0)
+    made = {K: lp._model(K)[0] for K in range(1, 65)}
+    assert lp._model(1)[0] is made[1] and len(lp.models) == 64
+    lp._model(65)
+    assert 1 not in lp.models and lp._model(64)[0] is made[64]
+    assert lp._model(1)[0] is not made[1]

@@ -254,6 +254,21 @@ def test_block_end_rows_are_in_the_set(small_cfg, aset):
     assert len(rows) == small_cfg.timing.N * without.nbar * q + without.nbar  # q per interval, one left limit per block
 
 
+def test_an_artifact_stores_its_parameters_in_key_order(aset, tmp_path):
+    """save writes the parameters as JSON sorted by key: the same set, its parameters in reverse insertion order,
+    is saved with the very same parameters text (artifacts do not depend on how a dict was built), and loads back
+    to the same parameters."""
+    reordered = dataclasses.replace(aset, params=dict(reversed(list(aset.params.items()))))
+    assert list(reordered.params) != sorted(reordered.params)
+    texts = []
+    for name, a in (("as_built", aset), ("reordered", reordered)):
+        sets.save(a, tmp_path / f"{name}.npz")
+        with np.load(tmp_path / f"{name}.npz") as z:
+            texts.append(str(z["params"]))
+    assert texts[0] == texts[1] == json.dumps(aset.params, sort_keys=True)
+    assert sets.load(tmp_path / "reordered.npz").params == aset.params
+
+
 def test_save_load_round_trip_and_staleness(aset, small_cfg, tmp_path):
     f = tmp_path / "set.npz"
     sets.save(aset, f)
