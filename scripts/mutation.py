@@ -451,7 +451,7 @@ def sample(db: Path, seed: int, size: int | None = None, shard: tuple[int, int] 
 
     with use_db(str(db), WorkDB.Mode.open) as work_db:
         results = {item.job_id: result for item, result in work_db.completed_work_items}
-        filtered = {j for j, r in results.items() if r.worker_outcome == WorkerOutcome.SKIPPED and not (r.output or "").startswith(NOT_SAMPLED)}
+        filtered = {j for j, r in results.items() if r.worker_outcome == WorkerOutcome.SKIPPED and not (r.output or "").startswith((NOT_SAMPLED, HELD))}
         # a stable order (the job ids are random): place, then operator
         items = sorted((w for w in work_db.work_items if w.job_id not in filtered), key=lambda w: place(w.mutations[0]))
         order = random.Random(seed).sample(range(len(items)), len(items))
@@ -537,8 +537,9 @@ def mutated_line(diff: str) -> str:
 def forget_survivors(db: Path) -> int:
     """Drop the results of the session's surviving mutants, so that the next exec runs them again, and hold back
     the mutants not run yet (a stopped session's) until :func:`release_held`: the survivors run first, so the new
-    tests' kills are confirmed before the rest of the session goes on. A survivors' pass that was stopped goes on
-    (nothing new is held)."""
+    tests' kills are confirmed before the rest of the session goes on. After a survivors' pass that was stopped,
+    nothing new is held: its survivors not yet run again are pending, and those it ran again and that survived
+    once more are run again too."""
     import sqlite3
 
     with sqlite3.connect(db) as con:

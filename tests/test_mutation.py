@@ -241,6 +241,33 @@ def test_a_session_of_another_source_is_not_run(session, monkeypatch):
     mutation.stamp(stale).write_text("0" * 64)
     with pytest.raises(SystemExit, match="made from another source"):
         mutation.run(MODULE)
+    mutation.stamp(stale).write_text(mutation.source_sha(MODULE))  # its own source: it goes on to the line map
+
+    class Reached(Exception):
+        pass
+
+    monkeypatch.setattr(mutation, "line_map", lambda module: (_ for _ in ()).throw(Reached()))
+    with pytest.raises(Reached):
+        mutation.run(MODULE)
+
+
+def test_a_sample_after_a_stopped_retest_counts_the_held_mutants_in_its_permutation(session):
+    """sample() draws its permutation over every mutant the operator filter kept, the held ones (a stopped
+    --retest's) included: the same sample with and without mutants held, and no verdict lost."""
+    plain, held = session("plain"), session("held")
+    for db in (plain, held):
+        mutation.sample(db, seed=3, size=12)
+        with use_db(str(db), WorkDB.Mode.open) as work_db:  # the first three of the sample run, the first a survivor
+            for n, job in enumerate(sorted(pending(db).values())[:3]):
+                outcome = work_item.TestOutcome.SURVIVED if n == 0 else work_item.TestOutcome.KILLED
+                work_db.set_result(job, work_item.WorkResult(worker_outcome=work_item.WorkerOutcome.NORMAL, test_outcome=outcome, output="", diff=""))
+    assert mutation.forget_survivors(held) == 1  # the other pending ones held
+    mutation.sample(plain, seed=3, size=12)
+    mutation.sample(held, seed=3, size=12)
+    mutation.release_held(held)
+    mutation.forget_survivors(plain), mutation.release_held(plain)
+    assert pending(held) == pending(plain) and len(pending(plain)) == 12 - 2
+    assert outcomes(held) == outcomes(plain) and sorted(outcomes(plain).values()) == ["killed", "killed"]
 
 
 def test_a_header_or_a_constant_reaches_only_what_uses_it():

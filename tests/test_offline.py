@@ -1227,12 +1227,19 @@ def test_a_kept_model_frees_the_end_state_without_an_end_and_fixes_it_with_one(c
         np.testing.assert_array_equal(upper[last], np.inf if end is None else end)
 
 
-def test_the_grown_count_is_the_intervals_before_compressing(cfg, resources, short_problem):
-    """Plan.grown: the number of intervals the growing left, K = len(J) - 1; without compression, the plan's own."""
+@pytest.mark.parametrize("compress", [False, True])
+def test_the_grown_count_is_the_intervals_before_compressing(cfg, resources, short_problem, monkeypatch, compress):
+    """Plan.grown: the number of intervals the growing left, K = len(J) - 1 when compression starts (recorded
+    there); without compression, the plan's own."""
     points, reference = short_problem
-    planner = Planner(cfg, [resources.admissible_set(0, a) for a in range(2)], Params(compress=False))
+    planner = Planner(cfg, [resources.admissible_set(0, a) for a in range(2)], Params(compress=compress))
+    at_compress, squeeze = [], planner._compress
+    monkeypatch.setattr(planner, "_compress", lambda pts, plan: at_compress.append(len(plan.J) - 1) or squeeze(pts, plan))
     plan = planner.plan(points[:10], initial_state(reference))
-    assert plan.grown == len(plan.J) - 1 == plan.u.shape[1]
+    if compress:
+        assert at_compress == [plan.grown] and plan.grown > plan.u.shape[1]  # compression removed some
+    else:
+        assert at_compress == [] and plan.grown == len(plan.J) - 1 == plan.u.shape[1]
 
 
 def test_a_point_exactly_tick_half_from_the_slow_stage_is_in_reach(cfg, resources):
@@ -1254,9 +1261,10 @@ def test_optimistic_schedule_of_a_sweep_times_each_direction_by_its_own_limit(cf
     the direction it travels in lengthens it, halving the other's does not. (Each step is timed by its own
     direction's limit: a step in -x once took a negative time, -steps / v_lo, so a sweep in -x was bound by the
     rate alone.)"""
-    from dualstage.controllers.offline import optimistic_schedule
+    from dualstage.controllers.offline import cut, optimistic_schedule
 
     xs = 0.04 + 0.01 * np.arange(16)
+    rate_only = cut(np.c_[xs, np.full(16, 0.1)], np.floor((np.arange(16) + 1) * cfg.timing.Tf / cfg.timing.Ts).astype(np.int64), cfg.timing.M, 1e-3)
 
     def schedule(x, velocity):
         c = dataclasses.replace(cfg, limits=dataclasses.replace(cfg.limits, velocity=velocity))
@@ -1265,7 +1273,7 @@ def test_optimistic_schedule_of_a_sweep_times_each_direction_by_its_own_limit(cf
     for lo, hi in ((-0.1, 0.1), (-0.1, 0.05), (-0.05, 0.1)):
         np.testing.assert_array_equal(schedule(xs, (lo, hi)), schedule(0.25 - xs, (-hi, -lo)))
     base = schedule(0.25 - xs, (-0.1, 0.1))
-    assert len(base) - 1 > 1 + 16 // cfg.timing.M
+    assert len(base) > len(rate_only)  # the travel binds
     assert len(schedule(0.25 - xs, (-0.05, 0.1))) > len(base)
     np.testing.assert_array_equal(schedule(0.25 - xs, (-0.1, 0.05)), base)
 

@@ -188,3 +188,22 @@ def test_the_velocity_excess_is_relative_to_the_limit_it_exceeds(cfg, monkeypatc
         expected = (r.metrics["max_velocity_tf"] - tight) / tight  # the excess relative to the limit it exceeds
         assert r.metrics["max_excess_tf"]["vel"] == pytest.approx(r.metrics["max_velocity_tf"] - tight)
         assert row.velocity_excess_rel == pytest.approx(expected, rel=1e-9)
+
+
+@pytest.mark.parametrize("acceleration", [(-5.0, 10.0), (-10.0, 5.0)])
+def test_each_excess_is_a_share_of_the_tighter_of_its_two_limits(cfg, monkeypatch, acceleration):
+    """study.sweep divides a run's largest excess (either side: the run keeps the larger) by the tighter of the
+    quantity's two limits, the position's by the range: stand-in runs with known excesses of position, velocity and
+    acceleration under velocity limits (-0.05, 0.1) and either asymmetric acceleration limits."""
+    from types import SimpleNamespace
+
+    limits = dataclasses.replace(cfg.limits, velocity=(-0.05, 0.1), acceleration=acceleration)
+    small = dataclasses.replace(cfg, limits=limits, study=Study("pcb", "ecg", (0.0,), (0.0,), (0.0,), cfg.study.robust_bound))
+    metrics = {"max_excess_tf": {"pos": 0.001, "vel": 0.01, "acc": 2.0}, "complete": True, "n_machined": 2, "machining_time_s": 1.0, "fallbacks": 0, "statuses": {}}
+    monkeypatch.setattr(study.experiment, "run", lambda *args, **kwargs: SimpleNamespace(metrics=metrics))
+    table = study.sweep(small, np.array([[0.10, 0.10], [0.12, 0.10]]))
+    span = limits.position[1] - limits.position[0]
+    for row in table.itertuples():
+        assert row.velocity_excess_rel == pytest.approx(0.01 / 0.05, rel=1e-12)
+        assert row.acceleration_excess_rel == pytest.approx(2.0 / 5.0, rel=1e-12)
+        assert row.max_excess_rel == pytest.approx(max(0.001 / span, 0.2, 0.4), rel=1e-12)
