@@ -547,6 +547,24 @@ def test_normalise_scales_rows_and_drops_exact_repeats():
         sets.normalise(np.zeros((1, 4)), np.array([-1.0]))
 
 
+def test_normalise_takes_rows_equal_to_12_decimals_as_repeats():
+    """normalise's repeats are unit rows equal to 12 decimals (rounding of the scaled entries): (1, 3e-13) is (1, 0)
+    again (one row, the tighter bound kept), (1, 3e-11) is not (two rows)."""
+    H, h = sets.normalise(np.array([[1.0, 0.0], [1.0, 3e-13]]), np.array([1.0, 0.5]))
+    assert len(h) == 1 and h[0] == pytest.approx(0.5)
+    H, h = sets.normalise(np.array([[1.0, 0.0], [1.0, 3e-11]]), np.array([1.0, 0.5]))
+    assert len(h) == 2
+
+
+def test_a_row_the_set_meets_exactly_is_implied():
+    """_all_implied: a new row is implied if its maximum over H xi <= h is at most its bound (within
+    REDUNDANCY_TOL): on the box [-1, 1]^2, x <= 1 (met on a facet) and x + y <= 2 (at a vertex) are implied,
+    x <= 1 - 1e-6 is not."""
+    H, h = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]]), np.ones(4)
+    assert sets._all_implied(H, h, np.array([[1.0, 0.0], [1.0, 1.0]]), np.array([1.0, 2.0]))
+    assert not sets._all_implied(H, h, np.array([[1.0, 0.0]]), np.array([1.0 - 1e-6]))
+
+
 def test_normalise_keeps_the_tighter_of_two_repeats():
     """Found by mutation testing: sorting by the bound before the row kept a looser repeat."""
     H, h = sets.normalise(np.array([[1.0, 0.0], [0.0, 1.0], [2.0, 0.0]]), np.array([2.0, 1.5, 1.0]))
