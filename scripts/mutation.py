@@ -519,8 +519,13 @@ def equivalent() -> dict[tuple[str, str, str], str]:
     path = ROOT / "scripts" / "mutation_equivalent.txt"
     for line in path.read_text().splitlines() if path.exists() else []:
         if line.strip() and not line.startswith("#"):
-            module, operator, source, reason = (part.strip() for part in line.split(" | ", 3))
-            table[(module, operator, *(part.strip() for part in source.split(" => ", 1)))] = reason
+            module, operator, rest = (part.strip() for part in line.split(" | ", 2))
+            # a source line may hold " | " itself (a type union): every split of the rest is a candidate source; a
+            # candidate that is not a real line (a source cut short, or one with the reason's start) matches nothing
+            parts = rest.split(" | ")
+            for i in range(1, len(parts)):
+                source, reason = " | ".join(parts[:i]), " | ".join(parts[i:])
+                table[(module, operator, *(part.strip() for part in source.split(" => ", 1)))] = reason.strip()
     return table
 
 

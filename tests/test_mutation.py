@@ -270,6 +270,22 @@ def test_a_sample_after_a_stopped_retest_counts_the_held_mutants_in_its_permutat
     assert outcomes(held) == outcomes(plain) and sorted(outcomes(plain).values()) == ["killed", "killed"]
 
 
+def test_an_equivalent_entry_whose_source_holds_the_separator_parses(tmp_path, monkeypatch):
+    """scripts/mutation_equivalent.txt's fields are separated by " | ", which a source line can hold (a type union):
+    such an entry still names its whole line, its mutated line and its reason."""
+    (tmp_path / "scripts").mkdir()
+    (tmp_path / "scripts" / "mutation_equivalent.txt").write_text(
+        "# a comment\n"
+        "sets | core/NumberReplacer | def f(nbar: int | None = None, axis: int = 0): => def f(nbar: int | None = None, axis: int = -1): | why | and more\n"
+        "sets | core/ReplaceOrWithAnd | x = a or b | plain\n"
+    )
+    monkeypatch.setattr(mutation, "ROOT", tmp_path)
+    table = mutation.equivalent()
+    whole = ("sets", "core/NumberReplacer", "def f(nbar: int | None = None, axis: int = 0):", "def f(nbar: int | None = None, axis: int = -1):")
+    assert table[whole] == "why | and more"
+    assert table[("sets", "core/ReplaceOrWithAnd", "x = a or b")] == "plain"
+
+
 def test_a_header_or_a_constant_reaches_only_what_uses_it():
     """select's lines for a mutant run at import. A function's header (defaults, decorators, docstring): the
     first line after it that coverage records as run (not a docstring, not a ``global``; a nested ``def`` line,

@@ -152,6 +152,9 @@ def test_bad_params():
     with pytest.raises(ValueError, match="max_rounds"):
         Params(max_rounds=2.5)  # an integer, and at least 1 (the edge, 1, is taken: test_growing_stops_at_max_rounds)
     assert Params(max_rounds=1).max_rounds == 1
+    for names in (["ecg_track", ""], ["ecg_track", 3]):  # every name a non-empty string
+        with pytest.raises(ValueError, match="warm_start: must be names of configured controllers"):
+            Params(warm_start=names)
 
 
 def test_an_entry_without_parameters_is_the_shipped_offline_but_for_its_warm_start(cfg):
