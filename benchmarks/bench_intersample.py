@@ -42,15 +42,15 @@ def excess_tf(run, base) -> float:
     lim = base.limits
     vel, acc = run.steps["vel_max_tf"].max(), run.steps["acc_max_tf"].max()  # |.| on the T_f grid
     pos = run.metrics["max_excess_tf"]["pos"]  # position limits are never shrunk
-    return float(max(pos, vel - min(-lim.velocity[0], lim.velocity[1]), acc - min(-lim.acceleration[0], lim.acceleration[1])))
+    return float(max(pos, vel - lim.tighter("velocity"), acc - lim.tighter("acceleration")))
 
 
 def overshoot(runs, base) -> tuple[float, float]:
     """The largest relative excess of |velocity| and |acceleration| on the T_f grid over their limits (>= 0), of
     the tighter of each quantity's two limits (as :func:`excess_tf`)."""
     lim = base.limits
-    v = max(r.steps["vel_max_tf"].max() for r in runs) / min(-lim.velocity[0], lim.velocity[1]) - 1
-    a = max(r.steps["acc_max_tf"].max() for r in runs) / min(-lim.acceleration[0], lim.acceleration[1]) - 1
+    v = max(r.steps["vel_max_tf"].max() for r in runs) / lim.tighter("velocity") - 1
+    a = max(r.steps["acc_max_tf"].max() for r in runs) / lim.tighter("acceleration") - 1
     return max(v, 0.0), max(a, 0.0)
 
 

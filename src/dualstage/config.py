@@ -74,6 +74,13 @@ class Limits:
         """Upper bounds of z = (y, dy/dt, d2y/dt2)."""
         return np.array([self.position[1], self.velocity[1], self.acceleration[1]])
 
+    def tighter(self, quantity: str) -> float:
+        """The smaller magnitude of the two-sided ``velocity`` or ``acceleration`` limit (lower < 0 < upper): where
+        only |v| or the larger excess of the two sides is known, the limit that is exact on its side and never
+        understates the other."""
+        lo, hi = getattr(self, quantity)
+        return min(-lo, hi)
+
 
 @dataclass(frozen=True)
 class Stroke:

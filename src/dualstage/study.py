@@ -63,10 +63,10 @@ def sweep(cfg: Config, points: np.ndarray) -> pd.DataFrame:
         m = run.metrics
         # the run keeps the larger excess of the two sides, not which side: each is a share of the tighter limit,
         # exact on that side and never understated on the other (the position's, of the range)
-        (v_lo, v_hi), (a_lo, a_hi) = cfg.limits.velocity, cfg.limits.acceleration
+        lim = cfg.limits
         excess = {
-            q: m["max_excess_tf"][q] / lim
-            for q, lim in (("pos", cfg.limits.position[1] - cfg.limits.position[0]), ("vel", min(-v_lo, v_hi)), ("acc", min(-a_lo, a_hi)))
+            q: m["max_excess_tf"][q] / scale
+            for q, scale in (("pos", lim.position[1] - lim.position[0]), ("vel", lim.tighter("velocity")), ("acc", lim.tighter("acceleration")))
         }
         rows.append(
             {
